@@ -1,0 +1,44 @@
+# Model-based design toolchain for multirotor flight control.
+# `make sil` and `make test` are the two commands of the README; both build
+# their own virtual environment first.
+
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+OUT    ?= results/sil
+ARGS   ?=
+
+.PHONY: help venv sil sil-literal test tune bench clean distclean
+
+help:            ## list the targets
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[test]'
+	@touch $(STAMP)
+
+venv: $(STAMP)   ## create .venv and install the toolchain (editable)
+
+sil: $(STAMP)    ## fly the paper's experiments with both controllers; table, JSON, NPZ and plots in results/sil
+	$(PY) -m mbd sil --out $(OUT) $(ARGS)
+
+sil-literal: $(STAMP) ## the same with the paper-literal laws (section 4a refinements off)
+	$(PY) -m mbd sil --variant literal --out results/sil-literal $(ARGS)
+
+test: $(STAMP)   ## run the test suite
+	$(PY) -m pytest -q $(ARGS)
+
+tune: $(STAMP)   ## tune both controllers with the same optimiser and budget; rewrites models/params/gains_*.toml
+	$(PY) -m mbd tune $(ARGS)
+
+bench: $(STAMP)  ## benchmark: wall time and real-time factor of each experiment (medians), compile time apart
+	$(PY) -m mbd bench $(ARGS)
+
+clean:           ## remove build outputs and results (keeps .venv)
+	rm -rf build results .pytest_cache
+
+distclean: clean ## also remove the virtual environment
+	rm -rf $(VENV)

@@ -1,0 +1,5 @@
+import sys
+
+from mbd.cli import main
+
+sys.exit(main())

@@ -1,0 +1,89 @@
+"""Command line: `mbd sil`, `mbd tune`, `mbd bench`, `mbd scenarios`."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from mbd.blocks import ModelError
+from mbd.models.controllers import CONTROLLERS
+from mbd.models.variants import VARIANT_DOCS, VARIANTS
+from mbd.models.vehicle import PLANTS
+
+
+def _overrides(items):
+    out = {}
+    for it in items or []:
+        if "=" not in it:
+            raise ModelError(f"--set {it!r}: expected block.param=value")
+        k, v = it.split("=", 1)
+        try:
+            out[k.strip()] = float(v)
+        except ValueError:
+            raise ModelError(f"--set {it!r}: value {v!r} is not a number") from None
+    return out
+
+
+def _controllers(s):
+    names = list(CONTROLLERS) if s == "both" else [c.strip() for c in s.split(",")]
+    for n in names:
+        if n not in CONTROLLERS:
+            raise ModelError(f"--controller {n!r}: allowed {', '.join(CONTROLLERS)} or both")
+    return tuple(sorted(names, key=lambda n: list(CONTROLLERS).index(n) * -1))  # pid first
+
+
+def main(argv=None) -> int:
+    from mbd.scenario import list_scenarios
+    from mbd.sil import PAPER_EXPERIMENTS
+    ap = argparse.ArgumentParser(prog="mbd", description="Model-based design toolchain for multirotor control")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    sil = sub.add_parser("sil", help="fly scenarios in the compiled SIL simulator",
+                         description="Fly scenarios with one or both controllers; print our figures beside the "
+                                     "paper's; write summary.json, table.md, time series (NPZ) and plots (PNG).")
+    sil.add_argument("--scenario", default="paper",
+                     help="'paper' (the paper's experiments: " + ", ".join(PAPER_EXPERIMENTS) +
+                          "), a comma list of names (" + ", ".join(list_scenarios()) + ") or a .toml path")
+    sil.add_argument("--controller", default="both", help="tde, pid or both (default both)")
+    sil.add_argument("--plant", default="truth", choices=list(PLANTS),
+                     help="truth: full rigid body (default); euler: the paper's design model")
+    sil.add_argument("--variant", default="refined", choices=list(VARIANTS),
+                     help="; ".join(f"{k}: {v}" for k, v in VARIANT_DOCS.items()))
+    sil.add_argument("--seed", type=int, default=None, help="override every scenario's seed")
+    sil.add_argument("--out", default="results/sil", help="output folder (default results/sil)")
+    sil.add_argument("--set", action="append", metavar="BLOCK.PARAM=VALUE",
+                     help="override one parameter, e.g. fpid_tde.m_bar=0.4 or truth.tau_motor=0.05")
+    sil.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+
+    tune = sub.add_parser("tune", help="tune both controllers with the same optimiser and budget")
+    tune.add_argument("--controller", default="both")
+    tune.add_argument("--evals", type=int, default=None, help="evaluations per controller (default: the committed budget)")
+    tune.add_argument("--seed", type=int, default=0)
+    tune.add_argument("--dry-run", action="store_true", help="do not write the gains files")
+
+    bench = sub.add_parser("bench", help="benchmark the simulator (medians over repeats)")
+    bench.add_argument("--repeats", type=int, default=5)
+    bench.add_argument("--scenario", default="paper")
+
+    sub.add_parser("scenarios", help="list the scenario files")
+    args = ap.parse_args(argv)
+    try:
+        if args.cmd == "sil":
+            from mbd.sil import run_sil
+            names = PAPER_EXPERIMENTS if args.scenario == "paper" else tuple(args.scenario.split(","))
+            run_sil(names, _controllers(args.controller), args.plant, args.variant, args.seed, Path(args.out),
+                    _overrides(args.set), not args.no_plots)
+        elif args.cmd == "tune":
+            from mbd.tune import run_tune
+            run_tune(_controllers(args.controller), args.evals, args.seed, write=not args.dry_run)
+        elif args.cmd == "bench":
+            from mbd.bench import run_bench
+            names = PAPER_EXPERIMENTS if args.scenario == "paper" else tuple(args.scenario.split(","))
+            run_bench(names, args.repeats)
+        elif args.cmd == "scenarios":
+            from mbd.scenario import load_scenario
+            for n in list_scenarios():
+                print(f"{n:18s} {load_scenario(n).title}")
+    except ModelError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0

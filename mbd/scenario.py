@@ -1,0 +1,303 @@
+"""Scenarios as data files, and the precomputed signals they define.
+
+A scenario file (TOML, models/scenarios/) says where the flight starts, what
+the reference is, which gusts, faults, payload events and sensor errors act,
+and which metrics window applies. ``signals()`` turns it and a seed into one
+row of exogenous inputs per plant tick, so a run is a pure function of its
+scenario and seed. Unknown keys and bad values are rejected naming the key.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mbd.blocks import ModelError
+from mbd.paramfile import read_toml
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "models" / "scenarios"
+
+# Schema: key -> (type, validator description, check)
+_NUM = (int, float)
+
+
+def _vec(n):
+    return ("list", n)
+
+
+SCHEMA: dict[str, Any] = {
+    "name": str, "title": str, "paper_section": str, "duration_s": ("num", 0.02, 3600.0),
+    "seed": ("int", 0, 2**32 - 1), "description": str, "plant_overrides": dict,
+    "start": {"position_m": _vec(3), "yaw_rad": ("num", -math.pi, math.pi)},
+    "reference": {"kind": ("enum", ("hold", "spiral", "steps", "circle")),
+                  "position_m": _vec(3), "yaw_rad": ("num", -math.pi, math.pi),
+                  "amplitude_m_per_s": ("num", 0.0, 10.0), "omega_rad_s": ("num", 0.0, 50.0),
+                  "radius_m": ("num", 0.0, 1000.0), "height_m": ("num", -100.0, 10000.0),
+                  "start_s": ("num", 0.0, 3600.0),
+                  "steps": "steps"},
+    "gust": {"enabled": bool, "mean_N": _vec(3), "amplitude_N": _vec(3), "omega_rad_s": ("num", 0.0, 100.0),
+             "random_N": ("num", 0.0, 100.0), "hold_s": ("num", 0.0005, 100.0)},
+    "motor_fault": "faults",
+    "payload": "payloads",
+    "sensors": {"preset": ("enum", ("none", "gps")), "position": "noise", "velocity": "noise",
+                "attitude": "noise", "gyro": "noise", "accel": "noise"},
+    "metrics": {"window_s": _vec(2), "fault_metrics": bool, "track_loss_m": ("num", 0.01, 1000.0),
+                "settle_pos_m": ("num", 0.001, 100.0), "settle_vel_m_s": ("num", 0.001, 100.0)},
+    "sweep": {"motor_off_s": "numlist"},
+}
+NOISE_KEYS = {"std": _vec(3), "offset": _vec(3), "hold_s": ("num", 0.0005, 10.0)}
+FAULT_KEYS = {"start_s": ("num", 0.0, 3600.0), "duration_s": ("num", 0.0, 3600.0), "motors": "motors"}
+PAYLOAD_KEYS = {"time_s": ("num", 0.0, 3600.0), "mass_kg": ("num", -100.0, 100.0)}
+STEP_KEYS = {"time_s": ("num", 0.0, 3600.0), "position_m": _vec(3), "yaw_rad": ("num", -math.pi, math.pi)}
+
+# GPS-like errors of the paper's HIL (its Sec. 4.1: "noise and offsets ... GPS").
+GPS_PRESET = {
+    "position": {"std": [0.05, 0.05, 0.08], "offset": [0.02, -0.02, 0.03], "hold_s": 0.1},
+    "velocity": {"std": [0.05, 0.05, 0.05], "offset": [0.0, 0.0, 0.0], "hold_s": 0.1},
+    "attitude": {"std": [0.002, 0.002, 0.005], "offset": [0.0, 0.0, 0.0], "hold_s": 0.004},
+    "gyro": {"std": [0.005, 0.005, 0.005], "offset": [0.0, 0.0, 0.0], "hold_s": 0.0005},
+    "accel": {"std": [0.05, 0.05, 0.05], "offset": [0.0, 0.0, 0.0], "hold_s": 0.0005},
+}
+NOISE_GROUPS = {"position": ("noise_pos_x", "noise_pos_y", "noise_pos_z"),
+                "velocity": ("noise_vel_x", "noise_vel_y", "noise_vel_z"),
+                "attitude": ("noise_phi", "noise_theta", "noise_psi"),
+                "gyro": ("noise_gyro_x", "noise_gyro_y", "noise_gyro_z"),
+                "accel": ("noise_acc_x", "noise_acc_y", "noise_acc_z")}
+
+
+def _bad(where, msg):
+    raise ModelError(f"{where}: {msg}")
+
+
+def _check_value(where: str, spec, val):
+    if spec is str:
+        if not isinstance(val, str):
+            _bad(where, f"must be a string, got {val!r}")
+    elif spec is bool:
+        if not isinstance(val, bool):
+            _bad(where, f"must be true or false, got {val!r}")
+    elif spec is dict:
+        if not isinstance(val, dict):
+            _bad(where, "must be a table")
+        for k, v in val.items():
+            if isinstance(v, bool) or not isinstance(v, _NUM) or not math.isfinite(v):
+                _bad(f"{where}.{k}", f"must be a finite number, got {v!r}")
+    elif isinstance(spec, dict):
+        if not isinstance(val, dict):
+            _bad(where, f"must be a table with keys {sorted(spec)}")
+        for k, v in val.items():
+            if k not in spec:
+                _bad(f"{where}.{k}", f"unknown key (allowed: {', '.join(sorted(spec))})")
+            _check_value(f"{where}.{k}", spec[k], v)
+    elif spec in ("faults", "payloads", "steps"):
+        keys = {"faults": FAULT_KEYS, "payloads": PAYLOAD_KEYS, "steps": STEP_KEYS}[spec]
+        if not isinstance(val, list) or not all(isinstance(e, dict) for e in val):
+            _bad(where, "must be an array of tables ([[...]])")
+        for i, e in enumerate(val):
+            _check_value(f"{where}[{i}]", keys, e)
+    elif spec == "noise":
+        _check_value(where, NOISE_KEYS, val)
+    elif spec == "motors":
+        if not isinstance(val, list) or not val or not all(isinstance(m, int) and 1 <= m <= 4 for m in val):
+            _bad(where, f"must be a non-empty list of motor numbers 1..4, got {val!r}")
+    elif spec == "numlist":
+        if not isinstance(val, list) or not val or not all(
+                isinstance(v, _NUM) and not isinstance(v, bool) and 0 <= v <= 100 for v in val):
+            _bad(where, f"must be a non-empty list of numbers in 0 .. 100, got {val!r}")
+    elif isinstance(spec, tuple) and spec[0] == "list":
+        if (not isinstance(val, list) or len(val) != spec[1]
+                or not all(isinstance(v, _NUM) and not isinstance(v, bool) and math.isfinite(v) for v in val)):
+            _bad(where, f"must be a list of {spec[1]} finite numbers, got {val!r}")
+    elif isinstance(spec, tuple) and spec[0] in ("num", "int"):
+        lo, hi = spec[1], spec[2]
+        ok_type = isinstance(val, int) if spec[0] == "int" else isinstance(val, _NUM)
+        if isinstance(val, bool) or not ok_type or not math.isfinite(val) or not lo <= val <= hi:
+            _bad(where, f"= {val!r}; allowed: {'an integer' if spec[0] == 'int' else 'a number'} in {lo} .. {hi}")
+    elif isinstance(spec, tuple) and spec[0] == "enum":
+        if val not in spec[1]:
+            _bad(where, f"= {val!r}; allowed: {', '.join(spec[1])}")
+    else:  # pragma: no cover - schema error
+        raise AssertionError(spec)
+
+
+@dataclass
+class Scenario:
+    name: str
+    title: str
+    data: dict
+    path: Path | None = None
+    duration_s: float = 10.0
+    seed: int = 0
+
+    def get(self, section: str, key: str, default=None):
+        return self.data.get(section, {}).get(key, default)
+
+    @property
+    def start_position(self) -> tuple[float, float, float]:
+        return tuple(self.get("start", "position_m", [0.0, 0.0, 1.0]))
+
+    @property
+    def start_yaw(self) -> float:
+        return float(self.get("start", "yaw_rad", 0.0))
+
+    @property
+    def faults(self) -> list[dict]:
+        return list(self.data.get("motor_fault", []))
+
+    @property
+    def sweep_values(self) -> list[float] | None:
+        v = self.get("sweep", "motor_off_s")
+        return list(v) if v else None
+
+    def with_fault_duration(self, off_s: float) -> "Scenario":
+        data = {k: v for k, v in self.data.items() if k != "sweep"}
+        if not self.faults:
+            raise ModelError(f"scenario '{self.name}': a sweep needs a [[motor_fault]] to vary")
+        data["motor_fault"] = [dict(self.faults[0], duration_s=float(off_s))] + self.faults[1:]
+        return Scenario(f"{self.name}@{off_s:g}s", self.title, data, self.path, self.duration_s, self.seed)
+
+
+def parse_scenario(data: dict, where: str) -> Scenario:
+    for k in data:
+        if k not in SCHEMA:
+            _bad(f"{where}: '{k}'", f"unknown key (allowed: {', '.join(sorted(SCHEMA))})")
+    for req in ("name", "duration_s"):
+        if req not in data:
+            _bad(where, f"missing key '{req}'")
+    for k, v in data.items():
+        _check_value(f"{where}: {k}", SCHEMA[k], v)
+    for i, f in enumerate(data.get("motor_fault", [])):
+        for req in FAULT_KEYS:
+            if req not in f:
+                _bad(f"{where}: motor_fault[{i}]", f"missing key '{req}'")
+    ref = data.get("reference", {})
+    if ref.get("kind") == "steps" and not ref.get("steps"):
+        _bad(f"{where}: reference", "kind 'steps' needs [[reference.steps]]")
+    return Scenario(data["name"], data.get("title", data["name"]), data, None,
+                    float(data["duration_s"]), int(data.get("seed", 0)))
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = SCENARIO_DIR / f"{name_or_path}.toml"
+    if not path.exists():
+        known = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")))
+        raise ModelError(f"scenario '{name_or_path}' not found (known: {known})")
+    sc = parse_scenario(read_toml(path), str(path))
+    sc.path = path
+    return sc
+
+
+def list_scenarios() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+# --- signals ---------------------------------------------------------------
+def reference(sc: Scenario, t: np.ndarray) -> dict[str, np.ndarray]:
+    """Reference position, velocity, acceleration and yaw at times t."""
+    ref = sc.data.get("reference", {"kind": "hold"})
+    kind = ref.get("kind", "hold")
+    n = t.size
+    p = np.zeros((n, 3)); v = np.zeros((n, 3)); a = np.zeros((n, 3))
+    psi = np.full(n, float(ref.get("yaw_rad", 0.0)))
+    base = np.asarray(ref.get("position_m", sc.start_position), dtype=float)
+    p[:] = base
+    if kind == "spiral":
+        A, w = float(ref.get("amplitude_m_per_s", 0.04)), float(ref.get("omega_rad_s", 0.8 * math.pi))
+        ts = np.maximum(t - float(ref.get("start_s", 0.0)), 0.0)
+        on = (t >= float(ref.get("start_s", 0.0))).astype(float)
+        c, s = np.cos(w * ts), np.sin(w * ts)
+        p[:, 0] = base[0] + A * ts * c
+        p[:, 1] = base[1] + A * ts * s
+        v[:, 0] = on * (A * c - A * ts * w * s)
+        v[:, 1] = on * (A * s + A * ts * w * c)
+        a[:, 0] = on * (-2 * A * w * s - A * ts * w * w * c)
+        a[:, 1] = on * (2 * A * w * c - A * ts * w * w * s)
+        if "height_m" in ref:
+            p[:, 2] = float(ref["height_m"])
+    elif kind == "circle":
+        r, w = float(ref.get("radius_m", 1.0)), float(ref.get("omega_rad_s", 1.0))
+        ts = np.maximum(t - float(ref.get("start_s", 0.0)), 0.0)
+        on = (t >= float(ref.get("start_s", 0.0))).astype(float)
+        p[:, 0] = base[0] + r * (np.cos(w * ts) - 1)
+        p[:, 1] = base[1] + r * np.sin(w * ts)
+        v[:, 0] = -on * r * w * np.sin(w * ts)
+        v[:, 1] = on * r * w * np.cos(w * ts)
+        a[:, 0] = -on * r * w * w * np.cos(w * ts)
+        a[:, 1] = -on * r * w * w * np.sin(w * ts)
+    elif kind == "steps":
+        for st in sorted(ref["steps"], key=lambda s: s["time_s"]):
+            m = t >= st["time_s"]
+            if "position_m" in st:
+                p[m] = st["position_m"]
+            if "yaw_rad" in st:
+                psi[m] = st["yaw_rad"]
+    return {"pos": p, "vel": v, "acc": a, "psi": psi}
+
+
+def _held_normal(rng: np.random.Generator, n: int, dt: float, hold_s: float, std) -> np.ndarray:
+    """White noise of std per column, each draw held for ``hold_s``."""
+    every = max(1, int(round(hold_s / dt)))
+    draws = rng.standard_normal((-(-n // every), len(std))) * np.asarray(std, dtype=float)
+    return np.repeat(draws, every, axis=0)[:n]
+
+
+def signals(sc: Scenario, exo_names: tuple[str, ...], dt: float, seed: int | None = None) -> np.ndarray:
+    """Exogenous inputs, one row per plant tick, columns in ``exo_names`` order."""
+    seed = sc.seed if seed is None else seed
+    n = int(round(sc.duration_s / dt))
+    t = np.arange(n) * dt
+    cols: dict[str, np.ndarray] = {}
+    ref = reference(sc, t)
+    for i, a in enumerate("xyz"):
+        cols[f"ref_pos_{a}"] = ref["pos"][:, i]
+        cols[f"ref_vel_{a}"] = ref["vel"][:, i]
+        cols[f"ref_acc_{a}"] = ref["acc"][:, i]
+    cols["ref_psi"] = ref["psi"]
+    # independent streams: changing one part of a scenario leaves the others' draws alone
+    rng_gust, rng_noise = (np.random.Generator(np.random.PCG64(s))
+                           for s in np.random.SeedSequence(seed).spawn(2))
+    gust = sc.data.get("gust", {})
+    for a in "xyz":
+        cols[f"gust_{a}"] = np.zeros(n)
+    if gust.get("enabled", False):
+        mean = np.asarray(gust.get("mean_N", [1.8, 1.8, 1.4]))
+        amp = np.asarray(gust.get("amplitude_N", [0.1, 0.1, 0.075]))
+        w = float(gust.get("omega_rad_s", 1.0))
+        rnd = float(gust.get("random_N", 1.0))
+        every = max(1, int(round(float(gust.get("hold_s", 0.1)) / dt)))
+        draws = rng_gust.uniform(-rnd, rnd, (-(-n // every), 3))
+        d = np.repeat(draws, every, axis=0)[:n]
+        for i, a in enumerate("xyz"):
+            cols[f"gust_{a}"] = mean[i] + amp[i] * np.sin(w * t) + d[:, i]
+    for i in range(1, 5):
+        cols[f"motor_on_{i}"] = np.ones(n)
+    for f in sc.faults:
+        m = (t >= f["start_s"]) & (t < f["start_s"] + f["duration_s"])
+        for mot in f["motors"]:
+            cols[f"motor_on_{mot}"][m] = 0.0
+    dm = np.zeros(n)
+    for ev in sc.data.get("payload", []):
+        dm[t >= ev["time_s"]] += ev["mass_kg"]
+    cols["payload_dm"] = dm
+    sensors = sc.data.get("sensors", {})
+    groups = dict(GPS_PRESET) if sensors.get("preset", "none") == "gps" else {}
+    for g in NOISE_GROUPS:
+        if g in sensors:
+            groups[g] = {**GPS_PRESET[g], **sensors[g]}
+    for g, names in NOISE_GROUPS.items():
+        spec = groups.get(g)
+        if spec is None:
+            noise = np.zeros((n, 3))
+        else:
+            noise = _held_normal(rng_noise, n, dt, spec["hold_s"], spec["std"]) + np.asarray(spec["offset"])
+        for i, nm in enumerate(names):
+            cols[nm] = noise[:, i]
+    missing = [nm for nm in exo_names if nm not in cols]
+    if missing:
+        raise ModelError(f"scenario '{sc.name}': no signal for exogenous input(s) {missing}")
+    return np.ascontiguousarray(np.column_stack([cols[nm] for nm in exo_names]))

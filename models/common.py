@@ -1,0 +1,64 @@
+"""Signal tables and helpers shared by the controllers (wiring by name)."""
+from __future__ import annotations
+
+import casadi as ca
+
+from mbd.blocks import Param, Signal, vec3
+from mbd.models.vehicle import ACTUATOR_INPUTS
+
+REFERENCE = (vec3("ref_pos", "m", "reference position") + vec3("ref_vel", "m/s", "reference velocity")
+             + vec3("ref_acc", "m/s^2", "reference acceleration")
+             + (Signal("ref_psi", "rad", "reference yaw"),))
+MEAS_NAV = (vec3("meas_pos", "m", "measured position") + vec3("meas_vel", "m/s", "measured velocity")
+            + (Signal("meas_phi", "rad", "measured roll"), Signal("meas_theta", "rad", "measured pitch"),
+               Signal("meas_psi", "rad", "measured yaw"))
+            + vec3("meas_acc", "m/s^2", "accelerometer, specific force in body axes"))
+MEAS_ATT = ((Signal("meas_phi", "rad", "measured roll"), Signal("meas_theta", "rad", "measured pitch"),
+             Signal("meas_psi", "rad", "measured yaw"))
+            + vec3("meas_gyro", "rad/s", "gyro, body rates"))
+# What every position loop hands to every attitude loop (held between updates).
+SETPOINT = (Signal("sp_thrust", "N", "collective thrust set-point"),
+            Signal("sp_phi", "rad", "roll set-point"), Signal("sp_theta", "rad", "pitch set-point"),
+            Signal("sp_psi", "rad", "yaw set-point"),
+            Signal("sp_phid", "rad/s", "roll-rate set-point"), Signal("sp_thetad", "rad/s", "pitch-rate set-point"),
+            Signal("sp_psid", "rad/s", "yaw-rate set-point"))
+MOTOR_COMMANDS = ACTUATOR_INPUTS
+
+SP_RATE_ZERO, SP_RATE_HELD, SP_RATE_FILTERED = 0, 1, 2
+ACC_DIFFERENCED, ACC_IMU = 0, 1
+
+
+def flag(name: str, lo: int, hi: int, default: int, doc: str) -> Param:
+    """An integer-valued switch (kept as a runtime parameter: no recompilation)."""
+    return Param(name, "1", float(lo), float(hi), doc, float(default))
+
+
+def counter_state() -> Signal:
+    return Signal("k", "1", "steps taken since start")
+
+
+def setpoint_rates(prev, now, rate_prev, mode, L, tau_sp, first):
+    """Attitude set-point rates for the attitude loop (design page section 4).
+
+    Differenced only when the position loop updates (every L), then held; mode
+    selects zero / held difference / one-pole filtered difference.
+    """
+    d = now - prev
+    d[2] = ca.atan2(ca.sin(d[2]), ca.cos(d[2]))
+    raw = ca.if_else(first, ca.DM.zeros(3), d / L)
+    alpha = L / (tau_sp + L)
+    filt = rate_prev + alpha * (raw - rate_prev)
+    return ca.if_else(mode == SP_RATE_ZERO, ca.DM.zeros(3),
+                      ca.if_else(mode == SP_RATE_HELD, raw, filt))
+
+
+def lag_response(cmd_prev, lag_prev, L, tau):
+    """First-order lag driven by ``cmd_prev`` (ZOH over L) from ``lag_prev``.
+
+    Returns (value at the end of the period, mean over the period): what the
+    motors delivered while the last command acted, as the controller models it.
+    """
+    decay = ca.exp(-L / tau)
+    end = cmd_prev + (lag_prev - cmd_prev) * decay
+    mean = cmd_prev + (lag_prev - cmd_prev) * (tau / L) * (1 - decay)
+    return end, mean

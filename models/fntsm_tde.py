@@ -1,0 +1,137 @@
+"""FNTSM-TDE attitude loop, 400 Hz (design page section 4, refinements 4a).
+
+Per axis j: nonsingular terminal surface ``s = e + beta_a sig(ed)^gamma_a``
+(Eq. 21), fast TSM reaching law (Eq. 23), commanded Euler acceleration
+
+    w_cmd = Thetadd_d + sig(ed)^(2-gamma_a) / (beta_a gamma_a) + k1 s + k2 sig(s)^rho_a
+
+(Thetadd_d = 0: the set-point accelerations are not differenced) and the
+time-delay estimate in one of three forms (switch ``att_form``):
+
+0. per-axis Euler (paper-literal Eq. 27 with W = I):
+   ``tau = J_bar w_cmd + lowpass(tau_mem - J_bar Thetadd_meas)``
+1. Euler vector form: ``tau = J_bar W (w_cmd - Thetadd_meas) + tau_mem`` (section 4)
+2. body rates (4a): ``tau = J_bar (W w_cmd + Wdot Thetad - wdot_meas) + tau_mem``
+
+``tau_mem`` is the achievable torque of the last motor commands after the
+mixer, optionally through the motor-lag model, and the estimate
+``tau_mem - J_bar (measured acceleration)`` is low-passed.
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+from mbd.blocks import DiscreteBlock, Param, Signal, Symbols, pack, vec3
+from mbd.models.common import MEAS_ATT, MOTOR_COMMANDS, SETPOINT, counter_state, flag, lag_response
+from mbd.models.math3d import (euler_rate_matrix, euler_rate_matrix_dot, euler_rates_from_body, sig, wrap_pi)
+from mbd.models.mixer import mix
+from mbd.models.vehicle import arm_moment, motor_torques
+
+PERIOD_S = 0.0025
+FORM_EULER_AXIS, FORM_EULER_VECTOR, FORM_BODY_RATES = 0, 1, 2
+
+PARAMS = (
+    Param("beta_a_rp", "s^gamma", 1e-4, 10.0, "surface gain beta_a, roll and pitch"),
+    Param("beta_a_y", "s^gamma", 1e-4, 10.0, "surface gain beta_a, yaw"),
+    Param("gamma_a", "1", 1.01, 1.99, "surface exponent, 1 < gamma_a < 2"),
+    Param("k1_rp", "1/s^2", 0.0, 1e4, "linear reaching gain, roll and pitch"),
+    Param("k1_y", "1/s^2", 0.0, 1e4, "linear reaching gain, yaw"),
+    Param("k2_rp", "rad^(1-rho)/s^2", 0.0, 1e4, "power reaching gain, roll and pitch"),
+    Param("k2_y", "rad^(1-rho)/s^2", 0.0, 1e4, "power reaching gain, yaw"),
+    Param("rho_a", "1", 0.05, 0.99, "reaching-law exponent, 0 < rho_a < 1"),
+    Param("J_bar_rp", "kg*m^2", 1e-6, 10.0, "TDE inertia gain, roll and pitch (0 < J_bar < 2 J)"),
+    Param("J_bar_y", "kg*m^2", 1e-6, 10.0, "TDE inertia gain, yaw"),
+    Param("tau_tde_a", "s", 0.0, 0.5, "low-pass time constant of the estimate (0: none)"),
+    Param("wcmd_max", "rad/s^2", 1.0, 1e5, "clamp of the commanded angular acceleration"),
+    flag("att_form", 0, 2, FORM_BODY_RATES, "TDE form: 0 per-axis Euler, 1 Euler vector, 2 body rates (4a)"),
+    flag("lag_model", 0, 1, 1, "1: pass the remembered torques through the motor-lag model (4a)"),
+    flag("mixer", 0, 1, 1, "mixer: 0 plain clipping, 1 PX4-like priorities (4a)"),
+    Param("l", "m", 0.02, 2.0, "arm length (vehicle file)"),
+    Param("c_tau", "m", 0.001, 0.1, "yaw torque per thrust (vehicle file)"),
+    Param("F_max", "N", 0.1, 500.0, "motor thrust limit (vehicle file)"),
+    Param("tau_motor", "s", 0.001, 0.2, "motor time constant (vehicle file)"),
+)
+
+MOTOR_MEMORY = (tuple(Signal(f"Fc_prev_{i}", "N", f"last command, motor {i}") for i in range(1, 5))
+                + tuple(Signal(f"F_lag_{i}", "N", f"motor-lag model, motor {i}") for i in range(1, 5)))
+STATES = ((counter_state(),) + MOTOR_MEMORY
+          + vec3("w_prev", "rad/s", "body rates at the last step")
+          + (Signal("ed_prev_phi", "rad/s", "last roll rate"), Signal("ed_prev_theta", "rad/s", "last pitch rate"),
+             Signal("ed_prev_psi", "rad/s", "last yaw rate"))
+          + vec3("That", "N*m", "filtered TDE estimate"))
+OUTPUTS = (MOTOR_COMMANDS + (Signal("s_phi", "rad", "surface, roll"), Signal("s_theta", "rad", "surface, pitch"),
+                             Signal("s_psi", "rad", "surface, yaw"))
+           + vec3("tau", "N*m", "achievable torque after the mixer") + (Signal("mix_sat", "1", "mixer saturated"),))
+
+
+def _axis(rp, y):
+    return ca.vertcat(rp, rp, y)
+
+
+def motor_memory_next(X, P, L, first, F_now):
+    """Next values of the motor memory states after commanding ``F_now``."""
+    Fc = X.v(*[f"Fc_prev_{i}" for i in range(1, 5)])
+    Fl = X.v(*[f"F_lag_{i}" for i in range(1, 5)])
+    lag_end, _ = lag_response(Fc, Fl, L, P["tau_motor"])
+    F_lag_next = ca.if_else(first, F_now, lag_end)
+    vals = {f"Fc_prev_{i + 1}": F_now[i] for i in range(4)}
+    vals.update({f"F_lag_{i + 1}": F_lag_next[i] for i in range(4)})
+    return vals
+
+
+def fntsm_tde_attitude() -> DiscreteBlock:
+    X, U, P = Symbols("x", STATES), Symbols("u", SETPOINT + MEAS_ATT), Symbols("p", PARAMS)
+    L = PERIOD_S
+    first = X["k"] == 0
+    th = U.v("meas_phi", "meas_theta", "meas_psi")
+    w = U.v("meas_gyro_x", "meas_gyro_y", "meas_gyro_z")
+    thd = euler_rates_from_body(th, w)
+    e = U.v("sp_phi", "sp_theta", "sp_psi") - th
+    e[2] = wrap_pi(e[2])
+    ed = U.v("sp_phid", "sp_thetad", "sp_psid") - thd
+    beta, gam = _axis(P["beta_a_rp"], P["beta_a_y"]), P["gamma_a"]
+    k1, k2 = _axis(P["k1_rp"], P["k1_y"]), _axis(P["k2_rp"], P["k2_y"])
+    s = e + beta * sig(ed, gam)
+    w_cmd = sig(ed, 2 - gam) / (beta * gam) + k1 * s + k2 * sig(s, P["rho_a"])
+    w_cmd = ca.fmin(ca.fmax(w_cmd, -P["wcmd_max"]), P["wcmd_max"])
+    Jb = _axis(P["J_bar_rp"], P["J_bar_y"])
+
+    W = euler_rate_matrix(th)
+    thdd_meas = (thd - X.v("ed_prev_phi", "ed_prev_theta", "ed_prev_psi")) / L
+    wdot_meas = (w - X.v("w_prev_x", "w_prev_y", "w_prev_z")) / L
+    form = P["att_form"]
+    # command and measured acceleration, both mapped to torque axes
+    cmd_body = ca.if_else(form == FORM_EULER_AXIS, w_cmd,
+                          ca.if_else(form == FORM_EULER_VECTOR, W @ w_cmd,
+                                     W @ w_cmd + euler_rate_matrix_dot(th, thd) @ thd))
+    acc_body = ca.if_else(form == FORM_EULER_AXIS, thdd_meas,
+                          ca.if_else(form == FORM_EULER_VECTOR, W @ thdd_meas, wdot_meas))
+
+    # memory: what the last commands delivered; F_now is known only after mixing,
+    # so the estimate uses the stored states (not the output of this step)
+    Fc = X.v(*[f"Fc_prev_{i}" for i in range(1, 5)])
+    Fl = X.v(*[f"F_lag_{i}" for i in range(1, 5)])
+    _, lag_mean = lag_response(Fc, Fl, L, P["tau_motor"])
+    F_seen = ca.if_else(P["lag_model"] == 1, lag_mean, Fc)
+    a_arm, c_tau = arm_moment(P["l"]), P["c_tau"]
+    tau_mem = motor_torques(F_seen, a_arm, c_tau)
+    alpha = L / (P["tau_tde_a"] + L)
+    That_prev = X.v("That_x", "That_y", "That_z")
+    That = ca.if_else(first, ca.DM.zeros(3), That_prev + alpha * ((tau_mem - Jb * acc_body) - That_prev))
+    tau_req = Jb * cmd_body + That
+
+    F_cmd, tau_ach, sat = mix(U["sp_thrust"], tau_req, P["F_max"], a_arm, c_tau, P["mixer"])
+    mem_vals = motor_memory_next(X, P, L, first, F_cmd)
+    vals = {"k": X["k"] + 1, **mem_vals,
+            "w_prev_x": w[0], "w_prev_y": w[1], "w_prev_z": w[2],
+            "ed_prev_phi": thd[0], "ed_prev_theta": thd[1], "ed_prev_psi": thd[2],
+            "That_x": That[0], "That_y": That[1], "That_z": That[2]}
+    x_next = pack(STATES, vals, "fntsm_tde states")
+    y = pack(OUTPUTS, {**{f"cmd_F_{i + 1}": F_cmd[i] for i in range(4)},
+                       "s_phi": s[0], "s_theta": s[1], "s_psi": s[2],
+                       "tau_x": tau_ach[0], "tau_y": tau_ach[1], "tau_z": tau_ach[2], "mix_sat": sat},
+             "fntsm_tde outputs")
+    step = ca.Function("fntsm_tde_step", [X.vec, U.vec, P.vec], [x_next, y], ["x", "u", "p"], ["x_next", "y"])
+    return DiscreteBlock("fntsm_tde", U.table, OUTPUTS, STATES, PARAMS,
+                         "FNTSM-TDE attitude loop with PX4-like mixer (design page sections 4, 4a)",
+                         period_s=PERIOD_S, step=step)

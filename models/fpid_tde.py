@@ -1,0 +1,144 @@
+"""FPID-TDE position loop, 250 Hz (design page section 3, refinements 4a).
+
+Per axis i: PID-type surface ``s = ed + KP e + KI I_e`` (Eq. 7), reaching law
+``sd = -ks s - beta_p sig(s)^rho_p`` (Eq. 8), and the time-delay estimate
+
+    F[k] = m_bar (a_d + KP ed + KI e + ks s + beta_p sig(s)^rho_p) + P^[k]
+    P^[k] = lowpass( F_mem[k-1] - m_bar a[k-1] )
+
+which is the paper's ``F[k] = F[k-1] + m_bar (a_d - a[k-1] + ...)`` (Eqs. 11,
+15, 16, gravity corrected) written with the estimate apart, so that it can be
+low-passed. ``F_mem`` and ``a`` are chosen by switches (section 4a).
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+from mbd.blocks import DiscreteBlock, Param, Signal, Symbols, pack, vec3
+from mbd.models.common import (ACC_IMU, MEAS_NAV, REFERENCE, SETPOINT, counter_state, flag, lag_response,
+                               setpoint_rates)
+from mbd.models.math3d import clamp, euler_to_rot, sig
+from mbd.models.setpoint import attitude_from_force, limit_force
+
+PERIOD_S = 0.004
+MEM_REQUESTED, MEM_MEASURED_AXIS = 0, 1
+
+PARAMS = (
+    Param("KP_xy", "1/s", 0.0, 100.0, "surface gain on position error, x and y"),
+    Param("KP_z", "1/s", 0.0, 100.0, "surface gain on position error, z"),
+    Param("KI_xy", "1/s^2", 0.0, 1000.0, "surface gain on the error integral, x and y"),
+    Param("KI_z", "1/s^2", 0.0, 1000.0, "surface gain on the error integral, z"),
+    Param("ks_xy", "1/s", 0.0, 100.0, "linear reaching gain, x and y (0: law as printed)"),
+    Param("ks_z", "1/s", 0.0, 100.0, "linear reaching gain, z"),
+    Param("beta_p_xy", "m^(1-rho)/s^(2-rho)", 0.0, 100.0, "power reaching gain, x and y"),
+    Param("beta_p_z", "m^(1-rho)/s^(2-rho)", 0.0, 100.0, "power reaching gain, z"),
+    Param("rho_p", "1", 0.05, 0.99, "reaching-law exponent, 0 < rho_p < 1"),
+    Param("m_bar", "kg", 0.01, 100.0, "TDE gain (0 < m_bar < 2 m)"),
+    Param("tau_tde_p", "s", 0.0, 1.0, "low-pass time constant of the estimate (0: none)"),
+    Param("Ie_max", "m/s", 0.0, 1e3, "clamp of the surface integral term |KI I_e|"),
+    Param("tilt_max", "rad", 0.1, 1.45, "tilt limit of the force set-point"),
+    Param("T_min_frac", "1", 0.0, 0.5, "lowest collective thrust as a share of 4 F_max"),
+    Param("T_max_frac", "1", 0.5, 1.0, "highest collective thrust as a share of 4 F_max"),
+    Param("tau_sp", "s", 0.0, 1.0, "filter of the differenced attitude set-point"),
+    flag("mem_mode", 0, 1, MEM_MEASURED_AXIS, "TDE memory: 0 requested force, 1 thrust along measured body z (4a)"),
+    flag("lag_model", 0, 1, 1, "1: pass the remembered thrust through the motor-lag model (4a)"),
+    flag("acc_source", 0, 1, ACC_IMU, "acceleration for the TDE: 0 differenced velocity, 1 accelerometer (4a)"),
+    flag("attitude_map", 0, 1, 0, "0 exact set-point mapping, 1 paper-literal Eq. 19"),
+    flag("sp_rate", 0, 2, 1, "attitude set-point rates: 0 zero, 1 differenced and held, 2 filtered"),
+    Param("g", "m/s^2", 9.0, 10.5, "gravity (vehicle file)"),
+    Param("m", "kg", 0.05, 50.0, "nominal mass (vehicle file; used by the literal mapping only)"),
+    Param("F_max", "N", 0.1, 500.0, "motor thrust limit (vehicle file)"),
+    Param("tau_motor", "s", 0.001, 0.2, "motor time constant (vehicle file)"),
+)
+
+STATES = (
+    (counter_state(),)
+    + vec3("F_req", "N", "last force set-point after limits")
+    + (Signal("T_prev", "N", "last collective thrust command"),
+       Signal("T_lag", "N", "motor-lag model of the collective thrust"))
+    + vec3("v_prev", "m/s", "velocity measured at the last step")
+    + vec3("Ie", "m*s", "position-error integral")
+    + vec3("Phat", "N", "filtered TDE estimate (gravity, drag, gusts)")
+    + (Signal("sp_prev_phi", "rad", "last roll set-point"), Signal("sp_prev_theta", "rad", "last pitch set-point"),
+       Signal("sp_prev_psi", "rad", "last yaw set-point"))
+    + (Signal("spd_phi", "rad/s", "roll-rate set-point"), Signal("spd_theta", "rad/s", "pitch-rate set-point"),
+       Signal("spd_psi", "rad/s", "yaw-rate set-point"))
+)
+OUTPUTS = SETPOINT + vec3("s_pos", "m/s", "PID-type sliding surface") + vec3("Phat_out", "N", "TDE estimate") + (
+    Signal("pos_limited", "1", "1 when thrust or tilt limit acted"),)
+
+
+def _axis(xy, z):
+    return ca.vertcat(xy, xy, z)
+
+
+def fpid_tde_position() -> DiscreteBlock:
+    X, U, P = Symbols("x", STATES), Symbols("u", REFERENCE + MEAS_NAV), Symbols("p", PARAMS)
+    L = PERIOD_S
+    first = X["k"] == 0
+    g, mb = P["g"], P["m_bar"]
+    p, v = U.v("meas_pos_x", "meas_pos_y", "meas_pos_z"), U.v("meas_vel_x", "meas_vel_y", "meas_vel_z")
+    euler = U.v("meas_phi", "meas_theta", "meas_psi")
+    R = euler_to_rot(euler)
+    e = U.v("ref_pos_x", "ref_pos_y", "ref_pos_z") - p
+    ed = U.v("ref_vel_x", "ref_vel_y", "ref_vel_z") - v
+    a_d = U.v("ref_acc_x", "ref_acc_y", "ref_acc_z")
+
+    # acceleration during the last period, and the force that produced it
+    a_diff = (v - X.v("v_prev_x", "v_prev_y", "v_prev_z")) / L
+    a_imu = R @ U.v("meas_acc_x", "meas_acc_y", "meas_acc_z") - ca.vertcat(0, 0, g)
+    use_imu = P["acc_source"] == ACC_IMU
+    a_meas = ca.if_else(use_imu, a_imu, a_diff)
+    T_prev, T_lag = X["T_prev"], X["T_lag"]
+    lag_end, lag_mean = lag_response(T_prev, T_lag, L, P["tau_motor"])
+    # an accelerometer sample sees the thrust now; a velocity difference its mean
+    T_seen = ca.if_else(P["lag_model"] == 1, ca.if_else(use_imu, lag_end, lag_mean), T_prev)
+    F_req_prev = X.v("F_req_x", "F_req_y", "F_req_z")
+    F_mem = ca.if_else(P["mem_mode"] == MEM_MEASURED_AXIS, T_seen * R[:, 2],
+                       F_req_prev * (T_seen / ca.fmax(T_prev, 1e-9)))
+    alpha = L / (P["tau_tde_p"] + L)
+    Phat_prev = X.v("Phat_x", "Phat_y", "Phat_z")
+    Phat0 = ca.vertcat(0, 0, mb * g)  # F[-1] = (0, 0, m_bar g), a[-1] = 0
+    Phat = ca.if_else(first, Phat0, Phat_prev + alpha * ((F_mem - mb * a_meas) - Phat_prev))
+
+    KP, KI = _axis(P["KP_xy"], P["KP_z"]), _axis(P["KI_xy"], P["KI_z"])
+    ks, beta = _axis(P["ks_xy"], P["ks_z"]), _axis(P["beta_p_xy"], P["beta_p_z"])
+    Ie = X.v("Ie_x", "Ie_y", "Ie_z")
+    s = ed + KP * e + clamp(KI * Ie, -P["Ie_max"], P["Ie_max"])
+    reach = ks * s + beta * sig(s, P["rho_p"])
+    F_raw = mb * (a_d + KP * ed + KI * e + reach) + Phat
+
+    T_cap = 4 * P["F_max"]
+    F_lim, limited = limit_force(F_raw, P["T_min_frac"] * T_cap, P["T_max_frac"] * T_cap, P["tilt_max"])
+    T, phi_d, theta_d = attitude_from_force(F_lim, U["ref_psi"], U["meas_psi"], P["m"], g, P["attitude_map"])
+    T = clamp(T, 0, T_cap)
+    # integrate only while no limit acts, and keep |KI I_e| inside its clamp
+    Ie_new = Ie + L * e * (1 - limited)
+    Ie_lim = P["Ie_max"] / ca.fmax(KI, 1e-12)
+    Ie_new = clamp(Ie_new, -Ie_lim, Ie_lim)
+
+    sp_now = ca.vertcat(phi_d, theta_d, U["ref_psi"])
+    sp_prev = X.v("sp_prev_phi", "sp_prev_theta", "sp_prev_psi")
+    spd = setpoint_rates(sp_prev, sp_now, X.v("spd_phi", "spd_theta", "spd_psi"), P["sp_rate"], L, P["tau_sp"],
+                         first)
+
+    x_next = pack(STATES, {
+        "k": X["k"] + 1,
+        "F_req_x": F_lim[0], "F_req_y": F_lim[1], "F_req_z": F_lim[2],
+        "T_prev": T, "T_lag": ca.if_else(first, T, lag_end),
+        "v_prev_x": v[0], "v_prev_y": v[1], "v_prev_z": v[2],
+        "Ie_x": Ie_new[0], "Ie_y": Ie_new[1], "Ie_z": Ie_new[2],
+        "Phat_x": Phat[0], "Phat_y": Phat[1], "Phat_z": Phat[2],
+        "sp_prev_phi": phi_d, "sp_prev_theta": theta_d, "sp_prev_psi": U["ref_psi"],
+        "spd_phi": spd[0], "spd_theta": spd[1], "spd_psi": spd[2],
+    }, "fpid_tde states")
+    y = pack(OUTPUTS, {
+        "sp_thrust": T, "sp_phi": phi_d, "sp_theta": theta_d, "sp_psi": U["ref_psi"],
+        "sp_phid": spd[0], "sp_thetad": spd[1], "sp_psid": spd[2],
+        "s_pos_x": s[0], "s_pos_y": s[1], "s_pos_z": s[2],
+        "Phat_out_x": Phat[0], "Phat_out_y": Phat[1], "Phat_out_z": Phat[2],
+        "pos_limited": limited,
+    }, "fpid_tde outputs")
+    step = ca.Function("fpid_tde_step", [X.vec, U.vec, P.vec], [x_next, y], ["x", "u", "p"], ["x_next", "y"])
+    return DiscreteBlock("fpid_tde", U.table, OUTPUTS, STATES, PARAMS,
+                         "FPID-TDE position loop (design page section 3)", period_s=PERIOD_S, step=step)

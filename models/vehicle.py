@@ -1,0 +1,199 @@
+"""The vehicle: parameter table, truth plant and the paper's design plant.
+
+Design page section 1 (parameters) and section 2 (plant). SI units, earth
+frame z up, body frame x forward / y left / z up, ZYX Euler angles.
+
+Motor numbering (paper Eq. 3, X layout): 1 rear-left, 2 rear-right,
+3 front-right, 4 front-left; 1 and 3 spin clockwise seen from above.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+
+from mbd.blocks import ContinuousBlock, Param, Signal, Symbols, pack, vec3
+from mbd.models.math3d import (clamp, euler_rate_matrix, euler_to_rot, quat_mul,
+                               quat_to_euler, quat_to_rot)
+
+# Per-motor sign of its contribution to (tau_x roll, tau_y pitch, tau_z yaw).
+MOTOR_SIGNS = ((1, 1, 1), (-1, 1, -1), (-1, -1, 1), (1, -1, -1))
+N_MOTORS = 4
+
+# Allowed values for every vehicle parameter; the values themselves live in
+# models/params/vehicle.toml, each with its source.
+VEHICLE_PARAMS = (
+    Param("g", "m/s^2", 9.0, 10.5, "gravitational acceleration"),
+    Param("m", "kg", 0.05, 50.0, "vehicle mass without payload"),
+    Param("l", "m", 0.02, 2.0, "arm length, centre to motor axis"),
+    Param("Jxx", "kg*m^2", 1e-5, 10.0, "roll inertia"),
+    Param("Jyy", "kg*m^2", 1e-5, 10.0, "pitch inertia"),
+    Param("Jzz", "kg*m^2", 1e-5, 10.0, "yaw inertia"),
+    Param("kd", "N*m*s^2", 0.0, 1.0, "rotor drag coefficient (Table 1; recorded, not used by the thrust-level model)"),
+    Param("CT", "1", 0.0, 1.0, "lift coefficient (Table 1; recorded, not used by the thrust-level model)"),
+    Param("Cd", "1", 0.0, 5.0, "resistance coefficient (Table 1; recorded, not used by the linear drag model)"),
+    Param("rho_air", "kg/m^3", 0.5, 1.5, "air density (Table 1; recorded)"),
+    Param("F_max", "N", 0.1, 500.0, "maximum thrust of one motor"),
+    Param("tau_motor", "s", 0.001, 0.2, "first-order motor (thrust) time constant"),
+    Param("c_tau", "m", 0.001, 0.1, "yaw torque per newton of rotor thrust"),
+    Param("c1", "N*s/m", 0.0, 5.0, "translational drag, earth x"),
+    Param("c2", "N*s/m", 0.0, 5.0, "translational drag, earth y"),
+    Param("c3", "N*s/m", 0.0, 5.0, "translational drag, earth z"),
+    Param("c4", "N*s", 0.0, 1.0, "rotational drag, roll (torque c4*l*w_x)"),
+    Param("c5", "N*s", 0.0, 1.0, "rotational drag, pitch"),
+    Param("c6", "N*s", 0.0, 1.0, "rotational drag, yaw"),
+    Param("R_rotor", "m", 0.01, 1.0, "rotor radius (ground effect)"),
+    Param("ground_effect", "1", 0.0, 1.0, "1: Cheeseman-Bennett ground effect on, 0: off"),
+    Param("ge_z_min", "m", 0.005, 1.0, "height below which the ground-effect formula is clamped"),
+    Param("k_ground", "N/m", 0.0, 1e6, "ground contact stiffness"),
+    Param("c_ground", "N*s/m", 0.0, 1e4, "ground contact damping (vertical)"),
+    Param("c_friction", "N*s/m", 0.0, 1e4, "ground contact friction (horizontal, viscous)"),
+    Param("c_ground_rot", "N*m*s", 0.0, 100.0, "ground contact rotational damping"),
+)
+
+ACTUATOR_INPUTS = tuple(Signal(f"cmd_F_{i + 1}", "N", f"thrust command, motor {i + 1}") for i in range(N_MOTORS))
+DISTURBANCE_INPUTS = (
+    vec3("gust", "N", "gust force, earth frame")
+    + tuple(Signal(f"motor_on_{i + 1}", "1", f"motor {i + 1} running (1) or shut down (0)", 1.0) for i in range(N_MOTORS))
+    + (Signal("payload_dm", "kg", "payload mass added to the vehicle (negative: released)"),)
+)
+SENSOR_OUTPUTS = (
+    vec3("meas_pos", "m", "measured position, earth")
+    + vec3("meas_vel", "m/s", "measured velocity, earth")
+    + (Signal("meas_phi", "rad", "measured roll"), Signal("meas_theta", "rad", "measured pitch"),
+       Signal("meas_psi", "rad", "measured yaw"))
+    + vec3("meas_gyro", "rad/s", "gyro, body rates")
+    + vec3("meas_acc", "m/s^2", "accelerometer, specific force in body axes")
+)
+# Additive sensor errors (noise plus offset), one per sensor output, as inputs.
+NOISE_INPUTS = tuple(Signal("noise_" + s.name[len("meas_"):], s.unit, "additive error on " + s.name)
+                     for s in SENSOR_OUTPUTS)
+PLANT_INPUTS = ACTUATOR_INPUTS + DISTURBANCE_INPUTS + NOISE_INPUTS
+
+
+def arm_moment(l):
+    """Roll/pitch moment arm of an X frame: l / sqrt(2) (design page section 2)."""
+    return l / math.sqrt(2.0)
+
+
+def motor_torques(F, a, c_tau):
+    """Body torques (tau_x, tau_y, tau_z) of motor thrusts F (paper Eq. 3, corrected)."""
+    return ca.vertcat(
+        a * (F[0] - F[1] - F[2] + F[3]),
+        a * (F[0] + F[1] - F[2] - F[3]),
+        c_tau * (F[0] - F[1] + F[2] - F[3]),
+    )
+
+
+def _actuators(P, U, F_state):
+    """Motor lag toward the saturated, enabled command; returns dF/dt."""
+    Fdot = []
+    for i in range(N_MOTORS):
+        target = clamp(U[f"cmd_F_{i + 1}"], 0, P["F_max"]) * U[f"motor_on_{i + 1}"]
+        Fdot.append((target - F_state[i]) / P["tau_motor"])
+    return ca.vertcat(*Fdot)
+
+
+def _ground_effect_gain(P, z):
+    zc = ca.fmax(z, P["ge_z_min"])
+    ratio = P["R_rotor"] / (4 * zc)
+    return 1 + P["ground_effect"] * (1 / (1 - ratio * ratio) - 1)
+
+
+def _contact_force(P, p, v, m, g):
+    """Ground contact (penalty spring-damper below z = 0), earth frame."""
+    pen = ca.fmax(-p[2], 0)
+    on = pen > 0
+    fz = ca.fmax(P["k_ground"] * pen - P["c_ground"] * v[2] * on, 0)
+    return ca.vertcat(-P["c_friction"] * v[0] * on, -P["c_friction"] * v[1] * on, fz), on
+
+
+def _translational_accel(P, U, p, v, body_z, F_state):
+    """Earth-frame acceleration and the non-gravity force per unit mass."""
+    m = P["m"] + U["payload_dm"]
+    g = P["g"]
+    thrust = _ground_effect_gain(P, p[2]) * (F_state[0] + F_state[1] + F_state[2] + F_state[3])
+    drag = ca.vertcat(P["c1"] * v[0], P["c2"] * v[1], P["c3"] * v[2])
+    contact, on = _contact_force(P, p, v, m, g)
+    f_nongrav = (thrust * body_z - drag + U.v("gust_x", "gust_y", "gust_z") + contact) / m
+    acc = f_nongrav - ca.vertcat(0, 0, g)
+    return acc, f_nongrav, on
+
+
+def _sensors(U, pos, vel, euler, gyro, f_body):
+    vals = {}
+    for i, a in enumerate("xyz"):
+        vals[f"meas_pos_{a}"] = pos[i] + U[f"noise_pos_{a}"]
+        vals[f"meas_vel_{a}"] = vel[i] + U[f"noise_vel_{a}"]
+        vals[f"meas_gyro_{a}"] = gyro[i] + U[f"noise_gyro_{a}"]
+        vals[f"meas_acc_{a}"] = f_body[i] + U[f"noise_acc_{a}"]
+    for i, a in enumerate(("phi", "theta", "psi")):
+        vals[f"meas_{a}"] = euler[i] + U[f"noise_{a}"]
+    return pack(SENSOR_OUTPUTS, vals, "sensor outputs")
+
+
+TRUTH_STATES = (
+    vec3("p", "m", "position, earth")
+    + vec3("v", "m/s", "velocity, earth")
+    + (Signal("q_w", "1", "attitude quaternion, scalar", 1.0),) + vec3("q", "1", "attitude quaternion, vector")
+    + vec3("w", "rad/s", "body angular rate")
+    + tuple(Signal(f"F_{i + 1}", "N", f"thrust of motor {i + 1}") for i in range(N_MOTORS))
+)
+
+
+def truth_plant() -> ContinuousBlock:
+    """Rigid body with quaternion attitude, motor lag, drag, ground effect and contact."""
+    X, U, P = Symbols("x", TRUTH_STATES), Symbols("u", PLANT_INPUTS), Symbols("p", VEHICLE_PARAMS)
+    p, v = X.v("p_x", "p_y", "p_z"), X.v("v_x", "v_y", "v_z")
+    q, w = X.v("q_w", "q_x", "q_y", "q_z"), X.v("w_x", "w_y", "w_z")
+    F = X.v("F_1", "F_2", "F_3", "F_4")
+    R = quat_to_rot(q)
+    acc, f_nongrav, on_ground = _translational_accel(P, U, p, v, R[:, 2], F)
+    J = ca.vertcat(P["Jxx"], P["Jyy"], P["Jzz"])
+    tau = motor_torques(F, arm_moment(P["l"]), P["c_tau"])
+    rot_drag = P["l"] * ca.vertcat(P["c4"], P["c5"], P["c6"]) * w + P["c_ground_rot"] * on_ground * w
+    wdot = (tau - ca.cross(w, J * w) - rot_drag) / J
+    qdot = 0.5 * quat_mul(q, ca.vertcat(0, w))
+    xdot = ca.vertcat(v, acc, qdot, wdot, _actuators(P, U, F))
+    ode = ca.Function("truth_ode", [X.vec, U.vec, P.vec], [xdot], ["x", "u", "p"], ["xdot"])
+    y = _sensors(U, p, v, quat_to_euler(q), w, R.T @ f_nongrav)
+    out = ca.Function("truth_out", [X.vec, U.vec, P.vec], [y], ["x", "u", "p"], ["y"])
+    # RK4 does not preserve |q| = 1: renormalise after every step.
+    xs = ca.SX.sym("x", len(TRUTH_STATES))
+    qn = xs[6:10] / ca.norm_2(xs[6:10])
+    project = ca.Function("truth_project", [xs], [ca.vertcat(xs[:6], qn, xs[10:])], ["x"], ["x_proj"])
+    return ContinuousBlock("truth", PLANT_INPUTS, SENSOR_OUTPUTS, TRUTH_STATES, VEHICLE_PARAMS,
+                           "full rigid body, quaternion attitude (design page section 2)",
+                           ode=ode, out=out, project=project)
+
+
+EULER_STATES = (
+    vec3("p", "m", "position, earth") + vec3("v", "m/s", "velocity, earth")
+    + (Signal("phi", "rad", "roll"), Signal("theta", "rad", "pitch"), Signal("psi", "rad", "yaw"))
+    + (Signal("phid", "rad/s", "roll rate"), Signal("thetad", "rad/s", "pitch rate"),
+       Signal("psid", "rad/s", "yaw rate"))
+    + tuple(Signal(f"F_{i + 1}", "N", f"thrust of motor {i + 1}") for i in range(N_MOTORS))
+)
+
+
+def euler_plant() -> ContinuousBlock:
+    """The paper's design model (Eq. 4) with the same actuators, gusts and contact."""
+    X, U, P = Symbols("x", EULER_STATES), Symbols("u", PLANT_INPUTS), Symbols("p", VEHICLE_PARAMS)
+    p, v = X.v("p_x", "p_y", "p_z"), X.v("v_x", "v_y", "v_z")
+    e, ed = X.v("phi", "theta", "psi"), X.v("phid", "thetad", "psid")
+    F = X.v("F_1", "F_2", "F_3", "F_4")
+    R = euler_to_rot(e)
+    acc, f_nongrav, _ = _translational_accel(P, U, p, v, R[:, 2], F)
+    J = ca.vertcat(P["Jxx"], P["Jyy"], P["Jzz"])
+    tau = motor_torques(F, arm_moment(P["l"]), P["c_tau"])
+    edd = (tau - P["l"] * ca.vertcat(P["c4"], P["c5"], P["c6"]) * ed) / J
+    xdot = ca.vertcat(v, acc, ed, edd, _actuators(P, U, F))
+    ode = ca.Function("euler_ode", [X.vec, U.vec, P.vec], [xdot], ["x", "u", "p"], ["xdot"])
+    gyro = euler_rate_matrix(e) @ ed
+    y = _sensors(U, p, v, e, gyro, R.T @ f_nongrav)
+    out = ca.Function("euler_out", [X.vec, U.vec, P.vec], [y], ["x", "u", "p"], ["y"])
+    return ContinuousBlock("euler", PLANT_INPUTS, SENSOR_OUTPUTS, EULER_STATES, VEHICLE_PARAMS,
+                           "the paper's simplified Euler design model (Eq. 4)", ode=ode, out=out)
+
+
+PLANTS = {"truth": truth_plant, "euler": euler_plant}
