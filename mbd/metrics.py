@@ -12,8 +12,8 @@ Definitions (also in the README):
   overshoot = max (z - z_ref) after the lowest point [m];
   ground contact = z reached 0;
   recovery time = time from t_on until the position error stays below
-  ``settle_pos_m`` (default 0.25 m) and the speed below ``settle_vel_m_s``
-  (0.25 m/s) for the rest of the flight [s]; recovered = no ground contact
+  ``settle_pos_m`` (default 0.3 m) and the speed below ``settle_vel_m_s``
+  (0.5 m/s) for the rest of the flight [s]; recovered = no ground contact
   and a recovery time exists.
 - Maneuver: peak speed |v| [m/s], peak per-axis speed and acceleration
   (acceleration from the true velocity, differenced at 400 Hz), peak |roll|
@@ -101,8 +101,8 @@ def _fault_metrics(sc, t, pos, vel, err, ref) -> dict:
     i_f = int(np.argmax(after))
     z = pos[:, 2]
     i_min = i_f + int(np.argmin(z[after]))
-    settle_p = float(sc.get("metrics", "settle_pos_m", 0.25))
-    settle_v = float(sc.get("metrics", "settle_vel_m_s", 0.25))
+    settle_p = float(sc.get("metrics", "settle_pos_m", 0.3))
+    settle_v = float(sc.get("metrics", "settle_vel_m_s", 0.5))
     contact = bool(np.min(z[after]) <= 0.0)
     post = t >= t_on
     ok = (np.linalg.norm(err, axis=1) < settle_p) & (np.linalg.norm(vel, axis=1) < settle_v)

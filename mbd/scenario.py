@@ -36,7 +36,7 @@ SCHEMA: dict[str, Any] = {
                   "position_m": _vec(3), "yaw_rad": ("num", -math.pi, math.pi),
                   "amplitude_m_per_s": ("num", 0.0, 10.0), "omega_rad_s": ("num", 0.0, 50.0),
                   "radius_m": ("num", 0.0, 1000.0), "height_m": ("num", -100.0, 10000.0),
-                  "start_s": ("num", 0.0, 3600.0),
+                  "start_s": ("num", 0.0, 3600.0), "ramp_s": ("num", 0.0, 3600.0),
                   "steps": "steps"},
     "gust": {"enabled": bool, "mean_N": _vec(3), "amplitude_N": _vec(3), "omega_rad_s": ("num", 0.0, 100.0),
              "random_N": ("num", 0.0, 100.0), "hold_s": ("num", 0.0005, 100.0)},
@@ -48,18 +48,22 @@ SCHEMA: dict[str, Any] = {
                 "settle_pos_m": ("num", 0.001, 100.0), "settle_vel_m_s": ("num", 0.001, 100.0)},
     "sweep": {"motor_off_s": "numlist"},
 }
-NOISE_KEYS = {"std": _vec(3), "offset": _vec(3), "hold_s": ("num", 0.0005, 10.0)}
+NOISE_KEYS = {"std": _vec(3), "offset": _vec(3), "hold_s": ("num", 0.0005, 10.0), "tau_s": ("num", 0.0, 100.0)}
 FAULT_KEYS = {"start_s": ("num", 0.0, 3600.0), "duration_s": ("num", 0.0, 3600.0), "motors": "motors"}
 PAYLOAD_KEYS = {"time_s": ("num", 0.0, 3600.0), "mass_kg": ("num", -100.0, 100.0)}
 STEP_KEYS = {"time_s": ("num", 0.0, 3600.0), "position_m": _vec(3), "yaw_rad": ("num", -math.pi, math.pi)}
 
-# GPS-like errors of the paper's HIL (its Sec. 4.1: "noise and offsets ... GPS").
+# GPS-like errors of the paper's HIL (its Sec. 4.1: "noise and offsets ... GPS"):
+# std, constant offset, sample-and-hold interval (the sensor's rate) and the
+# correlation time of a first-order Gauss-Markov process (0: white).
+# GPS position and velocity at 10 Hz, correlated like a receiver's output;
+# attitude estimate at 250 Hz; gyro and accelerometer white at 2 kHz.
 GPS_PRESET = {
-    "position": {"std": [0.05, 0.05, 0.08], "offset": [0.02, -0.02, 0.03], "hold_s": 0.1},
-    "velocity": {"std": [0.05, 0.05, 0.05], "offset": [0.0, 0.0, 0.0], "hold_s": 0.1},
-    "attitude": {"std": [0.002, 0.002, 0.005], "offset": [0.0, 0.0, 0.0], "hold_s": 0.004},
-    "gyro": {"std": [0.005, 0.005, 0.005], "offset": [0.0, 0.0, 0.0], "hold_s": 0.0005},
-    "accel": {"std": [0.05, 0.05, 0.05], "offset": [0.0, 0.0, 0.0], "hold_s": 0.0005},
+    "position": {"std": [0.05, 0.05, 0.08], "offset": [0.02, -0.02, 0.03], "hold_s": 0.1, "tau_s": 1.0},
+    "velocity": {"std": [0.05, 0.05, 0.05], "offset": [0.0, 0.0, 0.0], "hold_s": 0.1, "tau_s": 0.2},
+    "attitude": {"std": [0.002, 0.002, 0.005], "offset": [0.0, 0.0, 0.0], "hold_s": 0.004, "tau_s": 0.0},
+    "gyro": {"std": [0.005, 0.005, 0.005], "offset": [0.0, 0.0, 0.0], "hold_s": 0.0005, "tau_s": 0.0},
+    "accel": {"std": [0.05, 0.05, 0.05], "offset": [0.0, 0.0, 0.0], "hold_s": 0.0005, "tau_s": 0.0},
 }
 NOISE_GROUPS = {"position": ("noise_pos_x", "noise_pos_y", "noise_pos_z"),
                 "velocity": ("noise_vel_x", "noise_vel_y", "noise_vel_z"),
@@ -220,15 +224,24 @@ def reference(sc: Scenario, t: np.ndarray) -> dict[str, np.ndarray]:
         if "height_m" in ref:
             p[:, 2] = float(ref["height_m"])
     elif kind == "circle":
+        # angular speed ramps linearly from 0 to omega over ramp_s, so the
+        # reference starts at rest and its acceleration stays bounded
         r, w = float(ref.get("radius_m", 1.0)), float(ref.get("omega_rad_s", 1.0))
+        ramp = float(ref.get("ramp_s", 0.0))
         ts = np.maximum(t - float(ref.get("start_s", 0.0)), 0.0)
-        on = (t >= float(ref.get("start_s", 0.0))).astype(float)
-        p[:, 0] = base[0] + r * (np.cos(w * ts) - 1)
-        p[:, 1] = base[1] + r * np.sin(w * ts)
-        v[:, 0] = -on * r * w * np.sin(w * ts)
-        v[:, 1] = on * r * w * np.cos(w * ts)
-        a[:, 0] = -on * r * w * w * np.cos(w * ts)
-        a[:, 1] = -on * r * w * w * np.sin(w * ts)
+        if ramp > 0:
+            ph = np.where(ts < ramp, w * ts * ts / (2 * ramp), w * (ts - ramp / 2))
+            phd = np.where(ts < ramp, w * ts / ramp, w)
+            phdd = np.where(ts < ramp, w / ramp, 0.0) * (t >= float(ref.get("start_s", 0.0)))
+        else:
+            ph, phd, phdd = w * ts, np.full_like(ts, w) * (t >= float(ref.get("start_s", 0.0))), np.zeros_like(ts)
+        c, s = np.cos(ph), np.sin(ph)
+        p[:, 0] = base[0] + r * (c - 1)
+        p[:, 1] = base[1] + r * s
+        v[:, 0] = -r * phd * s
+        v[:, 1] = r * phd * c
+        a[:, 0] = -r * phdd * s - r * phd * phd * c
+        a[:, 1] = r * phdd * c - r * phd * phd * s
     elif kind == "steps":
         for st in sorted(ref["steps"], key=lambda s: s["time_s"]):
             m = t >= st["time_s"]
@@ -239,10 +252,20 @@ def reference(sc: Scenario, t: np.ndarray) -> dict[str, np.ndarray]:
     return {"pos": p, "vel": v, "acc": a, "psi": psi}
 
 
-def _held_normal(rng: np.random.Generator, n: int, dt: float, hold_s: float, std) -> np.ndarray:
-    """White noise of std per column, each draw held for ``hold_s``."""
+def _held_noise(rng: np.random.Generator, n: int, dt: float, hold_s: float, std, tau_s: float = 0.0) -> np.ndarray:
+    """Noise of std per column, drawn every ``hold_s`` and held in between.
+
+    tau_s > 0: first-order Gauss-Markov process with that correlation time
+    (stationary, same std); tau_s = 0: independent draws.
+    """
     every = max(1, int(round(hold_s / dt)))
-    draws = rng.standard_normal((-(-n // every), len(std))) * np.asarray(std, dtype=float)
+    w = rng.standard_normal((-(-n // every), len(std)))
+    if tau_s > 0:
+        a = math.exp(-every * dt / tau_s)
+        b = math.sqrt(1 - a * a)
+        for k in range(1, len(w)):
+            w[k] = a * w[k - 1] + b * w[k]
+    draws = w * np.asarray(std, dtype=float)
     return np.repeat(draws, every, axis=0)[:n]
 
 
@@ -294,7 +317,8 @@ def signals(sc: Scenario, exo_names: tuple[str, ...], dt: float, seed: int | Non
         if spec is None:
             noise = np.zeros((n, 3))
         else:
-            noise = _held_normal(rng_noise, n, dt, spec["hold_s"], spec["std"]) + np.asarray(spec["offset"])
+            noise = (_held_noise(rng_noise, n, dt, spec["hold_s"], spec["std"], spec.get("tau_s", 0.0))
+                     + np.asarray(spec["offset"]))
         for i, nm in enumerate(names):
             cols[nm] = noise[:, i]
     missing = [nm for nm in exo_names if nm not in cols]

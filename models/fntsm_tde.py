@@ -43,6 +43,8 @@ PARAMS = (
     Param("J_bar_y", "kg*m^2", 1e-6, 10.0, "TDE inertia gain, yaw"),
     Param("tau_tde_a", "s", 0.0, 0.5, "low-pass time constant of the estimate (0: none)"),
     Param("wcmd_max", "rad/s^2", 1.0, 1e5, "clamp of the commanded angular acceleration"),
+    Param("That_max", "N*m", 0.0, 100.0, "clamp of the torque estimate (bounds its growth while the motors "
+          "cannot respond, e.g. shut down)"),
     flag("att_form", 0, 2, FORM_BODY_RATES, "TDE form: 0 per-axis Euler, 1 Euler vector, 2 body rates (4a)"),
     flag("lag_model", 0, 1, 1, "1: pass the remembered torques through the motor-lag model (4a)"),
     flag("mixer", 0, 1, 1, "mixer: 0 plain clipping, 1 PX4-like priorities (4a)"),
@@ -118,6 +120,7 @@ def fntsm_tde_attitude() -> DiscreteBlock:
     alpha = L / (P["tau_tde_a"] + L)
     That_prev = X.v("That_x", "That_y", "That_z")
     That = ca.if_else(first, ca.DM.zeros(3), That_prev + alpha * ((tau_mem - Jb * acc_body) - That_prev))
+    That = ca.fmin(ca.fmax(That, -P["That_max"]), P["That_max"])
     tau_req = Jb * cmd_body + That
 
     F_cmd, tau_ach, sat = mix(U["sp_thrust"], tau_req, P["F_max"], a_arm, c_tau, P["mixer"])

@@ -44,7 +44,7 @@ PARAMS = (
     flag("lag_model", 0, 1, 1, "1: pass the remembered thrust through the motor-lag model (4a)"),
     flag("acc_source", 0, 1, ACC_IMU, "acceleration for the TDE: 0 differenced velocity, 1 accelerometer (4a)"),
     flag("attitude_map", 0, 1, 0, "0 exact set-point mapping, 1 paper-literal Eq. 19"),
-    flag("sp_rate", 0, 2, 1, "attitude set-point rates: 0 zero, 1 differenced and held, 2 filtered"),
+    flag("sp_rate", 0, 2, 2, "attitude set-point rates: 0 zero, 1 differenced and held, 2 filtered (default)"),
     Param("g", "m/s^2", 9.0, 10.5, "gravity (vehicle file)"),
     Param("m", "kg", 0.05, 50.0, "nominal mass (vehicle file; used by the literal mapping only)"),
     Param("F_max", "N", 0.1, 500.0, "motor thrust limit (vehicle file)"),

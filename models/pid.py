@@ -41,7 +41,7 @@ POS_PARAMS = (
     Param("tau_sp", "s", 0.0, 1.0, "filter of the differenced attitude set-point"),
     flag("acc_source", 0, 1, ACC_IMU, "acceleration for the D term: 0 differenced velocity, 1 accelerometer"),
     flag("attitude_map", 0, 1, 0, "0 exact set-point mapping, 1 paper-literal Eq. 19"),
-    flag("sp_rate", 0, 2, 1, "attitude set-point rates: 0 zero, 1 differenced and held, 2 filtered"),
+    flag("sp_rate", 0, 2, 2, "attitude set-point rates: 0 zero, 1 differenced and held, 2 filtered (default)"),
     Param("g", "m/s^2", 9.0, 10.5, "gravity (vehicle file)"),
     Param("m", "kg", 0.05, 50.0, "nominal mass, hover-thrust model (vehicle file)"),
     Param("F_max", "N", 0.1, 500.0, "motor thrust limit (vehicle file)"),

@@ -1,0 +1,69 @@
+"""`make bench`: wall time and real-time factor of each experiment (medians).
+
+Compile time (CasADi C emission and the C compiler, measured on a fresh cache)
+is reported apart from run time (the compiled rollout calls only). Signals
+are generated once per experiment, outside the timed region.
+"""
+from __future__ import annotations
+
+import os
+import statistics
+import tempfile
+import time
+
+from mbd import cbuild
+from mbd.models.controllers import CONTROLLERS
+from mbd.runner import scenario_vehicle
+from mbd.scenario import load_scenario, signals
+from mbd.simulate import Simulator, load_gains, load_vehicle
+
+
+def _compile_times(plant: str, controller: str) -> tuple[float, float, Simulator]:
+    with tempfile.TemporaryDirectory() as tmp:
+        old = os.environ.get("MBD_CACHE_DIR")
+        os.environ["MBD_CACHE_DIR"] = tmp
+        try:
+            sim = Simulator(plant, controller)
+        finally:
+            if old is None:
+                os.environ.pop("MBD_CACHE_DIR")
+            else:
+                os.environ["MBD_CACHE_DIR"] = old
+        # keep a loaded library alive after the temp folder is gone (dlopen keeps the mapping)
+        return sim.emit_s, sim.build.seconds, sim
+
+
+def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print) -> dict:
+    vehicle = load_vehicle()
+    out: dict = {"repeats": repeats, "experiments": {}, "compile": {}}
+    echo(f"benchmark: {plant} plant, 2 kHz RK4, medians over {repeats} runs (one core, compiled rollout)")
+    sims = {}
+    for ctrl in CONTROLLERS:
+        emit_s, cc_s, sim = _compile_times(plant, ctrl)
+        sims[ctrl] = sim
+        out["compile"][ctrl] = {"emit_s": emit_s, "compile_s": cc_s}
+        echo(f"  compile {ctrl}: CasADi emit {emit_s:.2f} s + C compiler {cc_s:.2f} s (once; cached afterwards)")
+    echo("")
+    echo(f"  {'experiment':18s} {'controller':10s} {'simulated':>10s} {'wall (median)':>14s} {'real-time factor':>17s}")
+    for name in scenarios:
+        sc = load_scenario(name)
+        flights = [sc.with_fault_duration(v) for v in sc.sweep_values] if sc.sweep_values else [sc]
+        for ctrl, sim in sims.items():
+            gains = load_gains(ctrl)
+            prepared = []
+            for f in flights:
+                veh = scenario_vehicle(f, vehicle)
+                prepared.append((signals(f, sim.loop.exo.names, sim.loop.dt), sim.param_vector(veh, gains),
+                                 sim.initial_state(veh, f.start_position, f.start_yaw)))
+            walls = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                for exo, p, x0 in prepared:
+                    sim.run(exo, p, x0)
+                walls.append(time.perf_counter() - t0)
+            med = statistics.median(walls)
+            sim_s = sum(f.duration_s for f in flights)
+            out["experiments"].setdefault(name, {})[ctrl] = {"sim_s": sim_s, "wall_median_s": med,
+                                                             "rtf": sim_s / med, "walls_s": walls}
+            echo(f"  {name:18s} {ctrl:10s} {sim_s:9.1f}s {med * 1e3:12.1f}ms {sim_s / med:16.0f}x")
+    return out

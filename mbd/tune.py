@@ -1,0 +1,139 @@
+"""`make tune`: both controllers tuned by one optimiser, one cost, one budget.
+
+The optimiser is a seeded cross-entropy search in the normalised gain space
+(log or linear per gain, intervals in models/tuning.py): each generation
+samples a population around the current mean, keeps the best quarter, and
+moves the mean and spread toward them. The cost is the same function of the
+same tuning flights (models/tuning.py: TUNING_FLIGHTS, never the reported
+experiments) for both controllers:
+
+    sum over flights of  |RMSE position| [m] + 0.01 * mean RMSE attitude [deg]
+                       + 1.0 * mean motor-command increment [N]
+                       + 0.2 * descent + overshoot [m] (shutdown flight)
+                       + 20 per flight that loses the track (> 3 m), touches
+                         the ground or produces non-finite values.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from mbd.metrics import flight_metrics
+from mbd.models.controllers import CONTROLLERS
+from mbd.models.tuning import BUDGET_EVALS, POPULATION, SPACE, TUNING_FLIGHTS
+from mbd.paramfile import write_params
+from mbd.runner import scenario_vehicle, simulator
+from mbd.scenario import load_scenario, signals
+from mbd.simulate import PARAMS_DIR, gain_table, load_gains, load_vehicle
+
+FAIL_PENALTY = 20.0
+
+
+def flight_cost(m: dict) -> float:
+    if not m["finite"]:
+        return 1e3
+    c = math.sqrt(m["rmse_x"] ** 2 + m["rmse_y"] ** 2 + m["rmse_z"] ** 2)
+    c += 0.01 * (m["rmse_roll"] + m["rmse_pitch"] + m["rmse_yaw"]) / 3
+    c += 1.0 * m["cmd_increment_N"]
+    if "descent" in m:
+        c += 0.2 * m["descent"] + m["overshoot"]
+    if m["max_error"] > 3.0 or m["min_z"] <= 0.0:
+        c += FAIL_PENALTY
+    return float(c)
+
+
+class Objective:
+    """Cost of a gain set on the tuning flights; signals computed once."""
+
+    def __init__(self, controller: str):
+        self.sim = simulator("truth", controller)
+        self.vehicle = load_vehicle()
+        self.base = load_gains(controller)
+        self.flights = []
+        for name in TUNING_FLIGHTS:
+            sc = load_scenario(name)
+            veh = scenario_vehicle(sc, self.vehicle)
+            exo = signals(sc, self.sim.loop.exo.names, self.sim.loop.dt)
+            x0 = self.sim.initial_state(veh, sc.start_position, sc.start_yaw)
+            self.flights.append((sc, veh, exo, x0))
+        self.evals = 0
+
+    def __call__(self, gains: dict[str, float]) -> float:
+        self.evals += 1
+        total = 0.0
+        for sc, veh, exo, x0 in self.flights:
+            p = self.sim.param_vector(veh, {**self.base, **gains})
+            res = self.sim.run(exo, p, x0)
+            total += flight_cost(flight_metrics(res, sc))
+        return total
+
+
+def _to_unit(space, gains):
+    u = []
+    for k, (lo, hi, sc) in space.items():
+        v = min(max(gains[k], lo), hi)
+        u.append((math.log(v) - math.log(lo)) / (math.log(hi) - math.log(lo)) if sc == "log" else (v - lo) / (hi - lo))
+    return np.array(u)
+
+
+def _from_unit(space, u):
+    out = {}
+    for (k, (lo, hi, sc)), x in zip(space.items(), np.clip(u, 0, 1)):
+        out[k] = math.exp(math.log(lo) + x * (math.log(hi) - math.log(lo))) if sc == "log" else lo + x * (hi - lo)
+    return out
+
+
+def optimise(controller: str, evals: int = BUDGET_EVALS, seed: int = 0, echo=print) -> tuple[dict, float, float]:
+    space = SPACE[controller]
+    obj = Objective(controller)
+    rng = np.random.Generator(np.random.PCG64(seed))
+    mean = _to_unit(space, obj.base)
+    sigma = np.full(mean.size, 0.15)
+    start_cost = obj(_from_unit(space, mean))
+    best_u, best_c = mean.copy(), start_cost
+    n_elite = max(2, POPULATION // 4)
+    gen = 0
+    while obj.evals < evals:
+        n = min(POPULATION, evals - obj.evals)
+        cand = np.clip(mean + sigma * rng.standard_normal((n, mean.size)), 0, 1)
+        costs = np.array([obj(_from_unit(space, c)) for c in cand])
+        order = np.argsort(costs)
+        if costs[order[0]] < best_c:
+            best_c, best_u = float(costs[order[0]]), cand[order[0]].copy()
+        elite = cand[order[:n_elite]]
+        mean = 0.3 * mean + 0.7 * elite.mean(axis=0)
+        sigma = np.maximum(0.3 * sigma + 0.7 * elite.std(axis=0), 0.01)
+        gen += 1
+        echo(f"  {controller}: generation {gen:2d}, {obj.evals:4d} evaluations, best cost {best_c:.4f}")
+    return _from_unit(space, best_u), start_cost, best_c
+
+
+def run_tune(controllers=("pid", "tde"), evals=None, seed=0, write=True, echo=print) -> dict:
+    evals = evals or BUDGET_EVALS
+    out = {}
+    for ctrl in controllers:
+        t0 = time.perf_counter()
+        best, c0, c1 = optimise(ctrl, evals, seed, echo)
+        kind = CONTROLLERS[ctrl]
+        gains = {**load_gains(ctrl), **best}
+        echo(f"{ctrl}: cost {c0:.4f} -> {c1:.4f} in {evals} evaluations ({time.perf_counter() - t0:.0f} s)")
+        out[ctrl] = {"gains": gains, "start_cost": c0, "best_cost": c1}
+        if write:
+            blocks = [kind.position(), kind.attitude()]
+            table = gain_table(blocks)
+            old = _sources(ctrl)
+            sources = {k: (f"make tune (seed {seed}, {evals} evaluations, cost {c1:.4f})" if k in best
+                           else old.get(k, "fixed")) for k in gains}
+            header = (f"{kind.label} gains. Written by `make tune` (mbd/tune.py): cross-entropy search, "
+                      f"{evals} evaluations,\nseed {seed}, on the tuning flights {', '.join(TUNING_FLIGHTS)}. "
+                      f"Entries not tuned keep their source.")
+            write_params(PARAMS_DIR / kind.gains_file, table, gains, sources, header)
+    return out
+
+
+def _sources(ctrl: str) -> dict[str, str]:
+    from mbd.paramfile import read_toml
+    data = read_toml(PARAMS_DIR / CONTROLLERS[ctrl].gains_file)
+    return {k: v.get("source", "") for k, v in data.items()}

@@ -1,0 +1,328 @@
+"""Shared fixtures: vehicle and gain values, plants and blocks evaluated with
+numpy, and compiled closed-loop simulators (one per plant/controller pair,
+built once per session; the compiled C is cached on disk by the toolchain).
+
+Helpers are handed to the tests through fixtures (no test imports this file).
+"""
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from mbd.integrators import rk4_tick
+from mbd.models.vehicle import arm_moment, euler_plant, truth_plant
+from mbd.scenario import parse_scenario, signals
+from mbd.simulate import PLANT_DT_S, Simulator, load_gains, load_vehicle
+
+
+# --- small numpy geometry (independent of the CasADi code under test) -------
+def rot_x(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def rot_y(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def rot_z(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def rot_zyx(phi, theta, psi):
+    """Body -> earth, R = Rz(psi) Ry(theta) Rx(phi) (design page notation)."""
+    return rot_z(psi) @ rot_y(theta) @ rot_x(phi)
+
+
+def qmul(a, b):
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw])
+
+
+def quat_axis(axis, angle):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
+
+
+def quat_zyx(phi, theta, psi):
+    """Unit quaternion (w, x, y, z) of ZYX Euler angles: q = qz(psi) qy(theta) qx(phi)."""
+    return qmul(qmul(quat_axis((0, 0, 1), psi), quat_axis((0, 1, 0), theta)), quat_axis((1, 0, 0), phi))
+
+
+def quat_rot(q):
+    """Rotation matrix (body -> earth) of a unit quaternion, numpy."""
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def euler_rate_W(phi, theta):
+    """W(Theta) with body rates w = W Thetad (design page section 4)."""
+    return np.array([[1, 0, -math.sin(theta)],
+                     [0, math.cos(phi), math.sin(phi) * math.cos(theta)],
+                     [0, -math.sin(phi), math.cos(phi) * math.cos(theta)]])
+
+
+def sig(a, r):
+    a = np.asarray(a, float)
+    return np.sign(a) * np.abs(a) ** r
+
+
+GEOMETRY = SimpleNamespace(rot_x=rot_x, rot_y=rot_y, rot_z=rot_z, rot_zyx=rot_zyx, qmul=qmul, quat_axis=quat_axis,
+                           quat_zyx=quat_zyx, quat_rot=quat_rot, W=euler_rate_W, sig=sig)
+
+
+@pytest.fixture(scope="session")
+def geo():
+    """numpy rotation / quaternion helpers written from the design page."""
+    return GEOMETRY
+
+
+def sx_eval(fn, *args):
+    """Evaluate a CasADi-symbolic python function on numbers: ``fn(*SX) -> expr or tuple``.
+
+    Each argument may be a scalar or a 1-D sequence; results come back as flat
+    numpy arrays (a tuple of them when ``fn`` returns a tuple).
+    """
+    syms, vals = [], []
+    for i, a in enumerate(args):
+        a = np.atleast_1d(np.asarray(a, float))
+        syms.append(ca.SX.sym(f"a{i}", a.size))
+        vals.append(a)
+    call = [s if s.numel() > 1 else s[0] for s in syms]
+    res = fn(*call)
+    single = not isinstance(res, (tuple, list))
+    outs = [res] if single else list(res)
+    f = ca.Function("f", syms, [o if isinstance(o, ca.SX) else ca.SX(o) for o in outs])
+    res = f(*vals)
+    got = [np.array(v).ravel() for v in (res if len(outs) > 1 else [res])]
+    return got[0] if single else tuple(got)
+
+
+@pytest.fixture(scope="session")
+def evalsx():
+    return sx_eval
+
+
+# --- parameter files ----------------------------------------------------------
+@pytest.fixture(scope="session")
+def vehicle():
+    return load_vehicle()
+
+
+@pytest.fixture(scope="session")
+def gains_tde():
+    return load_gains("tde")
+
+
+@pytest.fixture(scope="session")
+def gains_pid():
+    return load_gains("pid")
+
+
+# --- plants evaluated directly -------------------------------------------------
+class PlantKit:
+    """A continuous block with named access: x(), u(), p(), ode(), out(), integrate()."""
+
+    def __init__(self, block, vehicle):
+        self.block = block
+        self.vehicle = dict(vehicle)
+        self.name = block.name
+        self.state_names = [s.name for s in block.states]
+        self.input_names = [s.name for s in block.inputs]
+        self.output_names = [s.name for s in block.outputs]
+        self.is_truth = "q_w" in self.state_names
+        self._ticks: dict[float, ca.Function] = {}
+        self._accs: dict[tuple[float, int], ca.Function] = {}
+
+    # vectors by name
+    def x(self, phi=0.0, theta=0.0, psi=0.0, **kw):
+        """State vector: table start values, attitude from ZYX Euler angles, then ``kw`` by name."""
+        x = np.array([s.start for s in self.block.states], float)
+        if self.is_truth:
+            x[6:10] = quat_zyx(phi, theta, psi)
+        else:
+            x[6:9] = (phi, theta, psi)
+        for k, v in kw.items():
+            x[self.state_names.index(k)] = v
+        return x
+
+    def u(self, **kw):
+        u = np.array([s.start for s in self.block.inputs], float)  # motor_on_i start at 1
+        for k, v in kw.items():
+            u[self.input_names.index(k)] = v
+        return u
+
+    def p(self, **kw):
+        vals = dict(self.vehicle)
+        vals.update(kw)
+        return np.array(self.block.param_vector(vals, "test"), float)
+
+    def ode(self, x, u, p):
+        return dict(zip(self.state_names, np.array(self.block.ode(x, u, p)).ravel()))
+
+    def out(self, x, u, p):
+        return dict(zip(self.output_names, np.array(self.block.out(x, u, p)).ravel()))
+
+    def sidx(self, name):
+        return self.state_names.index(name)
+
+    def tick(self, dt):
+        if dt not in self._ticks:
+            self._ticks[dt] = rk4_tick(self.block, dt)
+        return self._ticks[dt]
+
+    def integrate(self, x, u, p, dt, n, chunk=1000):
+        """``n`` RK4 steps (projection applied) with inputs held; returns the (n+1, nx) trajectory."""
+        traj = [np.asarray(x, float)[None, :]]
+        xk = np.asarray(x, float)
+        left = n
+        while left > 0:
+            m = min(chunk, left)
+            key = (dt, m)
+            if key not in self._accs:
+                self._accs[key] = self.tick(dt).mapaccum("acc", m)
+            X = np.array(self._accs[key](xk, ca.repmat(ca.DM(u), 1, m), ca.repmat(ca.DM(p), 1, m))).T
+            traj.append(X)
+            xk = X[-1]
+            left -= m
+        return np.vstack(traj)
+
+
+@pytest.fixture(scope="session")
+def truth(vehicle):
+    return PlantKit(truth_plant(), vehicle)
+
+
+@pytest.fixture(scope="session")
+def euler(vehicle):
+    return PlantKit(euler_plant(), vehicle)
+
+
+@pytest.fixture(scope="session", params=["truth", "euler"])
+def plant(request, truth, euler):
+    """Both plant kinds: the truth plant and the paper's design (Euler) model."""
+    return {"truth": truth, "euler": euler}[request.param]
+
+
+@pytest.fixture(scope="session")
+def arm(vehicle):
+    """Roll/pitch moment arm of the X frame, l / sqrt(2)."""
+    return arm_moment(vehicle["l"])
+
+
+# --- discrete blocks evaluated directly ----------------------------------------
+class BlockKit:
+    """A discrete block with named access; parameters merged as Simulator.param_vector does."""
+
+    def __init__(self, block, vehicle, gains):
+        self.block = block
+        self.base = {}
+        for prm in block.params:
+            if prm.name in gains:
+                self.base[prm.name] = gains[prm.name]
+            elif prm.name in vehicle:
+                self.base[prm.name] = vehicle[prm.name]
+        self.state_names = [s.name for s in block.states]
+        self.input_names = [s.name for s in block.inputs]
+        self.output_names = [s.name for s in block.outputs]
+        self.L = block.period_s
+
+    def values(self, **over):
+        """Every parameter by name (defaults included) with ``over`` applied."""
+        vec = self.p(**over)
+        return dict(zip([q.name for q in self.block.params], vec))
+
+    def p(self, **over):
+        vals = dict(self.base)
+        vals.update(over)
+        return np.array(self.block.param_vector(vals, "test"), float)
+
+    def x(self, **kw):
+        x = np.array(self.block.x0(), float)
+        for k, v in kw.items():
+            x[self.state_names.index(k)] = v
+        return x
+
+    def u(self, **kw):
+        u = np.array([s.start for s in self.block.inputs], float)
+        for k, v in kw.items():
+            u[self.input_names.index(k)] = v
+        return u
+
+    def step(self, x, u, p):
+        xn, y = self.block.step(x, u, p)
+        return (dict(zip(self.state_names, np.array(xn).ravel())),
+                dict(zip(self.output_names, np.array(y).ravel())))
+
+
+@pytest.fixture(scope="session")
+def blockkit(vehicle, gains_tde, gains_pid):
+    """``blockkit(block_factory, 'tde'|'pid')`` -> BlockKit with that controller's gains."""
+    def make(factory, ctrl):
+        return BlockKit(factory(), vehicle, {"tde": gains_tde, "pid": gains_pid}[ctrl])
+    return make
+
+
+# --- closed loop ---------------------------------------------------------------
+_SIMS: dict[tuple, Simulator] = {}
+
+
+def get_sim(plant="truth", controller="tde", chunk_s=5.0):
+    key = (plant, controller, chunk_s)
+    if key not in _SIMS:
+        _SIMS[key] = Simulator(plant=plant, controller=controller, chunk_s=chunk_s)
+    return _SIMS[key]
+
+
+@pytest.fixture(scope="session")
+def sim_factory():
+    """``sim_factory(plant, controller, chunk_s=5.0)``: compiled Simulator, one per key per session."""
+    return get_sim
+
+
+@pytest.fixture(scope="session")
+def sim_tde():
+    return get_sim("truth", "tde")
+
+
+@pytest.fixture(scope="session")
+def sim_pid():
+    return get_sim("truth", "pid")
+
+
+def hover_scenario(z=2.0, duration_s=20.0, gust=False, preset="none", **extra):
+    data = {"name": "test_hover", "duration_s": float(duration_s),
+            "start": {"position_m": [0.0, 0.0, float(z)]},
+            "reference": {"kind": "hold", "position_m": [0.0, 0.0, float(z)]},
+            "gust": {"enabled": bool(gust)}, "sensors": {"preset": preset}}
+    data.update(extra)
+    return parse_scenario(data, "test")
+
+
+def fly(sim, scenario, seed=1, variant="refined", overrides=None, gains=None, exo_edit=None):
+    """Run ``scenario`` on ``sim`` from a trimmed hover at its start; returns (result, exo, params)."""
+    vehicle = load_vehicle()
+    exo = signals(scenario, sim.loop.exo.names, sim.loop.dt, seed=seed)
+    if exo_edit is not None:
+        exo_edit(exo)
+    p = sim.param_vector(vehicle, gains or load_gains(sim.controller), variant=variant, overrides=overrides)
+    x0 = sim.initial_state(vehicle, pos=scenario.start_position, psi=scenario.start_yaw)
+    return sim.run(exo, p, x0), exo, p
+
+
+@pytest.fixture(scope="session")
+def flight():
+    """``flight.scenario(...)`` builds a hover scenario; ``flight.fly(sim, sc, ...)`` runs it."""
+    return SimpleNamespace(scenario=hover_scenario, fly=fly, dt=PLANT_DT_S)
