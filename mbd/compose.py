@@ -124,28 +124,35 @@ def compose(plant: ContinuousBlock, blocks: list[DiscreteBlock], dt: float, log_
     for b in blocks:
         pb.append(Pm[poff:poff + b.np]); poff += b.np
 
-    def source(name, e, yplant):
-        src, i = driven[name]
-        if src == "plant":
-            return yplant[i]
-        return yb[int(src[5:])][i]
+    # Vectors are split once into scalars (one MX node each) and regathered with
+    # one vertcat per call: element-wise indexing would add one node per scalar
+    # and dominate the run time of the generated frame.
+    yb_parts = [ca.vertsplit(y) for y in yb]
+
+    def gather(inputs, e_parts, yplant_parts):
+        vals = []
+        for s in inputs:
+            if s.name in exo_index:
+                vals.append(e_parts[exo_index[s.name]])
+            else:
+                src, i = driven[s.name]
+                vals.append(yplant_parts[i] if src == "plant" else yb_parts[int(src[5:])][i])
+        return ca.vertcat(*vals)
 
     logs = []
     for t in range(frame_ticks):
-        e = E[t * n_exo:(t + 1) * n_exo]
-
-        def plant_inputs():
-            return ca.vertcat(*[e[exo_index[s.name]] if s.name in exo_index else source(s.name, e, None)
-                                for s in plant.inputs])
-        yplant = plant.out(xp, plant_inputs(), pp)
+        e_parts = ca.vertsplit(E[t * n_exo:(t + 1) * n_exo])
+        u_plant = gather(plant.inputs, e_parts, None)
+        yplant = plant.out(xp, u_plant, pp)
+        yplant_parts = ca.vertsplit(yplant)
         for bi, b in enumerate(blocks):
             if t % block_ticks[bi] == 0:
-                ub = ca.vertcat(*[e[exo_index[s.name]] if s.name in exo_index else source(s.name, e, yplant)
-                                  for s in b.inputs])
-                xb[bi], yb[bi] = b.step(xb[bi], ub, pb[bi])
+                xb[bi], yb[bi] = b.step(xb[bi], gather(b.inputs, e_parts, yplant_parts), pb[bi])
+                yb_parts[bi] = ca.vertsplit(yb[bi])
+                u_plant = gather(plant.inputs, e_parts, None)
         if t % log_every == 0:
             logs.append(ca.vertcat(xp, yplant, *yb))
-        xp = tick(xp, plant_inputs(), pp)
+        xp = tick(xp, u_plant, pp)
     x_next = ca.vertcat(xp, *[ca.vertcat(xb[i], yb[i]) for i in range(len(blocks))])
     frame = ca.Function("frame", [X, E, Pm], [x_next, ca.vertcat(*logs)], ["x", "exo", "p"], ["x_next", "log"])
     return ClosedLoop(plant, tuple(blocks), dt, block_ticks, frame_ticks, log_every,

@@ -23,4 +23,5 @@ def rk4_tick(block: ContinuousBlock, dt: float) -> ca.Function:
     x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     if block.project is not None:
         x_next = block.project(x_next)
-    return ca.Function(f"{block.name}_tick", [x, u, p], [x_next], ["x", "u", "p"], ["x_next"])
+    # common-subexpression elimination merges what the four stages share
+    return ca.Function(f"{block.name}_tick", [x, u, p], [x_next], ["x", "u", "p"], ["x_next"], {"cse": True})

@@ -57,7 +57,7 @@ class SimResult:
     log: np.ndarray                # (n_samples, n_signals)
     names: tuple[str, ...]
     units: tuple[str, ...]
-    final_state: np.ndarray
+    final_state: np.ndarray        # frame state after the last whole 20 ms frame of the input
     run_s: float                   # wall time of the rollout calls
     meta: dict = field(default_factory=dict)
 
@@ -175,10 +175,16 @@ class Simulator:
         x = np.ascontiguousarray(x0, dtype=np.float64)
         p = np.ascontiguousarray(params, dtype=np.float64)
         t0 = time.perf_counter()
+        # the state after the last whole frame of the given input (padding excluded)
+        frames_given = n_ticks // loop.frame_ticks
+        final = x.copy()
         for c in range(n_chunks):
             chunk_exo = padded[c * self.ticks_per_chunk:(c + 1) * self.ticks_per_chunk].reshape(F, -1)
             self._fn([x, np.ascontiguousarray(chunk_exo), p], [xs, log[c]])
             x = xs[-1].copy()
+            k = frames_given - c * F  # frames of this chunk that belong to the input
+            if k >= 1:
+                final = xs[min(k, F) - 1].copy()
             if progress:
                 progress((c + 1) * self.ticks_per_chunk * loop.dt, n_chunks * self.ticks_per_chunk * loop.dt)
         run_s = time.perf_counter() - t0
@@ -186,4 +192,6 @@ class Simulator:
         n_samples = -(-n_ticks // loop.log_every)
         log = log[:n_samples]
         t = np.arange(n_samples) * loop.log_every * loop.dt
-        return SimResult(t, log, loop.log.names, loop.log.units, x, run_s)
+        res = SimResult(t, log, loop.log.names, loop.log.units, final, run_s)
+        res.meta["final_state_time_s"] = frames_given * loop.frame_s
+        return res

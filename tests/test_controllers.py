@@ -229,7 +229,7 @@ def test_fpid_tde_step_is_the_papers_recursion(fpid, geo):
     """Literal switches (requested-force memory, no lag model, differenced velocity, raw estimate):
     s = ed + KP e + KI Ie and F[k] = F[k-1] + m_bar (a_d - a[k-1] + KP ed + KI e + ks s + beta sig(s)^rho),
     a[k-1] = (v[k] - v[k-1]) / L with L = 4 ms; then the exact thrust/attitude mapping."""
-    over = dict(mem_mode=0, lag_model=0, acc_source=0, tau_tde_p=0.0, Ie_max=1000.0)
+    over = dict(mem_mode=0, lag_model=0, acc_source=0, tau_tde_p=0.0, Ie_max=1000.0, sp_rate=1)
     v, KP, KI, ks, beta = fpid_gains(fpid, **over)
     mb, rho = v["m_bar"], v["rho_p"]
     F_prev = np.array([0.5, -0.3, 7.2])
@@ -262,6 +262,22 @@ def test_fpid_tde_step_is_the_papers_recursion(fpid, geo):
     assert y["sp_phid"] == pytest.approx((y["sp_phi"] - 0.01) / L_POS, rel=1e-10)
     assert y["sp_thetad"] == pytest.approx((y["sp_theta"] - 0.02) / L_POS, rel=1e-10)
     assert y["sp_psid"] == pytest.approx(0.01 / L_POS, rel=1e-9)
+
+
+def test_setpoint_rates_filtered_and_zero_modes(fpid):
+    """sp_rate 2: one-pole filter of the held difference, alpha = L / (tau_sp + L); sp_rate 0: zero."""
+    x = fpid.x(k=4, **named("F_req", (0.5, -0.3, 7.2)), T_prev=7.2, **named("v_prev", FPID_INPUTS["meas_vel"]),
+               sp_prev_phi=0.01, sp_prev_theta=0.02, sp_prev_psi=0.19, spd_phi=0.5, spd_theta=-0.4, spd_psi=0.1)
+    u, _ = fpid_u(fpid)
+    _, y1 = fpid.step(x, u, fpid.p(sp_rate=1))
+    _, y2 = fpid.step(x, u, fpid.p(sp_rate=2))
+    _, y0 = fpid.step(x, u, fpid.p(sp_rate=0))
+    alpha = L_POS / (fpid.values()["tau_sp"] + L_POS)
+    for ax, prev in (("phid", 0.5), ("thetad", -0.4), ("psid", 0.1)):
+        raw = y1[f"sp_{ax}"]
+        assert y2[f"sp_{ax}"] == pytest.approx(prev + alpha * (raw - prev), rel=1e-12)
+        assert y0[f"sp_{ax}"] == 0.0
+    assert y1["sp_phi"] == y2["sp_phi"] == y0["sp_phi"]  # the attitude set-point itself is unaffected
 
 
 def test_fpid_tde_first_step_uses_mbar_g_estimate(fpid, geo):
@@ -306,8 +322,7 @@ def test_fpid_tde_integral_freezes_when_tilt_limited(fpid):
 def test_fpid_tde_surface_integral_is_clamped(fpid):
     """|KI I_e| is clamped at Ie_max in the surface and I_e itself is held at Ie_max / KI (section 4a)."""
     v, KP, KI, ks, beta = fpid_gains(fpid, mem_mode=0, lag_model=0, acc_source=0, tau_tde_p=0.0)
-    Ie = np.array([0.5, 0.0, 0.0])  # KI_xy * 0.5 = 3 > Ie_max = 2
-    assert KI[0] * Ie[0] > v["Ie_max"]
+    Ie = np.array([1.5 * v["Ie_max"] / KI[0], 0.0, 0.0])  # KI I_e beyond its clamp
     x = fpid.x(k=3, **named("F_req", (0, 0, 7.4)), T_prev=7.4, **named("v_prev", FPID_INPUTS["meas_vel"]),
                **named("Ie", Ie))
     u, d = fpid_u(fpid)
@@ -321,8 +336,8 @@ def test_fpid_tde_surface_integral_is_clamped(fpid):
 def test_fpid_tde_refined_memory_along_measured_axis(fpid, geo):
     """Refined: memory T_seen R(measured) e3 with T_seen the lag model at the end of the period,
     acceleration R f_b - g e3 from the accelerometer, estimate low-passed with tau_tde_p."""
-    v, KP, KI, ks, beta = fpid_gains(fpid)
-    assert (v["mem_mode"], v["lag_model"], v["acc_source"]) == (1, 1, 1)  # the refined defaults
+    refined = dict(mem_mode=1, lag_model=1, acc_source=1)
+    v, KP, KI, ks, beta = fpid_gains(fpid, **refined)
     mb, g, tau_m, tau_p, rho = v["m_bar"], v["g"], v["tau_motor"], v["tau_tde_p"], v["rho_p"]
     T_prev, T_lag = 7.6, 7.0
     Phat_prev = np.array([0.4, -0.2, 7.1])
@@ -331,7 +346,7 @@ def test_fpid_tde_refined_memory_along_measured_axis(fpid, geo):
                **named("v_prev", (5.0, 5.0, 5.0)), **named("Ie", Ie), **named("Phat", Phat_prev))
     att = (0.03, -0.02, 0.25)
     u, d = fpid_u(fpid, att=att, meas_acc=(0.3, -0.2, 10.1))
-    xn, y = fpid.step(x, u, fpid.p())
+    xn, y = fpid.step(x, u, fpid.p(**refined))
     R = geo.rot_zyx(*att)
     lag_end = T_prev + (T_lag - T_prev) * math.exp(-L_POS / tau_m)
     a = R @ np.array([0.3, -0.2, 10.1]) - [0, 0, g]
@@ -452,8 +467,8 @@ def test_fntsm_tde_yaw_error_wraps(fntsm, sp_psi, meas_psi):
 def test_fntsm_tde_body_rate_form_with_lag_model(fntsm, geo, vehicle, arm):
     """Refined defaults (att_form 2): tau = J_bar (W w_cmd + Wdot Thetad) + lowpass(tau_mem - J_bar
     (w - w_prev)/L) with tau_mem from the mean motor-lag thrust over the last period."""
-    v, beta, k1, k2, Jb = fntsm_gains(fntsm)
-    assert (v["att_form"], v["lag_model"], v["mixer"]) == (2, 1, 1)
+    refined = dict(att_form=2, lag_model=1, mixer=1)
+    v, beta, k1, k2, Jb = fntsm_gains(fntsm, **refined)
     tau_m, tau_a = vehicle["tau_motor"], v["tau_tde_a"]
     att, w = np.array([0.25, 0.15, -0.3]), np.array([0.3, 0.2, -0.1])
     w_prev = w - L_ATT * np.array([2.0, -1.0, 0.5])
@@ -463,7 +478,7 @@ def test_fntsm_tde_body_rate_form_with_lag_model(fntsm, geo, vehicle, arm):
     That_prev = np.array([0.002, -0.001, 0.0005])
     x = fntsm.x(k=9, **{f"Fc_prev_{i + 1}": Fc[i] for i in range(4)}, **{f"F_lag_{i + 1}": Fl[i] for i in range(4)},
                 **named("w_prev", w_prev), **named("That", That_prev))
-    xn, y = fntsm.step(x, fntsm_u(fntsm, sp, sp_rates, att, w), fntsm.p())
+    xn, y = fntsm.step(x, fntsm_u(fntsm, sp, sp_rates, att, w), fntsm.p(**refined))
     thd = np.linalg.solve(geo.W(att[0], att[1]), w)
     s, wc = w_cmd_np(sp - att, sp_rates - thd, beta, v["gamma_a"], k1, k2, v["rho_a"], geo)
     h = 1e-6  # Wdot along Thetad by central differences
@@ -473,6 +488,8 @@ def test_fntsm_tde_body_rate_form_with_lag_model(fntsm, geo, vehicle, arm):
     F_mean = Fc + (Fl - Fc) * (tau_m / L_ATT) * (1 - math.exp(-L_ATT / tau_m))
     raw = motor_torques_np(F_mean, arm, vehicle["c_tau"]) - Jb * (w - w_prev) / L_ATT
     That = That_prev + L_ATT / (tau_a + L_ATT) * (raw - That_prev)
+    if "That_max" in v:  # estimate clamp (bounds its growth while the motors cannot respond)
+        That = np.clip(That, -v["That_max"], v["That_max"])
     tau = Jb * cmd_body + That
     np.testing.assert_allclose([y["s_phi"], y["s_theta"], y["s_psi"]], s, rtol=1e-12)
     np.testing.assert_allclose(vec(xn, "That"), That, rtol=1e-9, atol=1e-14)
@@ -487,7 +504,9 @@ def test_pid_position_step_by_hand(blockkit, geo):
     ax = lambda xy, z: np.array([v[xy], v[xy], v[z]])  # noqa: E731
     m, g, L = v["m"], v["g"], L_POS
     ref, pos, vel = np.array([1.0, 0.0, 5.0]), np.array([0.8, 0.1, 4.9]), np.array([0.1, 0.0, -0.05])
-    v_prev, a_f_prev, vint = np.array([0.096, 0.002, -0.05]), np.array([0.5, 0.0, 0.2]), np.array([0.1, -0.2, 0.3])
+    v_prev, a_f_prev = np.array([0.096, 0.002, -0.05]), np.array([0.5, 0.0, 0.2])
+    vint = np.array([0.3, -0.2, 0.4]) / ax("Ki_vel_xy", "Ki_vel_z")  # Ki vint in m/s^2, inside the clamp
+    assert np.all(np.abs(ax("Ki_vel_xy", "Ki_vel_z") * (vint + 0.01)) < v["int_max"])
     x = kit.x(k=1, **named("v_prev", v_prev), **named("a_f", a_f_prev), **named("vint", vint))
     u = kit.u(**named("ref_pos", ref), **named("meas_pos", pos), **named("meas_vel", vel), ref_psi=0.1,
               meas_psi=0.05, **named("meas_acc", (9.0, 9.0, 9.0)))
@@ -508,8 +527,9 @@ def test_pid_position_step_by_hand(blockkit, geo):
     assert y2["vel_sp_z"] == pytest.approx(0.5 + v["vel_max_z"], rel=1e-12)
 
 
-@pytest.mark.parametrize("meas,sp", [((0.0, 0.0, 0.0), (0.1, -0.05, 0.2)),
-                                     ((0.1, 0.05, -0.3), (0.2, -0.1, 0.1))])
+@pytest.mark.parametrize("meas,sp", [((0.0, 0.0, 0.0), (0.1, 0.0, 0.0)),
+                                     ((0.0, 0.0, 0.0), (0.1, -0.05, 0.08)),
+                                     ((0.1, 0.05, -0.3), (0.2, -0.1, -0.25))])
 def test_pid_attitude_step_by_hand(blockkit, geo, vehicle, arm, meas, sp):
     """Quaternion attitude P: rate_sp = 2 K sgn(qe_w) qe_vec + W sp_rates, qe = q^-1 q_sp; then the rate
     PID with D on the filtered differenced gyro, torque = J acc_cmd, through the mixer."""
@@ -518,7 +538,9 @@ def test_pid_attitude_step_by_hand(blockkit, geo, vehicle, arm, meas, sp):
     ax = lambda rp, y: np.array([v[rp], v[rp], v[y]])  # noqa: E731
     L = L_ATT
     w, w_prev = np.array([0.2, -0.1, 0.05]), np.array([0.19, -0.1, 0.06])
-    wd_prev, rint = np.array([1.0, 0.0, 0.0]), np.array([0.01, 0.0, -0.02])
+    wd_prev = np.array([1.0, 0.0, 0.0])
+    rint = np.array([0.5, 0.0, -0.3]) / ax("Ki_rate_rp", "Ki_rate_y")  # Ki rint in rad/s^2, inside the clamp
+    assert np.all(np.abs(ax("Ki_rate_rp", "Ki_rate_y") * (rint + 0.01)) < v["rate_int_max"])
     sp_rates = np.array([0.05, 0.0, -0.02])
     x = kit.x(k=2, **named("w_prev", w_prev), **named("wd_f", wd_prev), **named("rint", rint))
     u = kit.u(sp_thrust=7.4, sp_phi=sp[0], sp_theta=sp[1], sp_psi=sp[2], sp_phid=sp_rates[0],
@@ -536,8 +558,8 @@ def test_pid_attitude_step_by_hand(blockkit, geo, vehicle, arm, meas, sp):
     tau = np.array([vehicle["Jxx"], vehicle["Jyy"], vehicle["Jzz"]]) * acc
     np.testing.assert_allclose(vec(y, "rate_sp"), rate_sp, rtol=1e-12)
     np.testing.assert_allclose(vec(xn, "wd_f"), wd_f, rtol=1e-12)
+    check_motor_outputs(y, 7.4, tau, vehicle, arm)  # unsaturated, so the integrator runs:
     np.testing.assert_allclose(vec(xn, "rint"), rint + L * er, rtol=1e-12, atol=1e-15)
-    check_motor_outputs(y, 7.4, tau, vehicle, arm)
-    if meas == (0.0, 0.0, 0.0):  # small case by hand: roll rate set-point ~ K_att * roll error
-        assert y["rate_sp_x"] == pytest.approx(2 * v["K_att_rp"] * qe[1] + sp_rates[0], rel=1e-12)
-        assert y["rate_sp_x"] == pytest.approx(v["K_att_rp"] * 0.1 + 0.05, rel=0.02)
+    if sp == (0.1, 0.0, 0.0):  # pure roll error from level: rate_sp_x = 2 K sin(0.05) ~ K * 0.1
+        assert y["rate_sp_x"] == pytest.approx(2 * v["K_att_rp"] * math.sin(0.05) + sp_rates[0], rel=1e-12)
+        assert y["rate_sp_y"] == pytest.approx(0.0, abs=1e-15) and y["rate_sp_z"] == pytest.approx(-0.02)
