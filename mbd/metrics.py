@@ -20,7 +20,8 @@ Definitions (also in the README):
   and tilt [deg]; track loss = first time the horizontal error exceeds
   ``track_loss_m`` (default 1 m), or none.
 - Command roughness: mean |change of a motor command| per attitude step [N]
-  (design page 4a: watch the increments, not only the tracking error).
+  (design page 4a: watch the increments, not only the tracking error), and
+  the share of attitude steps in which the mixer saturated.
 """
 from __future__ import annotations
 
@@ -87,6 +88,7 @@ def flight_metrics(res: SimResult, sc: Scenario) -> dict:
     m["track_loss_s"] = float(t[lost[0]]) if lost.size else None
     cmds = np.column_stack([res[f"cmd_F_{i}"] for i in range(1, 5)])
     m["cmd_increment_N"] = float(np.mean(np.abs(np.diff(cmds, axis=0)))) if len(cmds) > 1 else 0.0
+    m["mixer_saturated_share"] = float(np.mean(res["mix_sat"] > 0.5)) if res.has("mix_sat") else 0.0
     m["min_z"] = float(np.min(pos[:, 2]))
     m["finite"] = bool(np.all(np.isfinite(res.log)))
     if sc.get("metrics", "fault_metrics", False) and sc.faults:

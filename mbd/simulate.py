@@ -163,10 +163,9 @@ class Simulator:
         if not np.all(np.isfinite(exo)):
             raise ValueError("exogenous signals contain non-finite values")
         n_ticks = exo.shape[0]
-        n_chunks = -(-n_ticks // self.ticks_per_chunk)
-        padded = np.empty((n_chunks * self.ticks_per_chunk, n_exo))
-        padded[:n_ticks] = exo
-        padded[n_ticks:] = exo[-1]
+        T = self.ticks_per_chunk
+        n_chunks = -(-n_ticks // T)
+        exo = np.ascontiguousarray(exo, dtype=np.float64)
         F = self.frames_per_chunk
         n_log = len(loop.log)
         per_frame = loop.logs_per_frame
@@ -174,19 +173,25 @@ class Simulator:
         xs = np.empty((F, len(loop.state)))
         x = np.ascontiguousarray(x0, dtype=np.float64)
         p = np.ascontiguousarray(params, dtype=np.float64)
-        t0 = time.perf_counter()
         # the state after the last whole frame of the given input (padding excluded)
         frames_given = n_ticks // loop.frame_ticks
         final = x.copy()
+        t0 = time.perf_counter()
         for c in range(n_chunks):
-            chunk_exo = padded[c * self.ticks_per_chunk:(c + 1) * self.ticks_per_chunk].reshape(F, -1)
-            self._fn([x, np.ascontiguousarray(chunk_exo), p], [xs, log[c]])
+            if (c + 1) * T <= n_ticks:   # a whole chunk: a view of the caller's array, no copy
+                chunk_exo = exo[c * T:(c + 1) * T].reshape(F, -1)
+            else:                        # the last, partial chunk: pad with the last input row
+                chunk_exo = np.empty((T, n_exo))
+                chunk_exo[:n_ticks - c * T] = exo[c * T:]
+                chunk_exo[n_ticks - c * T:] = exo[-1]
+                chunk_exo = chunk_exo.reshape(F, -1)
+            self._fn([x, chunk_exo, p], [xs, log[c]])
             x = xs[-1].copy()
             k = frames_given - c * F  # frames of this chunk that belong to the input
             if k >= 1:
                 final = xs[min(k, F) - 1].copy()
             if progress:
-                progress((c + 1) * self.ticks_per_chunk * loop.dt, n_chunks * self.ticks_per_chunk * loop.dt)
+                progress((c + 1) * T * loop.dt, n_chunks * T * loop.dt)
         run_s = time.perf_counter() - t0
         log = log.reshape(-1, n_log)
         n_samples = -(-n_ticks // loop.log_every)

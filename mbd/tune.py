@@ -9,6 +9,7 @@ experiments) for both controllers:
 
     sum over flights of  |RMSE position| [m] + 0.01 * mean RMSE attitude [deg]
                        + 1.0 * mean motor-command increment [N]
+                       + 1.0 * share of attitude steps with the mixer saturated
                        + 0.2 * descent + overshoot [m] (shutdown flight)
                        + 20 per flight that loses the track (> 3 m), touches
                          the ground or produces non-finite values.
@@ -37,6 +38,7 @@ def flight_cost(m: dict) -> float:
     c = math.sqrt(m["rmse_x"] ** 2 + m["rmse_y"] ** 2 + m["rmse_z"] ** 2)
     c += 0.01 * (m["rmse_roll"] + m["rmse_pitch"] + m["rmse_yaw"]) / 3
     c += 1.0 * m["cmd_increment_N"]
+    c += 1.0 * m["mixer_saturated_share"]
     if "descent" in m:
         c += 0.2 * m["descent"] + m["overshoot"]
     if m["max_error"] > 3.0 or m["min_z"] <= 0.0:
