@@ -31,12 +31,18 @@ class ModelError(ValueError):
 
 @dataclass(frozen=True)
 class Signal:
-    """One scalar signal or state: name (a C identifier), SI unit, meaning."""
+    """One scalar signal or state: name (a C identifier), SI unit, meaning.
+
+    ``lo``/``hi`` bound the values a generated controller accepts on an input
+    (outside, or non-finite, the step is refused and a safe output held).
+    """
 
     name: str
     unit: str
     doc: str = ""
     start: float = 0.0  # initial value for states, default for inputs
+    lo: float = -math.inf
+    hi: float = math.inf
 
 
 @dataclass(frozen=True)

@@ -68,6 +68,30 @@ def compile_shared(source: str, name: str, cflags: tuple[str, ...] = DEFAULT_CFL
     return BuildInfo(lib, True, time.perf_counter() - t0)
 
 
+def compile_files(sources: list[Path], name: str, include_dirs=(), cflags: tuple[str, ...] = DEFAULT_CFLAGS,
+                  extra: tuple[str, ...] = ()) -> BuildInfo:
+    """Compile several C files into one shared library in the cache (reused)."""
+    cc = os.environ.get("CC", "cc")
+    texts = [(str(Path(s).name), Path(s).read_text()) for s in sources]
+    key_src = "\0".join(n + "\0" + t for n, t in texts) + "\0" + cc + " " + " ".join(cflags + tuple(extra))
+    key = hashlib.sha256(key_src.encode()).hexdigest()[:20]
+    out_dir = cache_dir()
+    lib = out_dir / f"{name}-{key}.so"
+    if lib.exists():
+        return BuildInfo(lib, False, 0.0)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
+        tmp_lib = Path(tmp) / "lib.so"
+        cmd = [cc, *cflags, *extra, *[f"-I{d}" for d in include_dirs], "-o", str(tmp_lib),
+               *[str(s) for s in sources], "-lm"]
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode != 0:
+            raise RuntimeError(f"compiling {name} failed ({' '.join(cmd)}):\n{res.stderr[-4000:]}")
+        os.replace(tmp_lib, lib)
+    return BuildInfo(lib, True, time.perf_counter() - t0)
+
+
 class CFunction:
     """A compiled CasADi function called on preallocated float64 numpy buffers."""
 

@@ -7,6 +7,7 @@ parameters are a runtime input, so tuning and variants never recompile.
 """
 from __future__ import annotations
 
+import ctypes
 import math
 import time
 from dataclasses import dataclass, field
@@ -68,11 +69,22 @@ class SimResult:
         return name in self.names
 
 
+BACKENDS = ("casadi", "c", "c-float")
+
+
 class Simulator:
-    """A compiled closed loop of one plant kind and one controller kind."""
+    """A compiled closed loop of one plant kind and one controller kind.
+
+    backend ``casadi``: the CasADi rollout generated from the blocks (default);
+    ``c``: the generated C controller and plant (generated/, double);
+    ``c-float``: the generated float controller with the double plant.
+    """
 
     def __init__(self, plant: str = "truth", controller: str = "tde", dt: float = PLANT_DT_S,
-                 chunk_s: float = 5.0):
+                 chunk_s: float = 5.0, backend: str = "casadi"):
+        if backend not in BACKENDS:
+            raise ModelError(f"unknown backend '{backend}' (allowed: {', '.join(BACKENDS)})")
+        self.backend = backend
         if plant not in PLANTS:
             raise ModelError(f"unknown plant '{plant}' (allowed: {', '.join(PLANTS)})")
         if controller not in CONTROLLERS:
@@ -83,13 +95,25 @@ class Simulator:
         self.blocks = [kind.position(), kind.attitude()]
         self.loop: ClosedLoop = compose(self.plant, self.blocks, dt)
         self.frames_per_chunk = max(1, round(chunk_s / self.loop.frame_s))
-        t0 = time.perf_counter()
-        fn = rollout_function(self.loop, self.frames_per_chunk, f"rollout_{plant}_{controller}")
-        source = cbuild.emit_c([fn], fn.name())
-        self.emit_s = time.perf_counter() - t0
-        self.build = cbuild.compile_shared(source, fn.name())
-        self._fn = cbuild.CFunction(self.build.path, fn)
         self.ticks_per_chunk = self.frames_per_chunk * self.loop.frame_ticks
+        t0 = time.perf_counter()
+        if backend == "casadi":
+            fn = rollout_function(self.loop, self.frames_per_chunk, f"rollout_{plant}_{controller}")
+            source = cbuild.emit_c([fn], fn.name())
+            self.emit_s = time.perf_counter() - t0
+            self.build = cbuild.compile_shared(source, fn.name())
+            self._fn = cbuild.CFunction(self.build.path, fn)
+        else:
+            from mbd.codegen.generate import build_host_library
+            self.emit_s = 0.0
+            self.build = build_host_library()
+            lib = ctypes.CDLL(str(self.build.path))
+            name = f"mbd_rollout_{plant}_{controller}" + ("_f32" if backend == "c-float" else "")
+            self._c_rollout = getattr(lib, name)
+            self._c_rollout.restype = ctypes.c_int
+            self._c_rollout.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p,
+                                        ctypes.c_void_p, ctypes.c_void_p]
+            self._c_lib = lib
 
     # --- parameters and initial state ------------------------------------
     def param_vector(self, vehicle: dict[str, float], gains: dict[str, float], variant: str = "refined",
@@ -153,6 +177,28 @@ class Simulator:
         return np.concatenate([x, np.asarray(blocks_x, dtype=np.float64)])
 
     # --- rollout ---------------------------------------------------------
+    def _run_c(self, exo: np.ndarray, params: np.ndarray, x0: np.ndarray) -> SimResult:
+        """The whole flight in one call of the generated closed loop."""
+        loop = self.loop
+        exo = np.ascontiguousarray(exo, dtype=np.float64)
+        n_ticks = exo.shape[0]
+        n_samples = -(-n_ticks // loop.log_every)
+        log = np.empty((n_samples, len(loop.log)))
+        x_final = np.empty(len(loop.state))
+        x = np.ascontiguousarray(x0, dtype=np.float64)
+        p = np.ascontiguousarray(params, dtype=np.float64)
+        t0 = time.perf_counter()
+        rc = self._c_rollout(x.ctypes.data, exo.ctypes.data, n_ticks, p.ctypes.data, log.ctypes.data,
+                             x_final.ctypes.data)
+        run_s = time.perf_counter() - t0
+        if rc != 0:
+            raise ModelError(f"generated rollout refused its parameters (status {rc}): a value is outside "
+                             f"the range the generated code accepts")
+        t = np.arange(n_samples) * loop.log_every * loop.dt
+        res = SimResult(t, log, loop.log.names, loop.log.units, x_final, run_s)
+        res.meta["final_state_time_s"] = n_ticks * loop.dt
+        return res
+
     def run(self, exo: np.ndarray, params: np.ndarray, x0: np.ndarray,
             progress: Callable[[float, float], None] | None = None) -> SimResult:
         """Fly ``exo`` (n_ticks, n_exo), one row per plant tick, in compiled chunks."""
@@ -162,6 +208,8 @@ class Simulator:
             raise ValueError(f"exogenous signals must be (n_ticks, {n_exo}); got {exo.shape}")
         if not np.all(np.isfinite(exo)):
             raise ValueError("exogenous signals contain non-finite values")
+        if self.backend != "casadi":
+            return self._run_c(exo, params, x0)
         n_ticks = exo.shape[0]
         T = self.ticks_per_chunk
         n_chunks = -(-n_ticks // T)

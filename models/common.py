@@ -3,19 +3,35 @@ from __future__ import annotations
 
 import casadi as ca
 
+from dataclasses import replace
+
 from mbd.blocks import Param, Signal, vec3
 from mbd.models.vehicle import ACTUATOR_INPUTS
 
-REFERENCE = (vec3("ref_pos", "m", "reference position") + vec3("ref_vel", "m/s", "reference velocity")
-             + vec3("ref_acc", "m/s^2", "reference acceleration")
-             + (Signal("ref_psi", "rad", "reference yaw"),))
-MEAS_NAV = (vec3("meas_pos", "m", "measured position") + vec3("meas_vel", "m/s", "measured velocity")
-            + (Signal("meas_phi", "rad", "measured roll"), Signal("meas_theta", "rad", "measured pitch"),
-               Signal("meas_psi", "rad", "measured yaw"))
-            + vec3("meas_acc", "m/s^2", "accelerometer, specific force in body axes"))
-MEAS_ATT = ((Signal("meas_phi", "rad", "measured roll"), Signal("meas_theta", "rad", "measured pitch"),
-             Signal("meas_psi", "rad", "measured yaw"))
-            + vec3("meas_gyro", "rad/s", "gyro, body rates"))
+
+
+def _bounded(signals, lo, hi):
+    """Signals with the range a generated controller accepts as valid input."""
+    return tuple(replace(s, lo=lo, hi=hi) for s in signals)
+
+
+# Input ranges: what a flight controller can meet in flight; anything outside
+# (or non-finite) is a sensor or link fault and the step is refused.
+POS_RANGE_M, VEL_RANGE_M_S, ACC_RANGE_M_S2 = 1e5, 150.0, 400.0
+ANGLE_RANGE_RAD, RATE_RANGE_RAD_S = 7.0, 60.0
+
+REFERENCE = (_bounded(vec3("ref_pos", "m", "reference position"), -POS_RANGE_M, POS_RANGE_M)
+             + _bounded(vec3("ref_vel", "m/s", "reference velocity"), -VEL_RANGE_M_S, VEL_RANGE_M_S)
+             + _bounded(vec3("ref_acc", "m/s^2", "reference acceleration"), -ACC_RANGE_M_S2, ACC_RANGE_M_S2)
+             + (Signal("ref_psi", "rad", "reference yaw", lo=-ANGLE_RANGE_RAD, hi=ANGLE_RANGE_RAD),))
+MEAS_EULER = _bounded((Signal("meas_phi", "rad", "measured roll"), Signal("meas_theta", "rad", "measured pitch"),
+                       Signal("meas_psi", "rad", "measured yaw")), -ANGLE_RANGE_RAD, ANGLE_RANGE_RAD)
+MEAS_NAV = (_bounded(vec3("meas_pos", "m", "measured position"), -POS_RANGE_M, POS_RANGE_M)
+            + _bounded(vec3("meas_vel", "m/s", "measured velocity"), -VEL_RANGE_M_S, VEL_RANGE_M_S)
+            + MEAS_EULER
+            + _bounded(vec3("meas_acc", "m/s^2", "accelerometer, specific force in body axes"),
+                       -ACC_RANGE_M_S2, ACC_RANGE_M_S2))
+MEAS_ATT = MEAS_EULER + _bounded(vec3("meas_gyro", "rad/s", "gyro, body rates"), -RATE_RANGE_RAD_S, RATE_RANGE_RAD_S)
 # What every position loop hands to every attitude loop (held between updates).
 SETPOINT = (Signal("sp_thrust", "N", "collective thrust set-point"),
             Signal("sp_phi", "rad", "roll set-point"), Signal("sp_theta", "rad", "pitch set-point"),

@@ -68,7 +68,7 @@ def euler_rates_from_body(e, w, cos_theta_min=1e-3):
     """``Thetad = W^-1 w``; cos(theta) is kept away from 0 (gimbal lock)."""
     cf, sf = ca.cos(e[0]), ca.sin(e[0])
     ct = ca.cos(e[1])
-    ct = ca.if_else(ca.fabs(ct) < cos_theta_min, ca.sign(ct + 1e-300) * cos_theta_min, ct)
+    ct = ca.if_else(ca.fabs(ct) < cos_theta_min, ca.if_else(ct >= 0, cos_theta_min, -cos_theta_min), ct)
     tt = ca.sin(e[1]) / ct
     return ca.vertcat(
         w[0] + sf * tt * w[1] + cf * tt * w[2],
