@@ -9,7 +9,7 @@ STAMP  := $(VENV)/.installed
 OUT    ?= results/sil
 ARGS   ?=
 
-.PHONY: help venv sil sil-literal test tune bench clean distclean
+.PHONY: help venv sil sil-literal codegen test tune bench clean distclean
 
 help:            ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
@@ -30,6 +30,9 @@ sil-literal: $(STAMP) ## the same with the paper-literal laws (section 4a refine
 
 test: $(STAMP)   ## run the test suite
 	$(PY) -m pytest -q $(ARGS)
+
+codegen: $(STAMP) ## generate C controllers and plants (double and float) into generated/, build the host library
+	$(PY) -m mbd codegen
 
 tune: $(STAMP)   ## tune both controllers with the same optimiser and budget; rewrites models/params/gains_*.toml
 	$(PY) -m mbd tune $(ARGS)

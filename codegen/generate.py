@@ -238,8 +238,10 @@ def render_all(models: list[Model]) -> dict[str, str]:
     for m in models:
         files.update(render_model(env, m))
     rollouts = _rollout_context(models)
+    benches = [dict(ctrl=m.desc.prefix, real=m.real, steps=[st.block for st in m.desc.steps])
+               for m in models if m.kind == "controller"]
     files["host/mbd_rollout.c"] = env.get_template("rollout.c.j2").render(
-        rollouts=rollouts, generator=models[0].desc.generator, log_every=LOG_EVERY)
+        rollouts=rollouts, benches=benches, generator=models[0].desc.generator, log_every=LOG_EVERY)
     files["description.json"] = json.dumps({m.desc.prefix: m.desc.to_dict() for m in models}, indent=1,
                                            sort_keys=True) + "\n"
     lib_files = sorted(k for k in files if k.endswith(".c") and not k.startswith("host/"))
@@ -249,6 +251,10 @@ def render_all(models: list[Model]) -> dict[str, str]:
         models=[(m.desc.prefix, m.key if m.kind == "controller" else "plant") for m in models],
         lib_files=lib_files, generator=models[0].desc.generator)
     files["REPORT.md"] = env.get_template("REPORT.md.j2").render(**_report_context(models, files))
+    labels = {m.desc.prefix: f"{m.kind}: {m.desc.label} ({m.real})" for m in models}
+    files["README.md"] = env.get_template("README.md.j2").render(
+        models=[(m.desc.prefix, m.key if m.kind == "controller" else "plant") for m in models], labels=labels,
+        generator=models[0].desc.generator)
     return files
 
 

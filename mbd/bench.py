@@ -33,6 +33,55 @@ def _compile_times(plant: str, controller: str) -> tuple[float, float, Simulator
         return sim.emit_s, sim.build.seconds, sim
 
 
+def step_costs(repeats: int = 5, n_steps: int = 20000, echo=print) -> dict:
+    """ns per position and attitude step: generated C (host) beside CasADi called from Python."""
+    import ctypes
+
+    import casadi as ca
+    import numpy as np
+
+    from mbd.codegen.generate import build_host_library, build_models
+    lib = ctypes.CDLL(str(build_host_library().path))
+    vehicle = load_vehicle()
+    out: dict = {}
+    echo("")
+    echo(f"  per-step cost, medians of {repeats}: generated C on the host ({n_steps} steps in a C loop) "
+         f"and CasADi from Python (one call per step)")
+    echo(f"  {'controller':12s} {'loop':12s} {'C double':>10s} {'C float':>10s} {'CasADi/Python':>14s} {'ratio':>7s}")
+    models = {m.desc.prefix: m for m in build_models(vehicle) if m.kind == "controller"}
+    for key in CONTROLLERS:
+        sim_blocks = {b.name: b for b in (CONTROLLERS[key].position(), CONTROLLERS[key].attitude())}
+        res = {}
+        for prefix in (key, f"{key}_f32"):
+            fn = getattr(lib, f"mbd_bench_{prefix}")
+            fn.argtypes = [ctypes.c_long, ctypes.POINTER(ctypes.c_double)]
+            runs = []
+            for _ in range(repeats):
+                ns = (ctypes.c_double * 2)()
+                fn(n_steps, ns)
+                runs.append(list(ns))
+            res[prefix] = [statistics.median(r[i] for r in runs) for i in range(2)]
+        desc = models[key].desc
+        for i, st in enumerate(desc.steps):
+            blk = sim_blocks[st.block]
+            x = ca.DM(blk.x0())
+            u = ca.DM.zeros(blk.nu)
+            p = ca.DM([q.default for q in st.params])
+            n_py = 2000
+            walls = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                for _k in range(n_py):
+                    blk.step(x, u, p)
+                walls.append((time.perf_counter() - t0) / n_py * 1e9)
+            py = statistics.median(walls)
+            out.setdefault(key, {})[st.block] = {"c_double_ns": res[key][i], "c_float_ns": res[f"{key}_f32"][i],
+                                                 "casadi_python_ns": py}
+            echo(f"  {key:12s} {st.block:12s} {res[key][i]:9.0f}ns {res[f'{key}_f32'][i]:9.0f}ns "
+                 f"{py:12.0f}ns {py / res[key][i]:6.0f}x")
+    return out
+
+
 def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print) -> dict:
     vehicle = load_vehicle()
     out: dict = {"repeats": repeats, "experiments": {}, "compile": {}}
@@ -66,4 +115,5 @@ def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print) -> 
             out["experiments"].setdefault(name, {})[ctrl] = {"sim_s": sim_s, "wall_median_s": med,
                                                              "rtf": sim_s / med, "walls_s": walls}
             echo(f"  {name:18s} {ctrl:10s} {sim_s:9.1f}s {med * 1e3:12.1f}ms {sim_s / med:16.0f}x")
+    out["steps"] = step_costs(repeats, echo=echo)
     return out

@@ -1,4 +1,4 @@
-"""Command line: `mbd sil`, `mbd tune`, `mbd bench`, `mbd scenarios`."""
+"""Command line: `mbd sil`, `mbd codegen`, `mbd tune`, `mbd bench`, `mbd scenarios`."""
 from __future__ import annotations
 
 import argparse
@@ -49,6 +49,10 @@ def main(argv=None) -> int:
     sil.add_argument("--variant", default="refined", choices=list(VARIANTS),
                      help="; ".join(f"{k}: {v}" for k, v in VARIANT_DOCS.items()))
     sil.add_argument("--seed", type=int, default=None, help="override every scenario's seed")
+    sil.add_argument("--backend", default="casadi", choices=["casadi", "c", "c-float"],
+                     help="casadi: rollout generated from the blocks (default); c: the generated C controller "
+                          "and plant (generated/, run `make codegen` after changing a model); c-float: the "
+                          "generated float controller with the double plant")
     sil.add_argument("--out", default="results/sil", help="output folder (default results/sil)")
     sil.add_argument("--set", action="append", metavar="BLOCK.PARAM=VALUE",
                      help="override one parameter, e.g. fpid_tde.m_bar=0.4 or truth.tau_motor=0.05")
@@ -64,6 +68,11 @@ def main(argv=None) -> int:
     bench.add_argument("--repeats", type=int, default=5)
     bench.add_argument("--scenario", default="paper")
 
+    cg = sub.add_parser("codegen", help="generate the C controllers and plants into generated/ and build the "
+                                         "host library")
+    cg.add_argument("--out", default=None, help="output folder (default: generated/)")
+    cg.add_argument("--no-build", action="store_true", help="do not build the host shared library")
+
     sub.add_parser("scenarios", help="list the scenario files")
     args = ap.parse_args(argv)
     try:
@@ -71,7 +80,7 @@ def main(argv=None) -> int:
             from mbd.sil import run_sil
             names = PAPER_EXPERIMENTS if args.scenario == "paper" else tuple(args.scenario.split(","))
             run_sil(names, _controllers(args.controller), args.plant, args.variant, args.seed, Path(args.out),
-                    _overrides(args.set), not args.no_plots)
+                    _overrides(args.set), not args.no_plots, backend=args.backend)
         elif args.cmd == "tune":
             from mbd.tune import run_tune
             run_tune(_controllers(args.controller), args.evals, args.seed, write=not args.dry_run)
@@ -79,6 +88,9 @@ def main(argv=None) -> int:
             from mbd.bench import run_bench
             names = PAPER_EXPERIMENTS if args.scenario == "paper" else tuple(args.scenario.split(","))
             run_bench(names, args.repeats)
+        elif args.cmd == "codegen":
+            from mbd.codegen.generate import GENERATED, run_codegen
+            run_codegen(Path(args.out) if args.out else GENERATED, build=not args.no_build)
         elif args.cmd == "scenarios":
             from mbd.scenario import load_scenario
             for n in list_scenarios():

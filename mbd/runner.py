@@ -10,9 +10,9 @@ from mbd.simulate import SimResult, Simulator
 
 
 @lru_cache(maxsize=None)
-def simulator(plant: str = "truth", controller: str = "tde") -> Simulator:
-    """One compiled simulator per (plant, controller), built on first use."""
-    return Simulator(plant, controller)
+def simulator(plant: str = "truth", controller: str = "tde", backend: str = "casadi") -> Simulator:
+    """One compiled simulator per (plant, controller, backend), built on first use."""
+    return Simulator(plant, controller, backend=backend)
 
 
 def scenario_vehicle(sc: Scenario, vehicle: dict[str, float]) -> dict[str, float]:
@@ -36,5 +36,6 @@ def fly(sim: Simulator, sc: Scenario, vehicle: dict[str, float], gains: dict[str
     x0 = sim.initial_state(veh, sc.start_position, sc.start_yaw)
     res = sim.run(exo, params, x0, progress)
     res.meta.update(scenario=sc.name, controller=sim.controller, plant=sim.plant_kind, variant=variant,
+                    backend=sim.backend,
                     seed=sc.seed if seed is None else seed)
     return res

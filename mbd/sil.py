@@ -67,7 +67,7 @@ def sweep_summary(runs: dict[float, dict]) -> dict:
 
 def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="truth", variant="refined",
             seed=None, out: Path = Path("results/sil"), overrides=None, make_plots=True,
-            echo=print) -> dict:
+            echo=print, backend: str = "casadi") -> dict:
     out = Path(out)
     vehicle = load_vehicle()
     gains = {c: load_gains(c) for c in controllers}
@@ -82,7 +82,7 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
             summary[name] = {}
             runs_for_plot: dict = {}
             for ctrl in controllers:
-                sim = simulator(plant, ctrl)
+                sim = simulator(plant, ctrl, backend)
                 ov = {k: v for k, v in (overrides or {}).items() if k.split(".")[0] in
                       {b.name for b in sim.blocks} | {sim.plant.name}}
                 if sc.sweep_values:
@@ -120,12 +120,12 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
         rows = report.table_rows(summary)
         table = report.markdown_table(rows)
         sweep = report.sweep_table(summary)
-        meta = {"plant": plant, "variant": variant, "seed": seed, "controllers": list(controllers),
+        meta = {"plant": plant, "variant": variant, "seed": seed, "backend": backend, "controllers": list(controllers),
                 "labels": {c: CONTROLLERS[c].label for c in controllers},
                 "wall_s": time.perf_counter() - t_start, "rollout_s": timing}
         doc = {"meta": meta, "experiments": summary, "table": rows}
         (tmp / "summary.json").write_text(json.dumps(_jsonable(doc), indent=1, sort_keys=True) + "\n")
-        md = [f"# SIL results ({plant} plant, {variant} laws)", "", table, ""]
+        md = [f"# SIL results ({plant} plant, {variant} laws, {backend} backend)", "", table, ""]
         if sweep:
             md += ["## Motor-off sweep from 5 m (paper 4.2.2)", "", sweep, ""]
         (tmp / "table.md").write_text("\n".join(md))

@@ -10,7 +10,10 @@
  * parameters, then per loop its parameters; exo: n_ticks rows of exogenous
  * inputs; log: one row per logged tick; x_final: state after the last tick.
  */
+#define _POSIX_C_SOURCE 199309L
 #include <stddef.h>
+#include <string.h>
+#include <time.h>
 
 #include "euler.h"
 #include "pid_f32.h"
@@ -2920,6 +2923,106 @@ MBD_EXPORT int mbd_rollout_truth_tde(const double* x0, const double* exo, long n
         x_final[79] = (double)fc.y_fntsm_tde.s.tau_z;
         x_final[80] = (double)fc.y_fntsm_tde.s.mix_sat;
     }
+    return 0;
+}
+
+
+static double mbd_now_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec * 1e9 + (double)ts.tv_nsec;
+}
+
+/* Median-free timing of tde: n steps of each loop at a hover input; ns per step into ns[]. */
+MBD_EXPORT int mbd_bench_tde(long n, double* ns)
+{
+    static tde_t fc;
+    tde_params_t prm;
+    tde_inputs_t in;
+    long k;
+    double t0;
+    tde_default_params(&prm);
+    if (tde_init(&fc, &prm)) return 1;
+    memset(&in, 0, sizeof in);
+    in.ref_pos_z = (double)5;
+    in.meas_pos_z = (double)5;
+    in.meas_acc_z = (double)9.8;
+    t0 = mbd_now_ns();
+    for (k = 0; k < n; ++k) tde_step_fpid_tde(&fc, &in);
+    ns[0] = (mbd_now_ns() - t0) / (double)n;
+    t0 = mbd_now_ns();
+    for (k = 0; k < n; ++k) tde_step_fntsm_tde(&fc, &in);
+    ns[1] = (mbd_now_ns() - t0) / (double)n;
+    return 0;
+}
+
+/* Median-free timing of tde_f32: n steps of each loop at a hover input; ns per step into ns[]. */
+MBD_EXPORT int mbd_bench_tde_f32(long n, double* ns)
+{
+    static tde_f32_t fc;
+    tde_f32_params_t prm;
+    tde_f32_inputs_t in;
+    long k;
+    double t0;
+    tde_f32_default_params(&prm);
+    if (tde_f32_init(&fc, &prm)) return 1;
+    memset(&in, 0, sizeof in);
+    in.ref_pos_z = (float)5;
+    in.meas_pos_z = (float)5;
+    in.meas_acc_z = (float)9.8;
+    t0 = mbd_now_ns();
+    for (k = 0; k < n; ++k) tde_f32_step_fpid_tde(&fc, &in);
+    ns[0] = (mbd_now_ns() - t0) / (double)n;
+    t0 = mbd_now_ns();
+    for (k = 0; k < n; ++k) tde_f32_step_fntsm_tde(&fc, &in);
+    ns[1] = (mbd_now_ns() - t0) / (double)n;
+    return 0;
+}
+
+/* Median-free timing of pid: n steps of each loop at a hover input; ns per step into ns[]. */
+MBD_EXPORT int mbd_bench_pid(long n, double* ns)
+{
+    static pid_t fc;
+    pid_params_t prm;
+    pid_inputs_t in;
+    long k;
+    double t0;
+    pid_default_params(&prm);
+    if (pid_init(&fc, &prm)) return 1;
+    memset(&in, 0, sizeof in);
+    in.ref_pos_z = (double)5;
+    in.meas_pos_z = (double)5;
+    in.meas_acc_z = (double)9.8;
+    t0 = mbd_now_ns();
+    for (k = 0; k < n; ++k) pid_step_pid_pos(&fc, &in);
+    ns[0] = (mbd_now_ns() - t0) / (double)n;
+    t0 = mbd_now_ns();
+    for (k = 0; k < n; ++k) pid_step_pid_att(&fc, &in);
+    ns[1] = (mbd_now_ns() - t0) / (double)n;
+    return 0;
+}
+
+/* Median-free timing of pid_f32: n steps of each loop at a hover input; ns per step into ns[]. */
+MBD_EXPORT int mbd_bench_pid_f32(long n, double* ns)
+{
+    static pid_f32_t fc;
+    pid_f32_params_t prm;
+    pid_f32_inputs_t in;
+    long k;
+    double t0;
+    pid_f32_default_params(&prm);
+    if (pid_f32_init(&fc, &prm)) return 1;
+    memset(&in, 0, sizeof in);
+    in.ref_pos_z = (float)5;
+    in.meas_pos_z = (float)5;
+    in.meas_acc_z = (float)9.8;
+    t0 = mbd_now_ns();
+    for (k = 0; k < n; ++k) pid_f32_step_pid_pos(&fc, &in);
+    ns[0] = (mbd_now_ns() - t0) / (double)n;
+    t0 = mbd_now_ns();
+    for (k = 0; k < n; ++k) pid_f32_step_pid_att(&fc, &in);
+    ns[1] = (mbd_now_ns() - t0) / (double)n;
     return 0;
 }
 

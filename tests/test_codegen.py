@@ -1,0 +1,240 @@
+"""`make codegen`: committed output up to date, strict C, float purity, robustness,
+and the generated code computing the same flights as the simulation."""
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mbd.blocks import ModelError
+from mbd.codegen import generate as gen
+from mbd.codegen.description import validate
+from mbd.metrics import flight_metrics
+from mbd.runner import fly, scenario_vehicle, simulator
+from mbd.scenario import load_scenario, signals
+from mbd.simulate import load_gains, load_vehicle
+from mbd.sil import PAPER_EXPERIMENTS
+
+ROOT = Path(__file__).resolve().parent.parent
+GENERATED = ROOT / "generated"
+STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion", "-Werror"]
+CONTROLLER_MODELS = {"tde": "fntsm_tde", "tde_f32": "fntsm_tde", "pid": "pid_att", "pid_f32": "pid_att"}
+
+# Float controller (backend c-float) against the double one (backend c): stated tolerances.
+FLOAT_TOL = {"position_rmse_m": (0.01, 0.02),     # (absolute, relative) on RMSE x/y/z
+             "attitude_rmse_deg": (0.1, 0.02),    # on RMSE roll/pitch/yaw
+             "descent_m": 0.01, "recovery_s": 0.05, "track_loss_s": 0.5}
+
+
+@pytest.fixture(scope="module")
+def generated():
+    return gen.generate_models()
+
+
+def test_committed_generated_is_up_to_date(generated):
+    _, files = generated
+    committed = {str(p.relative_to(GENERATED)): p.read_text() for p in GENERATED.rglob("*") if p.is_file()}
+    assert sorted(committed) == sorted(files), "run `make codegen`: generated/ lists other files"
+    stale = [k for k in files if committed[k] != files[k]]
+    assert not stale, f"run `make codegen`: generated/ differs from the generator in {stale}"
+
+
+def test_generation_is_byte_identical_twice(generated):
+    _, again = gen.generate_models()
+    assert again == generated[1]
+
+
+def test_headers_carry_hash_version_and_units(generated):
+    _, files = generated
+    h = files["tde/tde.h"]
+    assert re.search(r'#define TDE_MODEL_HASH "[0-9a-f]{64}"', h)
+    assert '#define TDE_GENERATOR "mbd-codegen' in h
+    assert "double KP_xy; /* [1/s] surface gain on position error, x and y; 0.0 .. 100.0 */" in h.replace(
+        "tde_real", "double")
+    assert "tde_real meas_gyro_x; /* [rad/s] gyro, body rates (x); valid -60.0 .. 60.0 */" in h
+    assert "tde_real cmd_F_1; /* [N] thrust command, motor 1 */" in h
+    # two models never share a hash
+    hashes = re.findall(r'MODEL_HASH "([0-9a-f]{64})"', "".join(v for k, v in files.items() if k.endswith(".h")))
+    assert len(hashes) == len(set(hashes)) == 8
+
+
+def test_float_variants_use_float_only(generated):
+    _, files = generated
+    f32 = {k: v for k, v in files.items() if "_f32" in k}
+    assert len(f32) == 12
+    double_math = re.compile(r"(?<![\w.])(" + "|".join(gen.MATH_FUNCTIONS) + r")\(")
+    double_literal = re.compile(r"(?<![\w.])\d+\.\d*(?:e[+-]?\d+)?(?![\w.f])")
+    for name, text in f32.items():
+        code = re.sub(r"\"[^\"\n]*\"", "\"\"", re.sub(r"/\*.*?\*/", "", text, flags=re.S))  # no comments, strings
+        assert "double" not in code, name
+        assert not double_math.findall(code), (name, double_math.findall(code)[:5])
+        assert not double_literal.findall(code), (name, double_literal.findall(code)[:5])
+
+
+def test_both_variants_compile_with_the_strict_warning_set(tmp_path):
+    res = subprocess.run(["make", "-s", "-C", str(GENERATED), f"BUILD={tmp_path}", "-j2"], capture_output=True,
+                         text=True)
+    assert res.returncode == 0, res.stderr[-3000:]
+    libs = sorted(p.name for p in tmp_path.glob("*.a"))
+    assert libs == sorted(f"lib{m}.a" for m in ("tde", "tde_f32", "pid", "pid_f32", "truth", "truth_f32",
+                                                "euler", "euler_f32"))
+    for lib in tmp_path.glob("*.a"):
+        syms = subprocess.run(["nm", str(lib)], capture_output=True, text=True, check=True).stdout
+        # no mutable globals (data or bss), no heap
+        assert not re.search(r"^\S*\s+[DdBb] ", syms, re.M), (lib.name, "mutable global data")
+        assert not re.search(r"\bU (malloc|calloc|realloc|free)\b", syms), (lib.name, "heap use")
+
+
+def test_two_controllers_and_both_precisions_link_into_one_library():
+    info = gen.build_host_library()
+    syms = subprocess.run(["nm", "-D", "--defined-only", str(info.path)], capture_output=True, text=True,
+                          check=True).stdout
+    for prefix in ("tde", "tde_f32", "pid", "pid_f32"):
+        assert re.search(rf"\bT {prefix}_tick$", syms, re.M)
+
+
+@pytest.mark.parametrize("model", sorted(CONTROLLER_MODELS))
+def test_robust_to_bad_sensor_data_under_sanitizers(tmp_path, model):
+    """NaN, Inf and huge inputs, random sequences, NULL and bad parameters, under ASan and UBSan."""
+    folder = GENERATED / model.split("_")[0]
+    exe = tmp_path / f"rob_{model}"
+    cmd = ["cc", *STRICT[:4], "-g", "-O1", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+           f"-DFC={model}", f"-DFC_UPPER={model.upper()}", f"-DFMAX_BLOCK={CONTROLLER_MODELS[model]}",
+           f"-I{folder}", str(ROOT / "tests" / "c" / "fc_robustness.c"), str(folder / f"{model}.c"),
+           str(folder / f"{model}_math.c"), "-lm", "-o", str(exe)]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    res = subprocess.run([str(exe)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr[-3000:]
+    n_pass, n_fail = map(int, re.search(r"(\d+) passed, (\d+) failed", res.stdout).groups())
+    assert n_fail == 0 and n_pass > 200_000
+
+
+def _flights():
+    out = []
+    for name in PAPER_EXPERIMENTS:
+        sc = load_scenario(name)
+        out += [sc.with_fault_duration(v) for v in sc.sweep_values] if sc.sweep_values else [sc]
+    return out
+
+
+def _until_ground_contact(res, *logs):
+    """Samples before the first ground contact: at impact the accelerometer leaves its valid range
+    (tens of g), the generated controller refuses the input by design and the CasADi model has no such check."""
+    hit = np.nonzero(res["p_z"] <= 0.0)[0]
+    n = hit[0] if hit.size else len(res.t)
+    return [lg[:n] for lg in logs]
+
+
+@pytest.mark.parametrize("controller", ["tde", "pid"])
+def test_double_c_backend_matches_the_simulation(controller):
+    """Every flight of `make sil`: the generated double C equals the CasADi rollout to 1e-9 relative
+    on every logged signal (up to ground contact, for the shutdowns that end on the ground)."""
+    vehicle, gains = load_vehicle(), load_gains(controller)
+    ref, c = simulator("truth", controller, "casadi"), simulator("truth", controller, "c")
+    for sc in _flights():
+        ra = fly(ref, sc, vehicle, gains)
+        a, b = _until_ground_contact(ra, ra.log, fly(c, sc, vehicle, gains).log)
+        scale = np.maximum(np.max(np.abs(a), axis=0), 1e-300)
+        rel = np.max(np.abs(a - b), axis=0) / scale
+        worst = int(np.argmax(rel))
+        assert rel[worst] <= 1e-9, f"{sc.name}: {ref.loop.log.names[worst]} differs by {rel[worst]:.3g}"
+
+
+def test_double_c_backend_matches_on_the_euler_plant_and_literal_laws():
+    vehicle, gains = load_vehicle(), load_gains("tde")
+    sc = load_scenario("crash_recovery")
+    for plant, variant in (("euler", "refined"), ("truth", "literal")):
+        ra = fly(simulator(plant, "tde", "casadi"), sc, vehicle, gains, variant)
+        a, b = _until_ground_contact(ra, ra.log, fly(simulator(plant, "tde", "c"), sc, vehicle, gains, variant).log)
+        assert len(a) > 1000
+        rel = np.max(np.abs(a - b) / np.maximum(np.max(np.abs(a), axis=0), 1e-300))
+        assert rel <= 1e-9, (plant, variant, rel)
+
+
+def _close(a, b, abs_tol, rel_tol):
+    return abs(a - b) <= abs_tol + rel_tol * abs(a)
+
+
+@pytest.mark.parametrize("controller", ["tde", "pid"])
+def test_float_backend_metrics_stay_within_tolerances(controller):
+    vehicle, gains = load_vehicle(), load_gains(controller)
+    c, f = simulator("truth", controller, "c"), simulator("truth", controller, "c-float")
+    for sc in _flights():
+        md, mf = (flight_metrics(fly(s, sc, vehicle, gains), sc) for s in (c, f))
+        for k in ("rmse_x", "rmse_y", "rmse_z"):
+            assert _close(md[k], mf[k], *FLOAT_TOL["position_rmse_m"]), (sc.name, k, md[k], mf[k])
+        for k in ("rmse_roll", "rmse_pitch", "rmse_yaw"):
+            assert _close(md[k], mf[k], *FLOAT_TOL["attitude_rmse_deg"]), (sc.name, k, md[k], mf[k])
+        if "descent" in md:
+            assert md["recovered"] == mf["recovered"], sc.name
+            assert abs(md["descent"] - mf["descent"]) <= FLOAT_TOL["descent_m"], sc.name
+            if md["recovered"]:
+                assert abs(md["recovery_s"] - mf["recovery_s"]) <= FLOAT_TOL["recovery_s"], sc.name
+        assert (md["track_loss_s"] is None) == (mf["track_loss_s"] is None), sc.name
+        if md["track_loss_s"] is not None:
+            assert abs(md["track_loss_s"] - mf["track_loss_s"]) <= FLOAT_TOL["track_loss_s"], sc.name
+
+
+# --- bad model input and interrupted runs --------------------------------------
+def _tde_model(models):
+    return next(m for m in models if m.desc.prefix == "tde")
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: dataclasses.replace(d, inputs=(dataclasses.replace(d.inputs[0], name="1ref"),) + d.inputs[1:]),
+     "input name '1ref' is not a valid C identifier"),
+    (lambda d: dataclasses.replace(d, inputs=d.inputs + (d.inputs[0],)), "duplicate input name 'ref_pos_x'"),
+    (lambda d: dataclasses.replace(d, steps=(dataclasses.replace(
+        d.steps[0], params=(dataclasses.replace(d.steps[0].params[0], default=math.nan),) + d.steps[0].params[1:]),)
+        + d.steps[1:]), "parameter 'KP_xy' has a non-finite default"),
+    (lambda d: dataclasses.replace(d, steps=(dataclasses.replace(
+        d.steps[0], params=(dataclasses.replace(d.steps[0].params[0], default=1e6),) + d.steps[0].params[1:]),)
+        + d.steps[1:]), "parameter 'KP_xy' default 1000000.0 is outside its range"),
+    (lambda d: dataclasses.replace(d, prefix="int"), "prefix name 'int' is not a valid C identifier"),
+])
+def test_bad_model_input_is_refused_before_anything_is_written(tmp_path, monkeypatch, edit, message):
+    models = gen.build_models()
+    m = _tde_model(models)
+    m.desc = edit(m.desc)
+    with pytest.raises(ModelError, match=re.escape(message)):
+        validate(m.desc)
+    monkeypatch.setattr(gen, "build_models", lambda vehicle=None: models)
+    out = tmp_path / "generated"
+    with pytest.raises(ModelError, match=re.escape(message)):
+        gen.run_codegen(out, build=False, echo=lambda *a: None)
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_interrupted_run_leaves_the_previous_output_untouched(tmp_path, monkeypatch, generated):
+    out = tmp_path / "generated"
+    shutil.copytree(GENERATED, out)
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    real_write = Path.write_text
+    calls = {"n": 0}
+
+    def flaky(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] == 5:
+            raise KeyboardInterrupt("interrupted")
+        return real_write(self, *a, **k)
+    monkeypatch.setattr(Path, "write_text", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        gen.write_tree(generated[1], out)
+    monkeypatch.undo()
+    after = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert after == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["generated"], "temporary folder left behind"
+
+
+def test_generated_c_api_scheduling_matches_design_rates(generated):
+    _, files = generated
+    h = files["tde/tde.h"]
+    assert "#define TDE_FRAME_TICKS 40" in h
+    assert "#define TDE_FPID_TDE_EVERY 8" in h and "#define TDE_FNTSM_TDE_EVERY 5" in h
+    assert "#define TDE_TICK_S 0.0005" in h
