@@ -202,6 +202,7 @@ def _rollout_context(models: list[Model]) -> list[dict]:
                 plant_cmd=[s.name for s in pd.inputs if s.name not in exo],
                 ctrl_in=[(s.name, "exo", exo[s.name]) if s.name in exo else (s.name, "plant", -1) for s in cd.inputs],
                 sample_condition=sample,
+                copy_fn="copy_double_to_double" if cm.real == "double" else "copy_float_to_double",
                 log_names=list(loop.log.names)))
     return out
 

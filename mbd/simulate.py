@@ -110,6 +110,9 @@ class Simulator:
             lib = ctypes.CDLL(str(self.build.path))
             name = f"mbd_rollout_{plant}_{controller}" + ("_f32" if backend == "c-float" else "")
             self._c_rollout = getattr(lib, name)
+            self._c_record = getattr(lib, name.replace("mbd_rollout_", "mbd_record_"))
+            self._c_record.restype = ctypes.c_int
+            self._c_record.argtypes = [ctypes.c_void_p] * 2 + [ctypes.c_long] + [ctypes.c_void_p] * 5
             self._c_rollout.restype = ctypes.c_int
             self._c_rollout.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p,
                                         ctypes.c_void_p, ctypes.c_void_p]
@@ -177,7 +180,24 @@ class Simulator:
         return np.concatenate([x, np.asarray(blocks_x, dtype=np.float64)])
 
     # --- rollout ---------------------------------------------------------
-    def _run_c(self, exo: np.ndarray, params: np.ndarray, x0: np.ndarray) -> SimResult:
+    def record(self, exo: np.ndarray, params: np.ndarray, x0: np.ndarray):
+        """Fly on the generated code and record, per tick, what the controller saw and did.
+
+        Returns (result, inputs, outputs): inputs (n_ticks, n_in) in the order of the generated
+        ``<ctrl>_inputs_t``; outputs (n_ticks, n_out + 1): ``<ctrl>_outputs_t`` then the tick status.
+        Values are the controller's own (float-rounded for ``c-float``).
+        """
+        if self.backend == "casadi":
+            raise ModelError("record() needs a generated-code backend (c or c-float)")
+        n_in = len({s.name for b in self.blocks for s in b.inputs} - {s.name for b in self.blocks for s in b.outputs})
+        n_out = sum(b.ny for b in self.blocks)
+        n_ticks = exo.shape[0]
+        rec_in = np.empty((n_ticks, n_in))
+        rec_out = np.empty((n_ticks, n_out + 1))
+        res = self._run_c(exo, params, x0, rec_in, rec_out)
+        return res, rec_in, rec_out
+
+    def _run_c(self, exo: np.ndarray, params: np.ndarray, x0: np.ndarray, rec_in=None, rec_out=None) -> SimResult:
         """The whole flight in one call of the generated closed loop."""
         loop = self.loop
         exo = np.ascontiguousarray(exo, dtype=np.float64)
@@ -188,8 +208,12 @@ class Simulator:
         x = np.ascontiguousarray(x0, dtype=np.float64)
         p = np.ascontiguousarray(params, dtype=np.float64)
         t0 = time.perf_counter()
-        rc = self._c_rollout(x.ctypes.data, exo.ctypes.data, n_ticks, p.ctypes.data, log.ctypes.data,
-                             x_final.ctypes.data)
+        if rec_in is None:
+            rc = self._c_rollout(x.ctypes.data, exo.ctypes.data, n_ticks, p.ctypes.data, log.ctypes.data,
+                                 x_final.ctypes.data)
+        else:
+            rc = self._c_record(x.ctypes.data, exo.ctypes.data, n_ticks, p.ctypes.data, log.ctypes.data,
+                                x_final.ctypes.data, rec_in.ctypes.data, rec_out.ctypes.data)
         run_s = time.perf_counter() - t0
         if rc != 0:
             raise ModelError(f"generated rollout refused its parameters (status {rc}): a value is outside "

@@ -34,8 +34,32 @@
 
 #define MBD_EXPORT __attribute__((visibility("default")))
 
+static void copy_double_to_double(double* dst, const double* src, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) dst[i] = src[i];
+}
+
+static void copy_float_to_double(double* dst, const float* src, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) dst[i] = (double)src[i];
+}
+
+MBD_EXPORT int mbd_record_euler_pid_f32(const double* x0, const double* exo, long n_ticks, const double* p,
+                            double* log, double* x_final, double* rec_in, double* rec_out);
+
 MBD_EXPORT int mbd_rollout_euler_pid_f32(const double* x0, const double* exo, long n_ticks, const double* p,
                             double* log, double* x_final)
+{
+    return mbd_record_euler_pid_f32(x0, exo, n_ticks, p, log, x_final, NULL, NULL);
+}
+
+/* The same closed loop, also recording per tick the controller's inputs (rec_in: n_ticks rows of
+ * 25) and outputs plus status (rec_out: n_ticks rows of 22 + 1), as
+ * the controller saw them (in its precision). */
+MBD_EXPORT int mbd_record_euler_pid_f32(const double* x0, const double* exo, long n_ticks, const double* p,
+                            double* log, double* x_final, double* rec_in, double* rec_out)
 {
     euler_t pl;
     euler_params_t pp;
@@ -244,7 +268,12 @@ MBD_EXPORT int mbd_rollout_euler_pid_f32(const double* x0, const double* exo, lo
         cin.meas_gyro_x = (float)pout.meas_gyro_x;
         cin.meas_gyro_y = (float)pout.meas_gyro_y;
         cin.meas_gyro_z = (float)pout.meas_gyro_z;
-        pid_f32_tick(&fc, &cin, &cout);
+        status = pid_f32_tick(&fc, &cin, &cout);
+        if (rec_in) copy_float_to_double(rec_in + k * 25, (const float*)(const void*)&cin, 25);
+        if (rec_out) {
+            copy_float_to_double(rec_out + k * 23, (const float*)(const void*)&cout, 22);
+            rec_out[k * 23 + 22] = (double)status;
+        }
         pin.cmd_F_1 = (double)cout.cmd_F_1;
         pin.cmd_F_2 = (double)cout.cmd_F_2;
         pin.cmd_F_3 = (double)cout.cmd_F_3;
@@ -383,8 +412,20 @@ MBD_EXPORT int mbd_rollout_euler_pid_f32(const double* x0, const double* exo, lo
     return 0;
 }
 
+MBD_EXPORT int mbd_record_truth_pid_f32(const double* x0, const double* exo, long n_ticks, const double* p,
+                            double* log, double* x_final, double* rec_in, double* rec_out);
+
 MBD_EXPORT int mbd_rollout_truth_pid_f32(const double* x0, const double* exo, long n_ticks, const double* p,
                             double* log, double* x_final)
+{
+    return mbd_record_truth_pid_f32(x0, exo, n_ticks, p, log, x_final, NULL, NULL);
+}
+
+/* The same closed loop, also recording per tick the controller's inputs (rec_in: n_ticks rows of
+ * 25) and outputs plus status (rec_out: n_ticks rows of 22 + 1), as
+ * the controller saw them (in its precision). */
+MBD_EXPORT int mbd_record_truth_pid_f32(const double* x0, const double* exo, long n_ticks, const double* p,
+                            double* log, double* x_final, double* rec_in, double* rec_out)
 {
     truth_t pl;
     truth_params_t pp;
@@ -594,7 +635,12 @@ MBD_EXPORT int mbd_rollout_truth_pid_f32(const double* x0, const double* exo, lo
         cin.meas_gyro_x = (float)pout.meas_gyro_x;
         cin.meas_gyro_y = (float)pout.meas_gyro_y;
         cin.meas_gyro_z = (float)pout.meas_gyro_z;
-        pid_f32_tick(&fc, &cin, &cout);
+        status = pid_f32_tick(&fc, &cin, &cout);
+        if (rec_in) copy_float_to_double(rec_in + k * 25, (const float*)(const void*)&cin, 25);
+        if (rec_out) {
+            copy_float_to_double(rec_out + k * 23, (const float*)(const void*)&cout, 22);
+            rec_out[k * 23 + 22] = (double)status;
+        }
         pin.cmd_F_1 = (double)cout.cmd_F_1;
         pin.cmd_F_2 = (double)cout.cmd_F_2;
         pin.cmd_F_3 = (double)cout.cmd_F_3;
@@ -735,8 +781,20 @@ MBD_EXPORT int mbd_rollout_truth_pid_f32(const double* x0, const double* exo, lo
     return 0;
 }
 
+MBD_EXPORT int mbd_record_euler_pid(const double* x0, const double* exo, long n_ticks, const double* p,
+                            double* log, double* x_final, double* rec_in, double* rec_out);
+
 MBD_EXPORT int mbd_rollout_euler_pid(const double* x0, const double* exo, long n_ticks, const double* p,
                             double* log, double* x_final)
+{
+    return mbd_record_euler_pid(x0, exo, n_ticks, p, log, x_final, NULL, NULL);
+}
+
+/* The same closed loop, also recording per tick the controller's inputs (rec_in: n_ticks rows of
+ * 25) and outputs plus status (rec_out: n_ticks rows of 22 + 1), as
+ * the controller saw them (in its precision). */
+MBD_EXPORT int mbd_record_euler_pid(const double* x0, const double* exo, long n_ticks, const double* p,
+                            double* log, double* x_final, double* rec_in, double* rec_out)
 {
     euler_t pl;
     euler_params_t pp;
@@ -945,7 +1003,12 @@ MBD_EXPORT int mbd_rollout_euler_pid(const double* x0, const double* exo, long n
         cin.meas_gyro_x = (double)pout.meas_gyro_x;
         cin.meas_gyro_y = (double)pout.meas_gyro_y;
         cin.meas_gyro_z = (double)pout.meas_gyro_z;
-        pid_tick(&fc, &cin, &cout);
+        status = pid_tick(&fc, &cin, &cout);
+        if (rec_in) copy_double_to_double(rec_in + k * 25, (const double*)(const void*)&cin, 25);
+        if (rec_out) {
+            copy_double_to_double(rec_out + k * 23, (const double*)(const void*)&cout, 22);
+            rec_out[k * 23 + 22] = (double)status;
+        }
         pin.cmd_F_1 = (double)cout.cmd_F_1;
         pin.cmd_F_2 = (double)cout.cmd_F_2;
         pin.cmd_F_3 = (double)cout.cmd_F_3;
@@ -1084,8 +1147,20 @@ MBD_EXPORT int mbd_rollout_euler_pid(const double* x0, const double* exo, long n
     return 0;
 }
 
+MBD_EXPORT int mbd_record_truth_pid(const double* x0, const double* exo, long n_ticks, const double* p,
+                            double* log, double* x_final, double* rec_in, double* rec_out);
+
 MBD_EXPORT int mbd_rollout_truth_pid(const double* x0, const double* exo, long n_ticks, const double* p,
                             double* log, double* x_final)
+{
+    return mbd_record_truth_pid(x0, exo, n_ticks, p, log, x_final, NULL, NULL);
+}
+
+/* The same closed loop, also recording per tick the controller's inputs (rec_in: n_ticks rows of
+ * 25) and outputs plus status (rec_out: n_ticks rows of 22 + 1), as
+ * the controller saw them (in its precision). */
+MBD_EXPORT int mbd_record_truth_pid(const double* x0, const double* exo, long n_ticks, const double* p,
+                            double* log, double* x_final, double* rec_in, double* rec_out)
 {
     truth_t pl;
     truth_params_t pp;
@@ -1295,7 +1370,12 @@ MBD_EXPORT int mbd_rollout_truth_pid(const double* x0, const double* exo, long n
         cin.meas_gyro_x = (double)pout.meas_gyro_x;
         cin.meas_gyro_y = (double)pout.meas_gyro_y;
         cin.meas_gyro_z = (double)pout.meas_gyro_z;
-        pid_tick(&fc, &cin, &cout);
+        status = pid_tick(&fc, &cin, &cout);
+        if (rec_in) copy_double_to_double(rec_in + k * 25, (const double*)(const void*)&cin, 25);
+        if (rec_out) {
+            copy_double_to_double(rec_out + k * 23, (const double*)(const void*)&cout, 22);
+            rec_out[k * 23 + 22] = (double)status;
+        }
         pin.cmd_F_1 = (double)cout.cmd_F_1;
         pin.cmd_F_2 = (double)cout.cmd_F_2;
         pin.cmd_F_3 = (double)cout.cmd_F_3;
@@ -1436,8 +1516,20 @@ MBD_EXPORT int mbd_rollout_truth_pid(const double* x0, const double* exo, long n
     return 0;
 }
 
+MBD_EXPORT int mbd_record_euler_tde_f32(const double* x0, const double* exo, long n_ticks, const double* p,
+                            double* log, double* x_final, double* rec_in, double* rec_out);
+
 MBD_EXPORT int mbd_rollout_euler_tde_f32(const double* x0, const double* exo, long n_ticks, const double* p,
                             double* log, double* x_final)
+{
+    return mbd_record_euler_tde_f32(x0, exo, n_ticks, p, log, x_final, NULL, NULL);
+}
+
+/* The same closed loop, also recording per tick the controller's inputs (rec_in: n_ticks rows of
+ * 25) and outputs plus status (rec_out: n_ticks rows of 25 + 1), as
+ * the controller saw them (in its precision). */
+MBD_EXPORT int mbd_record_euler_tde_f32(const double* x0, const double* exo, long n_ticks, const double* p,
+                            double* log, double* x_final, double* rec_in, double* rec_out)
 {
     euler_t pl;
     euler_params_t pp;
@@ -1657,7 +1749,12 @@ MBD_EXPORT int mbd_rollout_euler_tde_f32(const double* x0, const double* exo, lo
         cin.meas_gyro_x = (float)pout.meas_gyro_x;
         cin.meas_gyro_y = (float)pout.meas_gyro_y;
         cin.meas_gyro_z = (float)pout.meas_gyro_z;
-        tde_f32_tick(&fc, &cin, &cout);
+        status = tde_f32_tick(&fc, &cin, &cout);
+        if (rec_in) copy_float_to_double(rec_in + k * 25, (const float*)(const void*)&cin, 25);
+        if (rec_out) {
+            copy_float_to_double(rec_out + k * 26, (const float*)(const void*)&cout, 25);
+            rec_out[k * 26 + 25] = (double)status;
+        }
         pin.cmd_F_1 = (double)cout.cmd_F_1;
         pin.cmd_F_2 = (double)cout.cmd_F_2;
         pin.cmd_F_3 = (double)cout.cmd_F_3;
@@ -1807,8 +1904,20 @@ MBD_EXPORT int mbd_rollout_euler_tde_f32(const double* x0, const double* exo, lo
     return 0;
 }
 
+MBD_EXPORT int mbd_record_truth_tde_f32(const double* x0, const double* exo, long n_ticks, const double* p,
+                            double* log, double* x_final, double* rec_in, double* rec_out);
+
 MBD_EXPORT int mbd_rollout_truth_tde_f32(const double* x0, const double* exo, long n_ticks, const double* p,
                             double* log, double* x_final)
+{
+    return mbd_record_truth_tde_f32(x0, exo, n_ticks, p, log, x_final, NULL, NULL);
+}
+
+/* The same closed loop, also recording per tick the controller's inputs (rec_in: n_ticks rows of
+ * 25) and outputs plus status (rec_out: n_ticks rows of 25 + 1), as
+ * the controller saw them (in its precision). */
+MBD_EXPORT int mbd_record_truth_tde_f32(const double* x0, const double* exo, long n_ticks, const double* p,
+                            double* log, double* x_final, double* rec_in, double* rec_out)
 {
     truth_t pl;
     truth_params_t pp;
@@ -2029,7 +2138,12 @@ MBD_EXPORT int mbd_rollout_truth_tde_f32(const double* x0, const double* exo, lo
         cin.meas_gyro_x = (float)pout.meas_gyro_x;
         cin.meas_gyro_y = (float)pout.meas_gyro_y;
         cin.meas_gyro_z = (float)pout.meas_gyro_z;
-        tde_f32_tick(&fc, &cin, &cout);
+        status = tde_f32_tick(&fc, &cin, &cout);
+        if (rec_in) copy_float_to_double(rec_in + k * 25, (const float*)(const void*)&cin, 25);
+        if (rec_out) {
+            copy_float_to_double(rec_out + k * 26, (const float*)(const void*)&cout, 25);
+            rec_out[k * 26 + 25] = (double)status;
+        }
         pin.cmd_F_1 = (double)cout.cmd_F_1;
         pin.cmd_F_2 = (double)cout.cmd_F_2;
         pin.cmd_F_3 = (double)cout.cmd_F_3;
@@ -2181,8 +2295,20 @@ MBD_EXPORT int mbd_rollout_truth_tde_f32(const double* x0, const double* exo, lo
     return 0;
 }
 
+MBD_EXPORT int mbd_record_euler_tde(const double* x0, const double* exo, long n_ticks, const double* p,
+                            double* log, double* x_final, double* rec_in, double* rec_out);
+
 MBD_EXPORT int mbd_rollout_euler_tde(const double* x0, const double* exo, long n_ticks, const double* p,
                             double* log, double* x_final)
+{
+    return mbd_record_euler_tde(x0, exo, n_ticks, p, log, x_final, NULL, NULL);
+}
+
+/* The same closed loop, also recording per tick the controller's inputs (rec_in: n_ticks rows of
+ * 25) and outputs plus status (rec_out: n_ticks rows of 25 + 1), as
+ * the controller saw them (in its precision). */
+MBD_EXPORT int mbd_record_euler_tde(const double* x0, const double* exo, long n_ticks, const double* p,
+                            double* log, double* x_final, double* rec_in, double* rec_out)
 {
     euler_t pl;
     euler_params_t pp;
@@ -2402,7 +2528,12 @@ MBD_EXPORT int mbd_rollout_euler_tde(const double* x0, const double* exo, long n
         cin.meas_gyro_x = (double)pout.meas_gyro_x;
         cin.meas_gyro_y = (double)pout.meas_gyro_y;
         cin.meas_gyro_z = (double)pout.meas_gyro_z;
-        tde_tick(&fc, &cin, &cout);
+        status = tde_tick(&fc, &cin, &cout);
+        if (rec_in) copy_double_to_double(rec_in + k * 25, (const double*)(const void*)&cin, 25);
+        if (rec_out) {
+            copy_double_to_double(rec_out + k * 26, (const double*)(const void*)&cout, 25);
+            rec_out[k * 26 + 25] = (double)status;
+        }
         pin.cmd_F_1 = (double)cout.cmd_F_1;
         pin.cmd_F_2 = (double)cout.cmd_F_2;
         pin.cmd_F_3 = (double)cout.cmd_F_3;
@@ -2552,8 +2683,20 @@ MBD_EXPORT int mbd_rollout_euler_tde(const double* x0, const double* exo, long n
     return 0;
 }
 
+MBD_EXPORT int mbd_record_truth_tde(const double* x0, const double* exo, long n_ticks, const double* p,
+                            double* log, double* x_final, double* rec_in, double* rec_out);
+
 MBD_EXPORT int mbd_rollout_truth_tde(const double* x0, const double* exo, long n_ticks, const double* p,
                             double* log, double* x_final)
+{
+    return mbd_record_truth_tde(x0, exo, n_ticks, p, log, x_final, NULL, NULL);
+}
+
+/* The same closed loop, also recording per tick the controller's inputs (rec_in: n_ticks rows of
+ * 25) and outputs plus status (rec_out: n_ticks rows of 25 + 1), as
+ * the controller saw them (in its precision). */
+MBD_EXPORT int mbd_record_truth_tde(const double* x0, const double* exo, long n_ticks, const double* p,
+                            double* log, double* x_final, double* rec_in, double* rec_out)
 {
     truth_t pl;
     truth_params_t pp;
@@ -2774,7 +2917,12 @@ MBD_EXPORT int mbd_rollout_truth_tde(const double* x0, const double* exo, long n
         cin.meas_gyro_x = (double)pout.meas_gyro_x;
         cin.meas_gyro_y = (double)pout.meas_gyro_y;
         cin.meas_gyro_z = (double)pout.meas_gyro_z;
-        tde_tick(&fc, &cin, &cout);
+        status = tde_tick(&fc, &cin, &cout);
+        if (rec_in) copy_double_to_double(rec_in + k * 25, (const double*)(const void*)&cin, 25);
+        if (rec_out) {
+            copy_double_to_double(rec_out + k * 26, (const double*)(const void*)&cout, 25);
+            rec_out[k * 26 + 25] = (double)status;
+        }
         pin.cmd_F_1 = (double)cout.cmd_F_1;
         pin.cmd_F_2 = (double)cout.cmd_F_2;
         pin.cmd_F_3 = (double)cout.cmd_F_3;
