@@ -9,7 +9,7 @@ STAMP  := $(VENV)/.installed
 OUT    ?= results/sil
 ARGS   ?=
 
-.PHONY: help venv sil sil-literal codegen test tune bench clean distclean
+.PHONY: help venv sil sil-literal codegen fmu cosim test tune bench clean distclean
 
 help:            ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
@@ -33,6 +33,12 @@ test: $(STAMP)   ## run the test suite
 
 codegen: $(STAMP) ## generate C controllers and plants (double and float) into generated/, build the host library
 	$(PY) -m mbd codegen
+
+fmu: $(STAMP)    ## build FMI 2.0 and 3.0 Co-Simulation FMUs of the controllers and the plant into build/fmu
+	$(PY) -m mbd fmu
+
+cosim: $(STAMP)  ## fly every experiment as controller FMU + plant FMU in fmpy (our master) and via SSP; results/cosim
+	$(PY) -m mbd cosim $(ARGS)
 
 tune: $(STAMP)   ## tune both controllers with the same optimiser and budget; rewrites models/params/gains_*.toml
 	$(PY) -m mbd tune $(ARGS)

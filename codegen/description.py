@@ -44,6 +44,7 @@ class ParamDesc:
     lo: float
     hi: float
     default: float
+    tunable: bool = False   # may change while the controller runs (gains); switches and vehicle values may not
 
 
 @dataclass(frozen=True)
@@ -129,11 +130,12 @@ def _signals(items) -> tuple[SignalDesc, ...]:
     return tuple(SignalDesc(s.name, s.unit, s.doc, s.lo, s.hi, s.start) for s in items)
 
 
-def _params(block, values: dict[str, float]) -> tuple[ParamDesc, ...]:
+def _params(block, values: dict[str, float], fixed: frozenset[str] = frozenset()) -> tuple[ParamDesc, ...]:
     out = []
     for p in block.params:
         v = values.get(p.name, p.default)
-        out.append(ParamDesc(p.name, p.unit, p.doc, p.lo, p.hi, float("nan") if v is None else float(v)))
+        tunable = p.default is None and p.name not in fixed
+        out.append(ParamDesc(p.name, p.unit, p.doc, p.lo, p.hi, float("nan") if v is None else float(v), tunable))
     return tuple(out)
 
 
@@ -155,7 +157,8 @@ DESIGN_SECTIONS = {
 
 def controller_description(prefix: str, label: str, blocks: list[DiscreteBlock], tick_s: float,
                            param_values: dict[str, dict[str, float]], functions: dict[str, ca.Function],
-                           motor_outputs: tuple[str, ...], motor_limit: tuple[str, str]) -> ControllerDesc:
+                           motor_outputs: tuple[str, ...], motor_limit: tuple[str, str],
+                           fixed_params: frozenset[str] = frozenset()) -> ControllerDesc:
     """Description of a multirate controller made of ``blocks`` (run in that order)."""
     produced: dict[str, str] = {}
     for b in blocks:
@@ -179,7 +182,8 @@ def controller_description(prefix: str, label: str, blocks: list[DiscreteBlock],
                     seen.add(s.name)
                     inputs.append(s)
         steps.append(StepDesc(b.name, b.doc, b.period_s, every, FunctionDesc.of(functions[b.name]), tuple(src),
-                              _signals(b.states), _signals(b.outputs), _params(b, param_values[b.name])))
+                              _signals(b.states), _signals(b.outputs),
+                              _params(b, param_values[b.name], fixed_params)))
     outputs = tuple(o for st in steps for o in st.outputs)
     return ControllerDesc(prefix, label, tick_s, frame, _signals(inputs), outputs, tuple(motor_outputs),
                           motor_limit, tuple(steps),

@@ -98,7 +98,7 @@ def build_models(vehicle: dict[str, float] | None = None) -> list[Model]:
             fns = {b.name: _renamed(b.step, f"{prefix}_{b.name}_step") for b in blocks}
             desc = controller_description(prefix, kind.label, blocks, PLANT_DT_S, values, fns,
                                           tuple(s.name for s in att.outputs if s.name.startswith("cmd_F_")),
-                                          (att.name, "F_max"))
+                                          (att.name, "F_max"), frozenset(vehicle))
             models.append(Model(desc, list(fns.values()), "controller", key, variant, real))
     for key, make in PLANTS.items():
         plant = make()

@@ -115,5 +115,31 @@ def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print) -> 
             out["experiments"].setdefault(name, {})[ctrl] = {"sim_s": sim_s, "wall_median_s": med,
                                                              "rtf": sim_s / med, "walls_s": walls}
             echo(f"  {name:18s} {ctrl:10s} {sim_s:9.1f}s {med * 1e3:12.1f}ms {sim_s / med:16.0f}x")
+    out["cosim"] = cosim_speed(echo=echo)
     out["steps"] = step_costs(repeats, echo=echo)
+    return out
+
+
+def cosim_speed(scenario: str = "hover_gusts", repeats: int = 3, echo=print) -> dict:
+    """Wall time and real-time factor of the co-simulated experiment (FMUs, our master) beside the SIL."""
+    sc = load_scenario(scenario)
+    vehicle = load_vehicle()
+    out = {}
+    echo("")
+    echo(f"  co-simulation of {scenario} ({sc.duration_s:g} s), medians of {repeats}:")
+    for ctrl in CONTROLLERS:
+        row = {}
+        for backend in ("casadi", "fmi2", "fmi3"):
+            sim = Simulator(plant="truth", controller=ctrl, backend=backend)
+            veh = scenario_vehicle(sc, vehicle)
+            exo = signals(sc, sim.loop.exo.names, sim.loop.dt)
+            p = sim.param_vector(veh, load_gains(ctrl))
+            x0 = sim.initial_state(veh, sc.start_position, sc.start_yaw)
+            walls = [sim.run(exo, p, x0).run_s for _ in range(repeats)]
+            med = statistics.median(walls)
+            row[backend] = {"wall_median_s": med, "rtf": sc.duration_s / med}
+        out[ctrl] = row
+        echo(f"  {ctrl:4s} SIL {row['casadi']['rtf']:7.0f}x   FMI 2.0 cosim {row['fmi2']['rtf']:5.1f}x "
+             f"({row['fmi2']['wall_median_s']:.2f} s)   FMI 3.0 cosim {row['fmi3']['rtf']:5.1f}x "
+             f"({row['fmi3']['wall_median_s']:.2f} s)   ratio {row['casadi']['rtf'] / row['fmi2']['rtf']:.0f}x")
     return out

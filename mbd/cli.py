@@ -1,4 +1,4 @@
-"""Command line: `mbd sil`, `mbd codegen`, `mbd tune`, `mbd bench`, `mbd scenarios`."""
+"""Command line: `mbd sil`, `mbd codegen`, `mbd fmu`, `mbd cosim`, `mbd tune`, `mbd bench`, `mbd scenarios`."""
 from __future__ import annotations
 
 import argparse
@@ -49,10 +49,11 @@ def main(argv=None) -> int:
     sil.add_argument("--variant", default="refined", choices=list(VARIANTS),
                      help="; ".join(f"{k}: {v}" for k, v in VARIANT_DOCS.items()))
     sil.add_argument("--seed", type=int, default=None, help="override every scenario's seed")
-    sil.add_argument("--backend", default="casadi", choices=["casadi", "c", "c-float"],
+    sil.add_argument("--backend", default="casadi", choices=["casadi", "c", "c-float", "fmi2", "fmi3"],
                      help="casadi: rollout generated from the blocks (default); c: the generated C controller "
                           "and plant (generated/, run `make codegen` after changing a model); c-float: the "
-                          "generated float controller with the double plant")
+                          "generated float controller with the double plant; fmi2/fmi3: controller and plant FMUs "
+                          "co-simulated by our master")
     sil.add_argument("--out", default="results/sil", help="output folder (default results/sil)")
     sil.add_argument("--set", action="append", metavar="BLOCK.PARAM=VALUE",
                      help="override one parameter, e.g. fpid_tde.m_bar=0.4 or truth.tau_motor=0.05")
@@ -73,6 +74,13 @@ def main(argv=None) -> int:
     cg.add_argument("--out", default=None, help="output folder (default: generated/)")
     cg.add_argument("--no-build", action="store_true", help="do not build the host shared library")
 
+    fmu = sub.add_parser("fmu", help="build the FMI 2.0 and 3.0 Co-Simulation FMUs into build/fmu")
+    fmu.add_argument("--out", default=None, help="output folder (default build/fmu)")
+    cos = sub.add_parser("cosim", help="fly every experiment as controller FMU + plant FMU (our master), "
+                                       "and one through fmpy.ssp")
+    cos.add_argument("--fmi", type=int, default=2, choices=[2, 3], help="FMI version of the FMUs (default 2)")
+    cos.add_argument("--out", default="results/cosim", help="output folder (default results/cosim)")
+
     sub.add_parser("scenarios", help="list the scenario files")
     args = ap.parse_args(argv)
     try:
@@ -91,6 +99,14 @@ def main(argv=None) -> int:
         elif args.cmd == "codegen":
             from mbd.codegen.generate import GENERATED, run_codegen
             run_codegen(Path(args.out) if args.out else GENERATED, build=not args.no_build)
+        elif args.cmd == "fmu":
+            from mbd.fmu import OUT_DIR, build_fmus
+            out = Path(args.out) if args.out else OUT_DIR
+            print(f"building FMUs into {out}")
+            build_fmus(out)
+        elif args.cmd == "cosim":
+            from mbd.cosim import run_cosim
+            run_cosim(Path(args.out), args.fmi)
         elif args.cmd == "scenarios":
             from mbd.scenario import load_scenario
             for n in list_scenarios():

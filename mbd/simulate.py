@@ -69,7 +69,7 @@ class SimResult:
         return name in self.names
 
 
-BACKENDS = ("casadi", "c", "c-float")
+BACKENDS = ("casadi", "c", "c-float", "fmi2", "fmi3")
 
 
 class Simulator:
@@ -77,7 +77,8 @@ class Simulator:
 
     backend ``casadi``: the CasADi rollout generated from the blocks (default);
     ``c``: the generated C controller and plant (generated/, double);
-    ``c-float``: the generated float controller with the double plant.
+    ``c-float``: the generated float controller with the double plant;
+    ``fmi2`` / ``fmi3``: controller FMU and plant FMU co-simulated by our master (mbd/cosim.py).
     """
 
     def __init__(self, plant: str = "truth", controller: str = "tde", dt: float = PLANT_DT_S,
@@ -103,6 +104,13 @@ class Simulator:
             self.emit_s = time.perf_counter() - t0
             self.build = cbuild.compile_shared(source, fn.name())
             self._fn = cbuild.CFunction(self.build.path, fn)
+        elif backend.startswith("fmi"):
+            from mbd.fmu import build_fmus
+            self.emit_s = 0.0
+            self.build = None
+            version = int(backend[3])
+            paths = build_fmus(versions=(version,), keys=(controller, plant), echo=lambda *a: None)
+            self._fmus = (paths[(controller, version)], paths[(plant, version)], version)
         else:
             from mbd.codegen.generate import build_host_library
             self.emit_s = 0.0
@@ -197,6 +205,15 @@ class Simulator:
         res = self._run_c(exo, params, x0, rec_in, rec_out)
         return res, rec_in, rec_out
 
+    def _run_fmu(self, exo: np.ndarray, params: np.ndarray, x0: np.ndarray) -> SimResult:
+        from mbd.cosim import run_master
+        ctrl_fmu, plant_fmu, version = self._fmus
+        log, x_final, run_s = run_master(self.loop, ctrl_fmu, plant_fmu, version, exo, params, x0)
+        t = np.arange(log.shape[0]) * self.loop.log_every * self.loop.dt
+        res = SimResult(t, log, self.loop.log.names, self.loop.log.units, x_final, run_s)
+        res.meta["final_state_time_s"] = exo.shape[0] * self.loop.dt
+        return res
+
     def _run_c(self, exo: np.ndarray, params: np.ndarray, x0: np.ndarray, rec_in=None, rec_out=None) -> SimResult:
         """The whole flight in one call of the generated closed loop."""
         loop = self.loop
@@ -232,6 +249,8 @@ class Simulator:
             raise ValueError(f"exogenous signals must be (n_ticks, {n_exo}); got {exo.shape}")
         if not np.all(np.isfinite(exo)):
             raise ValueError("exogenous signals contain non-finite values")
+        if self.backend.startswith("fmi"):
+            return self._run_fmu(exo, params, x0)
         if self.backend != "casadi":
             return self._run_c(exo, params, x0)
         n_ticks = exo.shape[0]

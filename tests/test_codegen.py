@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import max_rel_diff, until_ground_contact
 
 from mbd.blocks import ModelError
 from mbd.codegen import generate as gen
@@ -123,14 +124,6 @@ def _flights():
     return out
 
 
-def _until_ground_contact(res, *logs):
-    """Samples before the first ground contact: at impact the accelerometer leaves its valid range
-    (tens of g), the generated controller refuses the input by design and the CasADi model has no such check."""
-    hit = np.nonzero(res["p_z"] <= 0.0)[0]
-    n = hit[0] if hit.size else len(res.t)
-    return [lg[:n] for lg in logs]
-
-
 @pytest.mark.parametrize("controller", ["tde", "pid"])
 def test_double_c_backend_matches_the_simulation(controller):
     """Every flight of `make sil`: the generated double C equals the CasADi rollout to 1e-9 relative
@@ -139,11 +132,9 @@ def test_double_c_backend_matches_the_simulation(controller):
     ref, c = simulator("truth", controller, "casadi"), simulator("truth", controller, "c")
     for sc in _flights():
         ra = fly(ref, sc, vehicle, gains)
-        a, b = _until_ground_contact(ra, ra.log, fly(c, sc, vehicle, gains).log)
-        scale = np.maximum(np.max(np.abs(a), axis=0), 1e-300)
-        rel = np.max(np.abs(a - b), axis=0) / scale
-        worst = int(np.argmax(rel))
-        assert rel[worst] <= 1e-9, f"{sc.name}: {ref.loop.log.names[worst]} differs by {rel[worst]:.3g}"
+        a, b = until_ground_contact(ra, ra.log, fly(c, sc, vehicle, gains).log)
+        rel, worst = max_rel_diff(a, b)
+        assert rel <= 1e-9, f"{sc.name}: {ref.loop.log.names[worst]} differs by {rel:.3g}"
 
 
 def test_double_c_backend_matches_on_the_euler_plant_and_literal_laws():
@@ -151,10 +142,9 @@ def test_double_c_backend_matches_on_the_euler_plant_and_literal_laws():
     sc = load_scenario("crash_recovery")
     for plant, variant in (("euler", "refined"), ("truth", "literal")):
         ra = fly(simulator(plant, "tde", "casadi"), sc, vehicle, gains, variant)
-        a, b = _until_ground_contact(ra, ra.log, fly(simulator(plant, "tde", "c"), sc, vehicle, gains, variant).log)
+        a, b = until_ground_contact(ra, ra.log, fly(simulator(plant, "tde", "c"), sc, vehicle, gains, variant).log)
         assert len(a) > 1000
-        rel = np.max(np.abs(a - b) / np.maximum(np.max(np.abs(a), axis=0), 1e-300))
-        assert rel <= 1e-9, (plant, variant, rel)
+        assert max_rel_diff(a, b)[0] <= 1e-9, (plant, variant)
 
 
 def _close(a, b, abs_tol, rel_tol):

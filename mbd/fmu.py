@@ -1,0 +1,196 @@
+"""`make fmu`: FMI 2.0 and 3.0 Co-Simulation FMUs of the controllers and the plant.
+
+Each FMU = the static FMI shell (templates/fmu/fmi{2,3}_shell.c) + a model part
+rendered from the code-generation description (variable table, model.c,
+config.h, modelDescription.xml, buildDescription.xml) + the generated C of the
+model (generated/). Value references, names, units, causality and start
+values all come from the description's signal and parameter tables.
+"""
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import fmpy
+import jinja2
+
+from mbd import cbuild
+from mbd.codegen.description import ControllerDesc, PlantDesc
+from mbd.codegen.generate import GENERATED, TEMPLATES, build_models, with_hash, emit_math, validate
+
+FMU_TEMPLATES = TEMPLATES / "fmu"
+FMI_HEADERS = Path(fmpy.__file__).parent / "c-code"
+OUT_DIR = Path(__file__).resolve().parent.parent / "build" / "fmu"
+FMU_MODELS = ("tde", "pid", "truth")     # controllers and the truth plant
+HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+           3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
+BINARY_DIR = {2: fmpy.platform, 3: fmpy.platform_tuple}
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    key: str          # tde | pid | truth
+    fmi_version: int  # 2 | 3
+
+    @property
+    def identifier(self) -> str:
+        return f"mbd_{self.key}"
+
+    @property
+    def filename(self) -> str:
+        return f"{self.identifier}_fmi{self.fmi_version}.fmu"
+
+
+def _c_num(v: float) -> str:
+    if v == math.inf:
+        return "HUGE_VAL"
+    if v == -math.inf:
+        return "-HUGE_VAL"
+    return repr(float(v))
+
+
+def _var(name, causality, variability, unit, description, start=None, lo=-math.inf, hi=math.inf,
+         set_expr=None, get_expr="0.0", init_expr=None) -> dict:
+    return dict(name=name, causality=causality, variability=variability, unit=unit, description=description,
+                start=None if start is None else repr(float(start)), start_c=None if start is None else repr(float(start)),
+                min=None if not math.isfinite(lo) else repr(float(lo)), max=None if not math.isfinite(hi) else repr(float(hi)),
+                c_lo=_c_num(lo), c_hi=_c_num(hi), set_expr=set_expr, get_expr=get_expr, init_expr=init_expr,
+                c_causality={"parameter": "CAUSALITY_PARAMETER", "input": "CAUSALITY_INPUT",
+                             "output": "CAUSALITY_OUTPUT", "independent": "CAUSALITY_INDEPENDENT"}[causality],
+                c_variability={"fixed": "VARIABILITY_FIXED", "tunable": "VARIABILITY_TUNABLE",
+                               "discrete": "VARIABILITY_DISCRETE", "continuous": "VARIABILITY_CONTINUOUS"}[variability],
+                initial2="exact" if causality == "parameter" else None,
+                initial3="exact" if causality == "parameter" else None)
+
+
+def variable_table(desc: ControllerDesc | PlantDesc) -> list[dict]:
+    """The FMU's variables in value-reference order, from the description's tables."""
+    vars_: list[dict] = []
+    if isinstance(desc, ControllerDesc):
+        for s in desc.inputs:
+            vars_.append(_var(s.name, "input", "continuous", s.unit, s.doc, s.start, set_expr=f"m->in.{s.name}",
+                              get_expr=f"m->in.{s.name}", init_expr=f"m->in.{s.name}"))
+        for s in desc.outputs:
+            vars_.append(_var(s.name, "output", "discrete", s.unit, s.doc, get_expr=f"m->out.{s.name}"))
+        vars_.append(_var("status", "output", "discrete", "1",
+                          "status bits of the last tick: 1 input refused, 2 output refused", get_expr="m->status"))
+        for st in desc.steps:
+            for q in st.params:
+                vars_.append(_var(f"{st.block}.{q.name}", "parameter", "tunable" if q.tunable else "fixed", q.unit,
+                                  q.doc, q.default, q.lo, q.hi, set_expr=f"m->prm.{st.block}.{q.name}",
+                                  get_expr=f"m->prm.{st.block}.{q.name}"))
+    else:
+        for s in desc.inputs:
+            vars_.append(_var(s.name, "input", "continuous", s.unit, s.doc, s.start, set_expr=f"m->in.{s.name}",
+                              get_expr=f"m->in.{s.name}", init_expr=f"m->in.{s.name}"))
+        for s in desc.outputs:
+            vars_.append(_var(s.name, "output", "continuous", s.unit, s.doc, get_expr=f"m->out.{s.name}"))
+        for s in desc.states:
+            vars_.append(_var(s.name, "output", "continuous", s.unit, s.doc, get_expr=f"m->core.x.s.{s.name}"))
+        for q in desc.params:
+            vars_.append(_var(q.name, "parameter", "fixed", q.unit, q.doc, q.default, q.lo, q.hi,
+                              set_expr=f"m->prm.{q.name}", get_expr=f"m->prm.{q.name}"))
+        for s in desc.states:
+            vars_.append(_var(f"init_{s.name}", "parameter", "fixed", s.unit, f"initial value of {s.name}", s.start,
+                              set_expr=f"m->x_init.{s.name}", get_expr=f"m->x_init.{s.name}",
+                              init_expr=f"m->x_init.{s.name}"))
+    vars_.append(_var("time", "independent", "continuous", "s", "simulation time", get_expr="m->time"))
+    for i, v in enumerate(vars_):
+        v["vr"] = i
+    names = [v["name"] for v in vars_]
+    if len(set(names)) != len(names):
+        raise ValueError(f"{desc.prefix}: duplicate FMU variable names")
+    return vars_
+
+
+def _guid(model_hash: str, version: int) -> str:
+    h = model_hash
+    return "{" + f"{h[:8]}-{h[8:12]}-{h[12:16]}-{h[16:20]}-{h[20:32]}" + "}" + ("" if version == 2 else "")
+
+
+def _descriptions() -> dict[str, tuple]:
+    out = {}
+    for m in build_models():
+        if m.variant != "f64" or m.key not in FMU_MODELS:
+            continue
+        validate(m.desc)
+        m.desc = with_hash(m.desc, [emit_math(m.functions, f"{m.desc.prefix}_math", m.real)])
+        out[m.key] = (m, m.desc)
+    return out
+
+
+def render_fmu(spec: FmuSpec, model, desc, root: Path) -> None:
+    """Write the unzipped FMU into ``root`` (modelDescription, sources, binary)."""
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(FMU_TEMPLATES)), undefined=jinja2.StrictUndefined,
+                             keep_trailing_newline=True)
+    kind = "controller" if isinstance(desc, ControllerDesc) else "plant"
+    folder = spec.key if kind == "controller" else "plant"
+    api = desc.prefix
+    vars_ = variable_table(desc)
+    tick_s = desc.tick_s if kind == "controller" else desc.dt_s
+    guid = _guid(desc.model_hash, spec.fmi_version)
+    sources = [f"fmi{spec.fmi_version}_shell.c", "model.c", f"{api}.c", f"{api}_math.c"]
+    ctx = dict(id=spec.identifier, guid=guid, label=f"{kind}: {desc.label}", generator=desc.generator,
+               kind=kind, api=api, vars=vars_, tick_s=repr(tick_s), tick_ms=f"{tick_s * 1e3:g}",
+               units=sorted({v["unit"] for v in vars_ if v["unit"]}), sources=sources, stop_time="10.0",
+               fmi_version=spec.fmi_version)
+    src = root / "sources"
+    src.mkdir(parents=True)
+    (src / "model.c").write_text(env.get_template("model.c.j2").render(**ctx))
+    (src / "config.h").write_text(env.get_template("config.h.j2").render(**ctx))
+    shutil.copy(FMU_TEMPLATES / f"fmi{spec.fmi_version}_shell.c", src)
+    shutil.copy(FMU_TEMPLATES / "fmu_model.h", src)
+    for h in HEADERS[spec.fmi_version]:
+        shutil.copy(FMI_HEADERS / h, src)
+    for f in (f"{api}.h", f"{api}.c", f"{api}_math.c"):
+        shutil.copy(GENERATED / folder / f, src)
+    md = env.get_template(f"modelDescription{spec.fmi_version}.xml.j2").render(**ctx)
+    (root / "modelDescription.xml").write_text(md)
+    if spec.fmi_version == 3:
+        (src / "buildDescription.xml").write_text(env.get_template("buildDescription.xml.j2").render(**ctx))
+    info = cbuild.compile_files([src / s for s in sources], f"fmu_{spec.identifier}_fmi{spec.fmi_version}",
+                                include_dirs=[src])
+    bindir = root / "binaries" / BINARY_DIR[spec.fmi_version]
+    bindir.mkdir(parents=True)
+    shutil.copy(info.path, bindir / f"{spec.identifier}.so")
+
+
+def zip_dir(root: Path, target: Path, include_binaries: bool = True) -> None:
+    """Deterministic zip (sorted entries, fixed timestamps), written atomically."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=".tmp")
+    os.close(fd)
+    try:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+            for p in sorted(root.rglob("*")):
+                rel = p.relative_to(root).as_posix()
+                if p.is_dir() or (not include_binaries and rel.startswith("binaries/")):
+                    continue
+                zi = zipfile.ZipInfo(rel, date_time=(2024, 1, 1, 0, 0, 0))
+                zi.compress_type = zipfile.ZIP_DEFLATED
+                zi.external_attr = 0o644 << 16
+                z.writestr(zi, p.read_bytes())
+        os.replace(tmp, target)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def build_fmus(out: Path = OUT_DIR, versions=(2, 3), keys=FMU_MODELS, echo=print) -> dict[tuple[str, int], Path]:
+    descs = _descriptions()
+    paths = {}
+    for key in keys:
+        model, desc = descs[key]
+        for v in versions:
+            spec = FmuSpec(key, v)
+            with tempfile.TemporaryDirectory() as tmp:
+                render_fmu(spec, model, desc, Path(tmp))
+                zip_dir(Path(tmp), out / spec.filename)
+            paths[(key, v)] = out / spec.filename
+            echo(f"  {spec.filename}")
+    return paths

@@ -1,0 +1,17 @@
+"""Comparisons shared by the back-to-back tests."""
+import numpy as np
+
+
+def until_ground_contact(res, *logs):
+    """Samples before the first ground contact: at impact the accelerometer leaves its valid range
+    (tens of g), the generated controller refuses the input by design and the CasADi model has no such check."""
+    hit = np.nonzero(res["p_z"] <= 0.0)[0]
+    n = hit[0] if hit.size else len(res.t)
+    return [lg[:n] for lg in logs]
+
+
+def max_rel_diff(a: np.ndarray, b: np.ndarray) -> tuple[float, int]:
+    """Largest difference relative to each signal's largest magnitude, and that signal's column."""
+    rel = np.max(np.abs(a - b), axis=0) / np.maximum(np.max(np.abs(a), axis=0), 1e-300)
+    worst = int(np.argmax(rel))
+    return float(rel[worst]), worst
