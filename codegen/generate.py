@@ -11,10 +11,8 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
 import shutil
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +24,7 @@ from mbd import cbuild
 from mbd.codegen.description import (ControllerDesc, PlantDesc, controller_description, plant_description,
                                      validate, with_hash)
 from mbd.compose import compose
+from mbd.fsutil import swap_in, temp_dir_beside
 from mbd.integrators import rk4_tick
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.vehicle import PLANTS
@@ -272,22 +271,13 @@ def generate_models(vehicle=None) -> tuple[list[Model], dict[str, str]]:
 
 def write_tree(files: dict[str, str], out: Path) -> None:
     """Write all files to a temporary sibling folder, then swap it in whole."""
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}."))
+    tmp = temp_dir_beside(out)
     try:
         for rel, text in files.items():
             path = tmp / rel
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(text)
-        if out.exists():
-            old = out.with_name(f".{out.name}.old")
-            shutil.rmtree(old, ignore_errors=True)
-            os.replace(out, old)
-            os.replace(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
+        swap_in(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

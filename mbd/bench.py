@@ -11,7 +11,6 @@ import statistics
 import tempfile
 import time
 
-from mbd import cbuild
 from mbd.models.controllers import CONTROLLERS
 from mbd.runner import scenario_vehicle
 from mbd.scenario import load_scenario, signals
@@ -38,7 +37,6 @@ def step_costs(repeats: int = 5, n_steps: int = 20000, echo=print) -> dict:
     import ctypes
 
     import casadi as ca
-    import numpy as np
 
     from mbd.codegen.generate import build_host_library, build_models
     lib = ctypes.CDLL(str(build_host_library().path))

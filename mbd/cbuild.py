@@ -47,32 +47,22 @@ class BuildInfo:
 
 
 def compile_shared(source: str, name: str, cflags: tuple[str, ...] = DEFAULT_CFLAGS) -> BuildInfo:
-    """Compile C source to a shared library in the cache (atomic; reused)."""
-    cc = os.environ.get("CC", "cc")
-    key = hashlib.sha256((source + "\0" + cc + " " + " ".join(cflags)).encode()).hexdigest()[:20]
-    out_dir = cache_dir()
-    lib = out_dir / f"{name}-{key}.so"
-    if lib.exists():
-        return BuildInfo(lib, False, 0.0)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
-        src = Path(tmp) / f"{name}.c"
-        src.write_text(source)
-        tmp_lib = Path(tmp) / "lib.so"
-        cmd = [cc, *cflags, "-o", str(tmp_lib), str(src), "-lm"]
-        res = subprocess.run(cmd, capture_output=True, text=True)
-        if res.returncode != 0:
-            raise RuntimeError(f"compiling {name} failed ({' '.join(cmd)}):\n{res.stderr[-4000:]}")
-        os.replace(tmp_lib, lib)
-    return BuildInfo(lib, True, time.perf_counter() - t0)
+    """Compile one C source text to a shared library in the cache (atomic; reused)."""
+    src_dir = cache_dir() / "src"
+    src_dir.mkdir(parents=True, exist_ok=True)
+    path = src_dir / f"{name}-{hashlib.sha256(source.encode()).hexdigest()[:20]}.c"
+    if not path.exists():
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(source)
+        os.replace(tmp, path)
+    return compile_files([path], name, cflags=cflags)
 
 
 def compile_files(sources: list[Path], name: str, include_dirs=(), cflags: tuple[str, ...] = DEFAULT_CFLAGS,
                   extra: tuple[str, ...] = ()) -> BuildInfo:
     """Compile several C files into one shared library in the cache (reused)."""
     cc = os.environ.get("CC", "cc")
-    texts = [(str(Path(s).name), Path(s).read_text()) for s in sources]
+    texts = [(Path(s).name.split("-")[0], Path(s).read_text()) for s in sources]
     key_src = "\0".join(n + "\0" + t for n, t in texts) + "\0" + cc + " " + " ".join(cflags + tuple(extra))
     key = hashlib.sha256(key_src.encode()).hexdigest()[:20]
     out_dir = cache_dir()

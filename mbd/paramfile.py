@@ -10,13 +10,12 @@ finite number, inside the allowed range, the declared unit, a source line.
 """
 from __future__ import annotations
 
-import os
-import tempfile
 import tomllib
 from pathlib import Path
 from typing import Sequence
 
 from mbd.blocks import ModelError, Param
+from mbd.fsutil import atomic_write_text
 
 ENTRY_KEYS = {"value", "unit", "source"}
 
@@ -74,16 +73,3 @@ def write_params(path: Path, table: Sequence[Param], values: dict[str, float], s
                   f'source = "{sources.get(prm.name, "")}"']
     text = "\n".join(lines).lstrip("\n") + "\n"
     atomic_write_text(Path(path), text)
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise

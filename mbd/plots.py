@@ -1,7 +1,6 @@
 """PNG plots in the manner of the paper's Figs. 9-11 (reference vs both controllers)."""
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import matplotlib

@@ -9,7 +9,7 @@ scenario and seed. Unknown keys and bad values are rejected naming the key.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 

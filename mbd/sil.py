@@ -2,16 +2,15 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
 from mbd import plots, report
+from mbd.fsutil import swap_in, temp_dir_beside
 from mbd.metrics import flight_metrics
 from mbd.models.controllers import CONTROLLERS
 from mbd.runner import fly, simulator
@@ -71,8 +70,7 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
     out = Path(out)
     vehicle = load_vehicle()
     gains = {c: load_gains(c) for c in controllers}
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}."))
+    tmp = temp_dir_beside(out)
     t_start = time.perf_counter()
     summary: dict = {}
     timing: dict = {}
@@ -129,14 +127,7 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
         if sweep:
             md += ["## Motor-off sweep from 5 m (paper 4.2.2)", "", sweep, ""]
         (tmp / "table.md").write_text("\n".join(md))
-        if out.exists():
-            old = out.with_name(f".{out.name}.old")
-            shutil.rmtree(old, ignore_errors=True)
-            os.replace(out, old)
-            os.replace(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
+        swap_in(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -9,7 +9,6 @@ import shutil
 import subprocess
 from pathlib import Path
 
-import numpy as np
 import pytest
 from helpers import max_rel_diff, until_ground_contact
 
@@ -17,8 +16,8 @@ from mbd.blocks import ModelError
 from mbd.codegen import generate as gen
 from mbd.codegen.description import validate
 from mbd.metrics import flight_metrics
-from mbd.runner import fly, scenario_vehicle, simulator
-from mbd.scenario import load_scenario, signals
+from mbd.runner import fly, simulator
+from mbd.scenario import load_scenario
 from mbd.simulate import load_gains, load_vehicle
 from mbd.sil import PAPER_EXPERIMENTS
 

@@ -19,9 +19,9 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
 from mbd.fmu import FMU_MODELS, build_fmus
-from mbd.runner import fly, scenario_vehicle, simulator
+from mbd.runner import scenario_vehicle, simulator
 from mbd.scenario import load_scenario, signals
-from mbd.simulate import Simulator, load_gains, load_vehicle
+from mbd.simulate import load_gains, load_vehicle
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -209,8 +209,6 @@ def test_random_call_sequences_under_sanitizers(fmus, tmp_path, key, version):
 def test_ssp_runs_the_loop_with_one_step_of_delay(tmp_path):
     """fmpy.ssp's Jacobi master: same system, 0.5 ms delay each way; figures close, not equal."""
     from mbd.cosim import run_ssp, ssp_parameters, write_ssp
-    from mbd.metrics import flight_metrics
-    from mbd.simulate import SimResult
     sim = simulator("truth", "tde")
     sc = load_scenario("hover_gusts")
     veh = scenario_vehicle(sc, load_vehicle())
