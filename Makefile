@@ -9,7 +9,7 @@ STAMP  := $(VENV)/.installed
 OUT    ?= results/sil
 ARGS   ?=
 
-.PHONY: help venv sil sil-literal codegen fmu cosim test tune bench clean distclean
+.PHONY: help venv sil sil-literal codegen fmu cosim cross pil test tune bench clean distclean
 
 help:            ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
@@ -39,6 +39,12 @@ fmu: $(STAMP)    ## build FMI 2.0 and 3.0 Co-Simulation FMUs of the controllers 
 
 cosim: $(STAMP)  ## fly every experiment as controller FMU + plant FMU in fmpy (our master) and via SSP; results/cosim
 	$(PY) -m mbd cosim $(ARGS)
+
+cross: $(STAMP)  ## cross-compile the float controllers for a Cortex-M4F (arm-none-eabi-gcc); size and stack report in build/cross
+	$(PY) -m mbd cross
+
+pil: $(STAMP)    ## run them on an emulated STM32F405 (QEMU netduinoplus2) against host and double builds; instructions vs budgets in build/pil
+	$(PY) -m mbd pil
 
 tune: $(STAMP)   ## tune both controllers with the same optimiser and budget; rewrites models/params/gains_*.toml
 	$(PY) -m mbd tune $(ARGS)

@@ -62,6 +62,11 @@ def emit_math(functions: list[ca.Function], name: str, real: str) -> str:
     src = re.sub(r"(_release\(int mem\) \{\n)", r"\1  (void)mem;\n", src)
     if real == "float":
         src = to_single_precision(src)
+        # fminf/fmaxf are library calls on a Cortex-M4F (about 40 instructions in newlib); a
+        # comparison is a few. Same result for ordered operands; inputs are validated upstream and
+        # a non-finite output is refused by the controller's tick.
+        src = src.replace("  return fmaxf(x, y);", "  return x > y ? x : y;")
+        src = src.replace("  return fminf(x, y);", "  return x < y ? x : y;")
         leftover = re.findall(r"(?<![\w.])(?:" + "|".join(MATH_FUNCTIONS) + r")\(", src)
         if leftover:  # pragma: no cover - guards the substitution above
             raise RuntimeError(f"{name}: double math left in the float variant: {sorted(set(leftover))}")

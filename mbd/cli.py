@@ -1,4 +1,5 @@
-"""Command line: `mbd sil`, `mbd codegen`, `mbd fmu`, `mbd cosim`, `mbd tune`, `mbd bench`, `mbd scenarios`."""
+"""Command line: `mbd sil`, `mbd codegen`, `mbd fmu`, `mbd cosim`, `mbd cross`, `mbd pil`, `mbd tune`, `mbd bench`,
+`mbd scenarios`."""
 from __future__ import annotations
 
 import argparse
@@ -81,6 +82,10 @@ def main(argv=None) -> int:
     cos.add_argument("--fmi", type=int, default=2, choices=[2, 3], help="FMI version of the FMUs (default 2)")
     cos.add_argument("--out", default="results/cosim", help="output folder (default results/cosim)")
 
+    sub.add_parser("cross", help="cross-compile the float controllers for a Cortex-M4F; size and stack report")
+    sub.add_parser("pil", help="processor-in-the-loop on QEMU netduinoplus2 (STM32F405) against host and "
+                               "double builds; instruction counts against the loop budgets")
+
     sub.add_parser("scenarios", help="list the scenario files")
     args = ap.parse_args(argv)
     try:
@@ -107,6 +112,12 @@ def main(argv=None) -> int:
         elif args.cmd == "cosim":
             from mbd.cosim import run_cosim
             run_cosim(Path(args.out), args.fmi)
+        elif args.cmd == "cross":
+            from mbd import cross
+            return cross.main()
+        elif args.cmd == "pil":
+            from mbd import pil
+            return pil.main()
         elif args.cmd == "scenarios":
             from mbd.scenario import load_scenario
             for n in list_scenarios():

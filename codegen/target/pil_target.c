@@ -6,15 +6,16 @@
  * to, files in the directory QEMU was started in).
  *
  * Instruction counter: TIM2, a 32-bit timer, free-running with prescaler 0.
- * QEMU clocks the STM32F4 timers from its virtual clock at 1 GHz, and with
+ * QEMU (7.2) clocks the STM32F4 timers at 1 GHz of its virtual clock, and with
  * `-icount shift=0` the virtual clock advances exactly 1 ns per executed
- * instruction, so TIM2 counts instructions, deterministically (QEMU makes
- * every device access the last instruction of its translation block, so the
- * count is exact at the read). pil_counter_nop100() checks this on every run:
- * the difference across 100 NOPs must be 100. (DWT CYCCNT is not modelled by
- * QEMU, and SysTick counts 168 MHz ticks of the same clock, 0.168 per
- * instruction, too coarse.) These are instructions, not cycles: on the real
- * Cortex-M4F most instructions take one cycle, loads, branches and divides more.
+ * instruction and is exact at every device access, so TIM2 counts executed
+ * instructions, the same on every run. pil_counter_nop100() checks this on
+ * every run: 100 NOPs must count 100. Alternatives measured and rejected:
+ * DWT CYCCNT is not modelled (reads 0); SysTick on the processor clock counts
+ * 168 MHz ticks of the same virtual clock (169 for 1003 instructions), too
+ * coarse; without -icount, TIM2 follows the host's wall clock.
+ * These are instructions, not cycles: on the real Cortex-M4F most instructions
+ * take one cycle; loads, taken branches, VDIV and VSQRT take more.
  */
 #include <stdint.h>
 

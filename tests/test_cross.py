@@ -1,0 +1,228 @@
+"""Cross build for a Cortex-M4F and processor-in-the-loop on an emulated STM32F405 (`make cross`, `make pil`).
+
+Needs gcc-arm-none-eabi, libnewlib-arm-none-eabi and qemu-system-arm (and newlib-source for the host
+build with the target's math library). Without them these tests are skipped with the apt-get line to
+run, except in CI (CI=true), where a missing tool is a failure.
+
+One PIL session (both controllers, the crash recovery and the spiral, a corrupted record, each run twice
+on the target) is shared by the tests; they check the arrays it returns, not only its report.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+
+import numpy as np
+import pytest
+
+from mbd import cross, pil
+
+IN_CI = os.environ.get("CI") == "true"
+CONTROLLERS = ("tde", "pid")
+
+
+def _missing(what: str) -> None:
+    if IN_CI:
+        pytest.fail(f"{what} (CI must have the cross toolchain: see .ci/run)")
+    pytest.skip(what)
+
+
+@pytest.fixture(scope="module")
+def toolchain():
+    miss = pil.missing_packages()
+    if miss:
+        _missing(f"cross/PIL tests need {', '.join(miss)}: "
+                 f"apt-get install {' '.join(pil.APT_PACKAGES)} {pil.NEWLIB_SOURCE_PACKAGE}")
+
+
+@pytest.fixture(scope="module")
+def cross_report(toolchain, tmp_path_factory):
+    out = tmp_path_factory.mktemp("cross")
+    return out, cross.run_cross(out, quiet=True)
+
+
+@pytest.fixture(scope="module")
+def session(toolchain, tmp_path_factory):
+    out = tmp_path_factory.mktemp("pil")
+    res = pil.session(out, CONTROLLERS, log=lambda *a: None)
+    res["out"] = out
+    return res
+
+
+def _runs(session, corrupted=None):
+    for (name, rec), d in session["data"].items():
+        if corrupted is None or corrupted == bool(d["record"].corrupted):
+            yield name, rec, d
+
+
+# --- make cross ------------------------------------------------------------------------
+def test_cross_builds_library_header_size_and_stack_report(cross_report):
+    out, rep = cross_report
+    assert (out / "REPORT.md").exists() and (out / "report.json").exists()
+    text = (out / "REPORT.md").read_text()
+    for lib in rep["libraries"]:
+        p = lib["prefix"]
+        assert (out / f"lib{p}.a").exists() and (out / f"{p}.h").exists()
+        t = lib["size"]["total"]
+        assert t["text"] > 1000 and t["data"] >= 0 and t["bss"] >= 0
+        assert {o["object"] for o in lib["size"]["objects"]} == {f"{p}.o", f"{p}_math.o"}
+        funcs = {r["function"]: r for r in lib["stack"]}
+        for f in (f"{p}_tick", f"{p}_init", f"{p}_step_{pil.controller(p[:-4]).attitude}"):
+            assert f in funcs and funcs[f]["kind"] == "static", f
+        assert lib["tick_stack"]["bytes"] >= funcs[f"{p}_tick"]["bytes"] > 0
+        assert lib["forbidden"] == [], lib["forbidden"]
+        assert f"text {t['text']} B, data {t['data']} B, bss {t['bss']} B" in text
+        assert f"| {p}_tick |" in text
+
+
+def test_cross_objects_are_cortex_m4f_hard_float(cross_report):
+    out, _ = cross_report
+    attrs = subprocess.run(["arm-none-eabi-readelf", "-A", out / "libtde_f32.a"], capture_output=True,
+                           text=True, check=True).stdout
+    assert "Tag_CPU_arch: v7E-M" in attrs and "Tag_CPU_arch_profile: Microcontroller" in attrs, attrs[:400]
+    assert "Tag_FP_arch: VFPv4-D16" in attrs        # fpv4-sp-d16
+    assert "Tag_ABI_HardFP_use: SP only" in attrs   # single precision only
+    assert "Tag_ABI_FP_number_model: IEEE 754" in attrs
+    assert "Tag_ABI_VFP_args: VFP registers" in attrs   # -mfloat-abi=hard
+
+
+# --- the linked PIL program ------------------------------------------------------------
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_linked_program_has_no_double_helpers_and_no_malloc(session, name):
+    elf = session["out"] / name / "pil.elf"
+    nm = subprocess.run(["arm-none-eabi-nm", elf], capture_output=True, text=True, check=True).stdout
+    syms = {line.split()[-1] for line in nm.splitlines() if line.strip()}
+    assert f"{pil.CONTROLLERS[name]}_tick" in syms and "sinf" in syms     # the controller and float libm are in
+    assert not [s for s in syms if s.startswith("__aeabi_d")], "double-precision helpers linked"
+    assert not syms & {"malloc", "free", "calloc", "realloc", "_malloc_r", "_free_r", "_sbrk", "_sbrk_r"}
+    assert session["report"]["controllers"][name]["symbols"]["forbidden"] == []
+
+
+# --- outputs -----------------------------------------------------------------------------
+def test_records_cover_crash_recovery_and_spiral_with_every_step(session):
+    for name, rec, d in _runs(session, corrupted=False):
+        n = len(d["record"].inputs)
+        assert n * pil.TICK_S >= 2.0
+        kinds = pil.tick_kinds(n, d["ctrl"])
+        assert kinds["attitude"].sum() + kinds["both"].sum() == -(-n // d["ctrl"].loops[d["ctrl"].attitude])
+        assert kinds["position"].sum() + kinds["both"].sum() == -(-n // d["ctrl"].loops[d["ctrl"].position])
+        if rec == "crash_recovery":
+            assert n >= 11000 + 2 * 2000           # the 0.5 s shutdown at 5 s and the recovery after it
+    assert {rec for _, rec, _ in _runs(session, corrupted=False)} == {"crash_recovery", "spiral"}
+
+
+def test_host_replay_reproduces_the_simulators_record(session):
+    for name, rec, d in _runs(session, corrupted=False):
+        h = d["host"]["glibc"]
+        assert np.array_equal(h.y.view("<u4"), d["record"].sim_y.view("<u4")), (name, rec)
+        assert np.array_equal(h.status, d["record"].sim_status), (name, rec)
+
+
+def _within(y, ref, rel=None, fs=None):
+    u = pil.ulp_distance(y, ref)
+    diff = np.abs(y.astype(np.float64) - ref.astype(np.float64))
+    ok = u <= pil.TOL_ULP
+    if rel is not None:
+        ok |= diff <= rel * np.abs(ref.astype(np.float64))
+    if fs is not None:
+        ok |= diff <= fs * np.max(np.abs(ref.astype(np.float64)), axis=0)
+    return ok, u
+
+
+def test_pil_equals_host_float_build_with_the_same_libm_within_4_ulp(session):
+    """Criterion: every output within 4 ulp or 1e-6 relative at every tick (measured: bit-identical)."""
+    if session["report"]["newlib_host"] is None:
+        _missing(session["report"]["newlib_host_missing"])
+    for name, rec, d in _runs(session):
+        t, h = d["target"], d["host"]["newlib"]
+        ok, u = _within(t.y, h.y, rel=pil.TOL_REL)
+        assert ok.all(), (name, rec, int(u.max()), np.argwhere(~ok)[:3])
+        assert np.array_equal(t.status, h.status), (name, rec)
+
+
+def test_pil_close_to_the_simulators_host_float_build(session):
+    """The SIL's host float build links glibc's libm, which rounds differently in the last bit."""
+    for name, rec, d in _runs(session):
+        t, h = d["target"], d["host"]["glibc"]
+        ok, _u = _within(t.y, h.y, fs=pil.TOL_GLIBC_FS)
+        assert ok.all(), (name, rec, np.argwhere(~ok)[:3])
+        assert np.array_equal(t.status, h.status), (name, rec)
+
+
+def test_pil_within_float_tolerances_of_the_double_controller(session):
+    for name, rec, d in _runs(session):
+        t, h, ctrl = d["target"], d["host"]["double"], d["ctrl"]
+        ok, _ = _within(t.y, h.y, fs=pil.TOL_DOUBLE_FS)
+        assert ok.all(), (name, rec, [ctrl.outputs[j] for j in np.argwhere(~ok)[:3, 1]])
+        motors = [ctrl.outputs.index(f"cmd_F_{i}") for i in range(1, 5)]
+        assert np.abs(t.y[:, motors] - h.y[:, motors]).max() <= pil.TOL_DOUBLE_MOTOR * ctrl.f_max
+        sp = [ctrl.outputs.index(s) for s in ("sp_phi", "sp_theta", "sp_psi")]
+        assert np.degrees(np.abs(t.y[:, sp].astype(np.float64) - h.y[:, sp]).max()) <= pil.TOL_DOUBLE_ANGLE_DEG
+        assert np.array_equal(t.status, h.status), (name, rec)
+
+
+# --- instruction counts ----------------------------------------------------------------------
+def test_instruction_counts_are_exact_and_identical_run_to_run(session):
+    for name, rec, d in _runs(session):
+        t, again = d["target"], d["again"]
+        assert t.nop100 == 100, "TIM2 under -icount shift=0 must count one per instruction"
+        assert np.array_equal(t.count, again.count), (name, rec)
+        assert np.array_equal(t.y.view("<u4"), again.y.view("<u4")) and np.array_equal(t.status, again.status)
+        assert t.count.min() > 0
+
+
+def test_budget_report_gives_attitude_position_and_worst_tick(session):
+    rep = session["report"]
+    assert rep["budget_cycles"] == {"attitude": 420000, "position": 672000}
+    for name, rec, d in _runs(session):
+        r = rep["controllers"][name]["records"][rec]["counts"]
+        count, ctrl = d["target"].count, d["ctrl"]
+        kinds = pil.tick_kinds(len(count), ctrl)
+        assert r["attitude_step"]["tick_max"] == count[kinds["attitude"]].max()
+        assert r["position_step"]["tick_max"] == count[kinds["position"]].max()
+        assert r["worst_tick"]["instructions"] == count.max()
+        assert r["attitude_step"]["share_of_400Hz_budget"] == pytest.approx(count[kinds["attitude"]].max() / 420000)
+        assert r["position_step"]["share_of_250Hz_budget"] == pytest.approx(count[kinds["position"]].max() / 672000)
+        # the controller's work per loop: well under 2 % of that loop's budget
+        assert r["attitude_step"]["share_of_400Hz_budget"] < pil.SHARE_LIMIT, (name, rec, r["attitude_step"])
+        assert r["position_step"]["share_of_250Hz_budget"] < pil.SHARE_LIMIT, (name, rec, r["position_step"])
+        # even a tick that runs both loops stays under 2 % of the 400 Hz period
+        assert r["worst_tick"]["share_of_400Hz_budget"] < pil.SHARE_LIMIT, (name, rec, r["worst_tick"])
+    text = pil.render(rep)
+    for key in ("attitude / 400 Hz", "position / 250 Hz", "worst / 400 Hz", "worst tick"):
+        assert key in text
+    assert pil.failures(rep) == []
+
+
+# --- corrupted inputs ------------------------------------------------------------------------
+def test_corrupted_record_gives_same_safe_outputs_and_status_on_target_and_host(session):
+    runs = list(_runs(session, corrupted=True))
+    assert {name for name, _, _ in runs} == set(CONTROLLERS)
+    for name, rec, d in runs:
+        t, ctrl, u = d["target"], d["ctrl"], d["record"].inputs
+        assert np.isnan(u).any() and np.isinf(u).any() and (np.abs(u) >= 1e30).any()
+        safe = session["report"]["controllers"][name]["records"][rec]["safe"]
+        assert safe["refused_exactly_there"] and safe["outputs_held"], safe
+        assert safe["all_finite"] and safe["motors_in_range"], safe
+        refused = (t.status & ctrl.input_invalid) != 0
+        assert refused.sum() == safe["invalid_ticks"] > 100
+        for variant in ("newlib", "glibc"):
+            if variant in d["host"]:
+                assert np.array_equal(t.status, d["host"][variant].status), variant
+        if "newlib" in d["host"]:
+            ok, _ = _within(t.y, d["host"]["newlib"].y, rel=pil.TOL_REL)
+            assert ok.all()
+        ok, _ = _within(t.y, d["host"]["glibc"].y, fs=pil.TOL_GLIBC_FS)
+        assert ok.all()
+
+
+# --- without the tools -------------------------------------------------------------------------
+def test_missing_tools_are_named_with_their_apt_packages(monkeypatch):
+    monkeypatch.setattr(pil.shutil, "which", lambda name: None)
+    monkeypatch.setattr(pil.cross.shutil, "which", lambda name: None)
+    assert set(pil.missing_packages()) == {"gcc-arm-none-eabi", "libnewlib-arm-none-eabi", "qemu-system-arm"}
+    with pytest.raises(cross.ToolMissing, match="apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi "
+                                                "qemu-system-arm"):
+        pil.require()
+    with pytest.raises(cross.ToolMissing, match="apt-get install gcc-arm-none-eabi"):
+        cross.require_cross()
