@@ -18,6 +18,7 @@ connection (Jacobi): each direction of the loop gets one 0.5 ms delay.
 from __future__ import annotations
 
 import ctypes
+import os
 import shutil
 import tempfile
 import time
@@ -223,13 +224,16 @@ def write_ssp(path: Path, controller_fmu: Path, plant_fmu: Path, loop: ClosedLoo
     lines += ['    </ssd:Connections>', '  </ssd:System>', '</ssd:SystemStructureDescription>']
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", "\n".join(lines) + "\n")
-        z.write(controller_fmu, f"resources/{Path(controller_fmu).name}")
-        z.write(plant_fmu, f"resources/{Path(plant_fmu).name}")
-    import os
     os.close(fd)
-    os.replace(tmp, path)
+    try:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("SystemStructure.ssd", "\n".join(lines) + "\n")
+            z.write(controller_fmu, f"resources/{Path(controller_fmu).name}")
+            z.write(plant_fmu, f"resources/{Path(plant_fmu).name}")
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
 
 
 class _Param:

@@ -108,9 +108,10 @@ def variable_table(desc: ControllerDesc | PlantDesc) -> list[dict]:
     return vars_
 
 
-def _guid(model_hash: str, version: int) -> str:
+def _guid(model_hash: str) -> str:
+    """GUID (FMI 2.0) / instantiation token (FMI 3.0) from the model hash: changes with the model."""
     h = model_hash
-    return "{" + f"{h[:8]}-{h[8:12]}-{h[12:16]}-{h[16:20]}-{h[20:32]}" + "}" + ("" if version == 2 else "")
+    return "{" + f"{h[:8]}-{h[8:12]}-{h[12:16]}-{h[16:20]}-{h[20:32]}" + "}"
 
 
 def _descriptions() -> dict[str, tuple]:
@@ -133,7 +134,7 @@ def render_fmu(spec: FmuSpec, model, desc, root: Path) -> None:
     api = desc.prefix
     vars_ = variable_table(desc)
     tick_s = desc.tick_s if kind == "controller" else desc.dt_s
-    guid = _guid(desc.model_hash, spec.fmi_version)
+    guid = _guid(desc.model_hash)
     sources = [f"fmi{spec.fmi_version}_shell.c", "model.c", f"{api}.c", f"{api}_math.c"]
     ctx = dict(id=spec.identifier, guid=guid, label=f"{kind}: {desc.label}", generator=desc.generator,
                kind=kind, api=api, vars=vars_, tick_s=repr(tick_s), tick_ms=f"{tick_s * 1e3:g}",
