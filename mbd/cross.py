@@ -69,8 +69,10 @@ def require_cross() -> None:
                           f"apt-get install {' '.join(APT_PACKAGES)}")
 
 
-def run(cmd, cwd=None, check=True) -> subprocess.CompletedProcess:
-    res = subprocess.run([str(c) for c in cmd], check=False, cwd=cwd, capture_output=True, text=True)
+def run(cmd, cwd=None, check=True, timeout=None) -> subprocess.CompletedProcess:
+    """Run a tool; on failure raise with its command line and the end of its output."""
+    res = subprocess.run([str(c) for c in cmd], check=False, cwd=cwd, capture_output=True, text=True,
+                         timeout=timeout)
     if check and res.returncode != 0:
         raise RuntimeError(f"command failed ({' '.join(map(str, cmd))}, exit {res.returncode}):\n"
                            f"{res.stdout[-3000:]}{res.stderr[-3000:]}")

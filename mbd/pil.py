@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from mbd import cross
+from mbd.cross import run
 
 ROOT = Path(__file__).resolve().parent.parent
 TARGET_SRC = ROOT / "codegen" / "target"
@@ -129,15 +130,6 @@ def require() -> None:
     if miss:
         raise ToolMissing(f"PIL needs {', '.join(miss)}: apt-get install {' '.join(APT_PACKAGES)} "
                           f"(and {NEWLIB_SOURCE_PACKAGE} for the host build with the target's libm)")
-
-
-def run(cmd, cwd=None, check=True, timeout=None) -> subprocess.CompletedProcess:
-    res = subprocess.run([str(c) for c in cmd], check=False, cwd=cwd, capture_output=True, text=True,
-                         timeout=timeout)
-    if check and res.returncode != 0:
-        raise RuntimeError(f"command failed ({' '.join(map(str, cmd))}, exit {res.returncode}):\n"
-                           f"{res.stdout[-3000:]}{res.stderr[-3000:]}")
-    return res
 
 
 # --- the controller's interface, from its generated header ------------------------
