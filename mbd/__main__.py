@@ -1,5 +1,5 @@
 import sys
 
-from mbd.cli import main
+from mbd.app.cli import main
 
 sys.exit(main())

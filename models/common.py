@@ -1,13 +1,14 @@
 """Signal tables and helpers shared by the controllers (wiring by name)."""
 from __future__ import annotations
 
-import casadi as ca
-
 from dataclasses import replace
 
-from mbd.blocks import Param, Signal, vec3
-from mbd.models.vehicle import ACTUATOR_INPUTS
+import casadi as ca
 
+from mbd.core.blocks import Signal, vec3
+from mbd.core.params import model_ref, switch
+from mbd.models.math3d import lowpass_alpha
+from mbd.models.vehicle import ACTUATOR_INPUTS, VEHICLE
 
 
 def _bounded(signals, lo, hi):
@@ -40,13 +41,31 @@ SETPOINT = (Signal("sp_thrust", "N", "collective thrust set-point"),
             Signal("sp_psid", "rad/s", "yaw-rate set-point"))
 MOTOR_COMMANDS = ACTUATOR_INPUTS
 
-SP_RATE_ZERO, SP_RATE_HELD, SP_RATE_FILTERED = 0, 1, 2
-ACC_DIFFERENCED, ACC_IMU = 0, 1
+# Switch values shared by several blocks: the index of each name is its value in the law.
+SP_RATES = ("zero", "held", "filtered")
+SP_RATE_ZERO, SP_RATE_HELD, SP_RATE_FILTERED = range(3)
+ACC_SOURCES = ("differenced", "accelerometer")
+ACC_DIFFERENCED, ACC_IMU = range(2)
+OFF_ON = ("off", "on")
 
 
-def flag(name: str, lo: int, hi: int, default: int, doc: str) -> Param:
-    """An integer-valued switch (kept as a runtime parameter: no recompilation)."""
-    return Param(name, "1", float(lo), float(hi), doc, float(default))
+def sp_rate_switch():
+    return switch("sp_rate", SP_RATES, "filtered",
+                  "attitude set-point rates: zero, differenced and held, or differenced and filtered")
+
+
+def acc_source_switch(what: str):
+    return switch("acc_source", ACC_SOURCES, "accelerometer",
+                  f"acceleration for {what}: differenced velocity or accelerometer (4a)")
+
+
+def lag_model_switch(what: str):
+    return switch("lag_model", OFF_ON, "on", f"pass the remembered {what} through the motor-lag model (4a)")
+
+
+def nominal(*names: str):
+    """Model-reference parameters: the controller's nominal values of these vehicle parameters."""
+    return tuple(model_ref(VEHICLE[n]) for n in names)
 
 
 def counter_state() -> Signal:
@@ -62,7 +81,7 @@ def setpoint_rates(prev, now, rate_prev, mode, L, tau_sp, first):
     d = now - prev
     d[2] = ca.atan2(ca.sin(d[2]), ca.cos(d[2]))
     raw = ca.if_else(first, ca.DM.zeros(3), d / L)
-    alpha = L / (tau_sp + L)
+    alpha = lowpass_alpha(L, tau_sp)
     filt = rate_prev + alpha * (raw - rate_prev)
     return ca.if_else(mode == SP_RATE_ZERO, ca.DM.zeros(3),
                       ca.if_else(mode == SP_RATE_HELD, raw, filt))

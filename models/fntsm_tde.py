@@ -21,45 +21,47 @@ from __future__ import annotations
 
 import casadi as ca
 
-from mbd.blocks import DiscreteBlock, Param, Signal, Symbols, pack, vec3
-from mbd.models.common import MEAS_ATT, MOTOR_COMMANDS, SETPOINT, counter_state, flag, lag_response
-from mbd.models.math3d import (euler_rate_matrix, euler_rate_matrix_dot, euler_rates_from_body, sig, wrap_pi)
-from mbd.models.mixer import mix
+from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
+from mbd.core.params import gain, limit, switch
+from mbd.models.common import MEAS_ATT, MOTOR_COMMANDS, SETPOINT, counter_state, lag_model_switch, lag_response, nominal
+from mbd.models.math3d import (euler_rate_matrix, euler_rate_matrix_dot, euler_rates_from_body, lowpass_alpha, sig,
+                               wrap_pi)
+from mbd.models.mixer import MIXERS, mix
 from mbd.models.vehicle import arm_moment, motor_torques
 
 PERIOD_S = 0.0025
-FORM_EULER_AXIS, FORM_EULER_VECTOR, FORM_BODY_RATES = 0, 1, 2
+ATT_FORMS = ("euler_axis", "euler_vector", "body_rates")
+FORM_EULER_AXIS, FORM_EULER_VECTOR, FORM_BODY_RATES = range(3)
 
 PARAMS = (
-    Param("beta_a_rp", "s^gamma", 1e-4, 10.0, "surface gain beta_a, roll and pitch"),
-    Param("beta_a_y", "s^gamma", 1e-4, 10.0, "surface gain beta_a, yaw"),
-    Param("gamma_a", "1", 1.01, 1.99, "surface exponent, 1 < gamma_a < 2"),
-    Param("k1_rp", "1/s^2", 0.0, 1e4, "linear reaching gain, roll and pitch"),
-    Param("k1_y", "1/s^2", 0.0, 1e4, "linear reaching gain, yaw"),
-    Param("k2_rp", "rad^(1-rho)/s^2", 0.0, 1e4, "power reaching gain, roll and pitch"),
-    Param("k2_y", "rad^(1-rho)/s^2", 0.0, 1e4, "power reaching gain, yaw"),
-    Param("rho_a", "1", 0.05, 0.99, "reaching-law exponent, 0 < rho_a < 1"),
-    Param("J_bar_rp", "kg*m^2", 1e-6, 10.0, "TDE inertia gain, roll and pitch (0 < J_bar < 2 J)"),
-    Param("J_bar_y", "kg*m^2", 1e-6, 10.0, "TDE inertia gain, yaw"),
-    Param("tau_tde_a", "s", 0.0, 0.5, "low-pass time constant of the estimate (0: none)"),
-    Param("wcmd_max", "rad/s^2", 1.0, 1e5, "clamp of the commanded angular acceleration"),
-    Param("That_max", "N*m", 0.0, 100.0, "clamp of the torque estimate (bounds its growth while the motors "
-          "cannot respond, e.g. shut down)"),
-    flag("att_form", 0, 2, FORM_BODY_RATES, "TDE form: 0 per-axis Euler, 1 Euler vector, 2 body rates (4a)"),
-    flag("lag_model", 0, 1, 1, "1: pass the remembered torques through the motor-lag model (4a)"),
-    flag("mixer", 0, 1, 1, "mixer: 0 plain clipping, 1 PX4-like priorities (4a)"),
-    Param("l", "m", 0.02, 2.0, "arm length (vehicle file)"),
-    Param("c_tau", "m", 0.001, 0.1, "yaw torque per thrust (vehicle file)"),
-    Param("F_max", "N", 0.1, 500.0, "motor thrust limit (vehicle file)"),
-    Param("tau_motor", "s", 0.001, 0.2, "motor time constant (vehicle file)"),
-)
+    gain("beta_a_rp", "s^gamma", 1e-4, 10.0, "surface gain beta_a, roll and pitch", (0.01, 1.0, "log")),
+    gain("beta_a_y", "s^gamma", 1e-4, 10.0, "surface gain beta_a, yaw", (0.01, 1.0, "log")),
+    gain("gamma_a", "1", 1.01, 1.99, "surface exponent, 1 < gamma_a < 2", (1.1, 1.9, "lin")),
+    gain("k1_rp", "1/s^2", 0.0, 1e4, "linear reaching gain, roll and pitch", (5.0, 2000.0, "log")),
+    gain("k1_y", "1/s^2", 0.0, 1e4, "linear reaching gain, yaw", (1.0, 500.0, "log")),
+    gain("k2_rp", "rad^(1-rho)/s^2", 0.0, 1e4, "power reaching gain, roll and pitch", (1.0, 1000.0, "log")),
+    gain("k2_y", "rad^(1-rho)/s^2", 0.0, 1e4, "power reaching gain, yaw", (0.5, 300.0, "log")),
+    gain("rho_a", "1", 0.05, 0.99, "reaching-law exponent, 0 < rho_a < 1", (0.3, 0.95, "lin")),
+    gain("J_bar_rp", "kg*m^2", 1e-6, 10.0, "TDE inertia gain, roll and pitch (0 < J_bar < 2 J)",
+         (0.002, 0.008, "lin")),
+    gain("J_bar_y", "kg*m^2", 1e-6, 10.0, "TDE inertia gain, yaw", (0.004, 0.015, "lin")),
+    gain("tau_tde_a", "s", 0.0, 0.5, "low-pass time constant of the estimate (0: none)", (0.0005, 0.3, "log")),
+    limit("wcmd_max", "rad/s^2", 1.0, 1e5, "clamp of the commanded angular acceleration"),
+    gain("That_max", "N*m", 0.0, 100.0, "clamp of the torque estimate (bounds its growth while the motors "
+         "cannot respond, e.g. shut down)", (0.02, 1.0, "log")),
+    switch("att_form", ATT_FORMS, "body_rates", "TDE form: per-axis Euler (Eq. 27, W = I), Euler vector "
+           "(section 4) or body rates (4a)"),
+    lag_model_switch("torques"),
+    switch("mixer", MIXERS, "priorities", "mixer: plain clipping or PX4-like priorities (4a)"),
+) + nominal("l", "c_tau", "F_max", "tau_motor")
 
 MOTOR_MEMORY = (tuple(Signal(f"Fc_prev_{i}", "N", f"last command, motor {i}") for i in range(1, 5))
                 + tuple(Signal(f"F_lag_{i}", "N", f"motor-lag model, motor {i}") for i in range(1, 5)))
 STATES = ((counter_state(),) + MOTOR_MEMORY
           + vec3("w_prev", "rad/s", "body rates at the last step")
-          + (Signal("ed_prev_phi", "rad/s", "last roll rate"), Signal("ed_prev_theta", "rad/s", "last pitch rate"),
-             Signal("ed_prev_psi", "rad/s", "last yaw rate"))
+          + (Signal("thd_prev_phi", "rad/s", "Euler roll rate measured at the last step"),
+             Signal("thd_prev_theta", "rad/s", "Euler pitch rate measured at the last step"),
+             Signal("thd_prev_psi", "rad/s", "Euler yaw rate measured at the last step"))
           + vec3("That", "N*m", "filtered TDE estimate"))
 OUTPUTS = (MOTOR_COMMANDS + (Signal("s_phi", "rad", "surface, roll"), Signal("s_theta", "rad", "surface, pitch"),
                              Signal("s_psi", "rad", "surface, yaw"))
@@ -99,7 +101,7 @@ def fntsm_tde_attitude() -> DiscreteBlock:
     Jb = _axis(P["J_bar_rp"], P["J_bar_y"])
 
     W = euler_rate_matrix(th)
-    thdd_meas = (thd - X.v("ed_prev_phi", "ed_prev_theta", "ed_prev_psi")) / L
+    thdd_meas = (thd - X.v("thd_prev_phi", "thd_prev_theta", "thd_prev_psi")) / L
     wdot_meas = (w - X.v("w_prev_x", "w_prev_y", "w_prev_z")) / L
     form = P["att_form"]
     # command and measured acceleration, both mapped to torque axes
@@ -117,7 +119,7 @@ def fntsm_tde_attitude() -> DiscreteBlock:
     F_seen = ca.if_else(P["lag_model"] == 1, lag_mean, Fc)
     a_arm, c_tau = arm_moment(P["l"]), P["c_tau"]
     tau_mem = motor_torques(F_seen, a_arm, c_tau)
-    alpha = L / (P["tau_tde_a"] + L)
+    alpha = lowpass_alpha(L, P["tau_tde_a"])
     That_prev = X.v("That_x", "That_y", "That_z")
     That = ca.if_else(first, ca.DM.zeros(3), That_prev + alpha * ((tau_mem - Jb * acc_body) - That_prev))
     That = ca.fmin(ca.fmax(That, -P["That_max"]), P["That_max"])
@@ -127,7 +129,7 @@ def fntsm_tde_attitude() -> DiscreteBlock:
     mem_vals = motor_memory_next(X, P, L, first, F_cmd)
     vals = {"k": X["k"] + 1, **mem_vals,
             "w_prev_x": w[0], "w_prev_y": w[1], "w_prev_z": w[2],
-            "ed_prev_phi": thd[0], "ed_prev_theta": thd[1], "ed_prev_psi": thd[2],
+            "thd_prev_phi": thd[0], "thd_prev_theta": thd[1], "thd_prev_psi": thd[2],
             "That_x": That[0], "That_y": That[1], "That_z": That[2]}
     x_next = pack(STATES, vals, "fntsm_tde states")
     y = pack(OUTPUTS, {**{f"cmd_F_{i + 1}": F_cmd[i] for i in range(4)},

@@ -14,42 +14,41 @@ from __future__ import annotations
 
 import casadi as ca
 
-from mbd.blocks import DiscreteBlock, Param, Signal, Symbols, pack, vec3
-from mbd.models.common import (ACC_IMU, MEAS_NAV, REFERENCE, SETPOINT, counter_state, flag, lag_response,
-                               setpoint_rates)
-from mbd.models.math3d import clamp, euler_to_rot, sig
-from mbd.models.setpoint import attitude_from_force, limit_force
+from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
+from mbd.core.params import gain, limit, switch
+from mbd.models.common import (ACC_IMU, MEAS_NAV, REFERENCE, SETPOINT, acc_source_switch, counter_state,
+                               lag_model_switch, lag_response, nominal, setpoint_rates, sp_rate_switch)
+from mbd.models.math3d import clamp, euler_to_rot, lowpass_alpha, sig
+from mbd.models.setpoint import ATTITUDE_MAPS, attitude_from_force, limit_force
 
 PERIOD_S = 0.004
-MEM_REQUESTED, MEM_MEASURED_AXIS = 0, 1
+MEM_MODES = ("requested", "measured_axis")
+MEM_REQUESTED, MEM_MEASURED_AXIS = range(2)
 
 PARAMS = (
-    Param("KP_xy", "1/s", 0.0, 100.0, "surface gain on position error, x and y"),
-    Param("KP_z", "1/s", 0.0, 100.0, "surface gain on position error, z"),
-    Param("KI_xy", "1/s^2", 0.0, 1000.0, "surface gain on the error integral, x and y"),
-    Param("KI_z", "1/s^2", 0.0, 1000.0, "surface gain on the error integral, z"),
-    Param("ks_xy", "1/s", 0.0, 100.0, "linear reaching gain, x and y (0: law as printed)"),
-    Param("ks_z", "1/s", 0.0, 100.0, "linear reaching gain, z"),
-    Param("beta_p_xy", "m^(1-rho)/s^(2-rho)", 0.0, 100.0, "power reaching gain, x and y"),
-    Param("beta_p_z", "m^(1-rho)/s^(2-rho)", 0.0, 100.0, "power reaching gain, z"),
-    Param("rho_p", "1", 0.05, 0.99, "reaching-law exponent, 0 < rho_p < 1"),
-    Param("m_bar", "kg", 0.01, 100.0, "TDE gain (0 < m_bar < 2 m)"),
-    Param("tau_tde_p", "s", 0.0, 1.0, "low-pass time constant of the estimate (0: none)"),
-    Param("Ie_max", "m/s", 0.0, 1e3, "clamp of the surface integral term |KI I_e|"),
-    Param("tilt_max", "rad", 0.1, 1.45, "tilt limit of the force set-point"),
-    Param("T_min_frac", "1", 0.0, 0.5, "lowest collective thrust as a share of 4 F_max"),
-    Param("T_max_frac", "1", 0.5, 1.0, "highest collective thrust as a share of 4 F_max"),
-    Param("tau_sp", "s", 0.0, 1.0, "filter of the differenced attitude set-point"),
-    flag("mem_mode", 0, 1, MEM_MEASURED_AXIS, "TDE memory: 0 requested force, 1 thrust along measured body z (4a)"),
-    flag("lag_model", 0, 1, 1, "1: pass the remembered thrust through the motor-lag model (4a)"),
-    flag("acc_source", 0, 1, ACC_IMU, "acceleration for the TDE: 0 differenced velocity, 1 accelerometer (4a)"),
-    flag("attitude_map", 0, 1, 0, "0 exact set-point mapping, 1 paper-literal Eq. 19"),
-    flag("sp_rate", 0, 2, 2, "attitude set-point rates: 0 zero, 1 differenced and held, 2 filtered (default)"),
-    Param("g", "m/s^2", 9.0, 10.5, "gravity (vehicle file)"),
-    Param("m", "kg", 0.05, 50.0, "nominal mass (vehicle file; used by the literal mapping only)"),
-    Param("F_max", "N", 0.1, 500.0, "motor thrust limit (vehicle file)"),
-    Param("tau_motor", "s", 0.001, 0.2, "motor time constant (vehicle file)"),
-)
+    gain("KP_xy", "1/s", 0.0, 100.0, "surface gain on position error, x and y", (0.5, 20.0, "log")),
+    gain("KP_z", "1/s", 0.0, 100.0, "surface gain on position error, z", (0.5, 20.0, "log")),
+    gain("KI_xy", "1/s^2", 0.0, 1000.0, "surface gain on the error integral, x and y", (0.2, 80.0, "log")),
+    gain("KI_z", "1/s^2", 0.0, 1000.0, "surface gain on the error integral, z", (0.2, 80.0, "log")),
+    gain("ks_xy", "1/s", 0.0, 100.0, "linear reaching gain, x and y (0: law as printed)", (0.05, 20.0, "log")),
+    gain("ks_z", "1/s", 0.0, 100.0, "linear reaching gain, z", (0.05, 20.0, "log")),
+    gain("beta_p_xy", "m^(1-rho)/s^(2-rho)", 0.0, 100.0, "power reaching gain, x and y", (0.01, 10.0, "log")),
+    gain("beta_p_z", "m^(1-rho)/s^(2-rho)", 0.0, 100.0, "power reaching gain, z", (0.01, 10.0, "log")),
+    gain("rho_p", "1", 0.05, 0.99, "reaching-law exponent, 0 < rho_p < 1", (0.3, 0.95, "lin")),
+    gain("m_bar", "kg", 0.01, 100.0, "TDE gain (0 < m_bar < 2 m)", (0.3, 1.1, "lin")),
+    gain("tau_tde_p", "s", 0.0, 1.0, "low-pass time constant of the estimate (0: none)", (0.002, 0.2, "log")),
+    gain("Ie_max", "m/s", 0.0, 1e3, "clamp of the surface integral term |KI I_e|", (0.1, 5.0, "log")),
+    limit("tilt_max", "rad", 0.1, 1.45, "tilt limit of the force set-point"),
+    limit("T_min_frac", "1", 0.0, 0.5, "lowest collective thrust as a share of 4 F_max"),
+    limit("T_max_frac", "1", 0.5, 1.0, "highest collective thrust as a share of 4 F_max"),
+    gain("tau_sp", "s", 0.0, 1.0, "filter of the differenced attitude set-point", (0.005, 0.5, "log")),
+    switch("mem_mode", MEM_MODES, "measured_axis",
+           "TDE memory: the requested force, or the thrust along the measured body z axis (4a)"),
+    lag_model_switch("thrust"),
+    acc_source_switch("the TDE"),
+    switch("attitude_map", ATTITUDE_MAPS, "exact", "set-point mapping: exact, or paper-literal Eq. 19"),
+    sp_rate_switch(),
+) + nominal("g", "m", "F_max", "tau_motor")
 
 STATES = (
     (counter_state(),)
@@ -96,7 +95,7 @@ def fpid_tde_position() -> DiscreteBlock:
     F_req_prev = X.v("F_req_x", "F_req_y", "F_req_z")
     F_mem = ca.if_else(P["mem_mode"] == MEM_MEASURED_AXIS, T_seen * R[:, 2],
                        F_req_prev * (T_seen / ca.fmax(T_prev, 1e-9)))
-    alpha = L / (P["tau_tde_p"] + L)
+    alpha = lowpass_alpha(L, P["tau_tde_p"])
     Phat_prev = X.v("Phat_x", "Phat_y", "Phat_z")
     Phat0 = ca.vertcat(0, 0, mb * g)  # F[-1] = (0, 0, m_bar g), a[-1] = 0
     Phat = ca.if_else(first, Phat0, Phat_prev + alpha * ((F_mem - mb * a_meas) - Phat_prev))

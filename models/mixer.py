@@ -23,7 +23,8 @@ def _scale_to_fit(base, add, lo, hi):
     return clamp(k, 0, 1)
 
 
-MIXER_CLIP, MIXER_PRIORITIES = 0, 1
+MIXERS = ("clip", "priorities")
+MIXER_CLIP, MIXER_PRIORITIES = range(2)
 
 
 def mix(T, tau, F_max, a, c_tau, mode=MIXER_PRIORITIES):

@@ -10,42 +10,40 @@ from __future__ import annotations
 
 import casadi as ca
 
-from mbd.blocks import DiscreteBlock, Param, Signal, Symbols, pack, vec3
-from mbd.models.common import (ACC_IMU, MEAS_ATT, MEAS_NAV, MOTOR_COMMANDS, REFERENCE, SETPOINT, counter_state,
-                               flag, setpoint_rates)
+from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
+from mbd.core.params import gain, limit, switch
+from mbd.models.common import (ACC_IMU, MEAS_ATT, MEAS_NAV, MOTOR_COMMANDS, REFERENCE, SETPOINT, acc_source_switch,
+                               counter_state, nominal, setpoint_rates, sp_rate_switch)
 from mbd.models.fntsm_tde import MOTOR_MEMORY, motor_memory_next  # same motor memory as FNTSM-TDE
-from mbd.models.math3d import clamp, euler_rate_matrix, euler_to_rot, quat_mul
-from mbd.models.mixer import mix
-from mbd.models.setpoint import attitude_from_force, limit_force
+from mbd.models.math3d import clamp, euler_rate_matrix, euler_to_rot, lowpass_alpha, quat_mul
+from mbd.models.mixer import MIXERS, mix
+from mbd.models.setpoint import ATTITUDE_MAPS, attitude_from_force, limit_force
 from mbd.models.vehicle import arm_moment
 
 POS_PERIOD_S = 0.004
 ATT_PERIOD_S = 0.0025
 
 POS_PARAMS = (
-    Param("Kp_pos_xy", "1/s", 0.0, 50.0, "position P, x and y"),
-    Param("Kp_pos_z", "1/s", 0.0, 50.0, "position P, z"),
-    Param("Kp_vel_xy", "1/s", 0.0, 100.0, "velocity P, x and y"),
-    Param("Ki_vel_xy", "1/s^2", 0.0, 100.0, "velocity I, x and y"),
-    Param("Kd_vel_xy", "1", 0.0, 10.0, "velocity D (on measured acceleration), x and y"),
-    Param("Kp_vel_z", "1/s", 0.0, 100.0, "velocity P, z"),
-    Param("Ki_vel_z", "1/s^2", 0.0, 100.0, "velocity I, z"),
-    Param("Kd_vel_z", "1", 0.0, 10.0, "velocity D, z"),
-    Param("vel_max_xy", "m/s", 0.1, 100.0, "horizontal velocity set-point limit (around the reference)"),
-    Param("vel_max_z", "m/s", 0.1, 100.0, "vertical velocity set-point limit (around the reference)"),
-    Param("int_max", "m/s^2", 0.0, 100.0, "clamp of the velocity integrator's contribution"),
-    Param("tau_d", "s", 0.0, 1.0, "low-pass of the measured acceleration for the D term"),
-    Param("tilt_max", "rad", 0.1, 1.45, "tilt limit of the force set-point"),
-    Param("T_min_frac", "1", 0.0, 0.5, "lowest collective thrust as a share of 4 F_max"),
-    Param("T_max_frac", "1", 0.5, 1.0, "highest collective thrust as a share of 4 F_max"),
-    Param("tau_sp", "s", 0.0, 1.0, "filter of the differenced attitude set-point"),
-    flag("acc_source", 0, 1, ACC_IMU, "acceleration for the D term: 0 differenced velocity, 1 accelerometer"),
-    flag("attitude_map", 0, 1, 0, "0 exact set-point mapping, 1 paper-literal Eq. 19"),
-    flag("sp_rate", 0, 2, 2, "attitude set-point rates: 0 zero, 1 differenced and held, 2 filtered (default)"),
-    Param("g", "m/s^2", 9.0, 10.5, "gravity (vehicle file)"),
-    Param("m", "kg", 0.05, 50.0, "nominal mass, hover-thrust model (vehicle file)"),
-    Param("F_max", "N", 0.1, 500.0, "motor thrust limit (vehicle file)"),
-)
+    gain("Kp_pos_xy", "1/s", 0.0, 50.0, "position P, x and y", (0.2, 5.0, "log")),
+    gain("Kp_pos_z", "1/s", 0.0, 50.0, "position P, z", (0.2, 5.0, "log")),
+    gain("Kp_vel_xy", "1/s", 0.0, 100.0, "velocity P, x and y", (0.5, 15.0, "log")),
+    gain("Ki_vel_xy", "1/s^2", 0.0, 100.0, "velocity I, x and y", (0.05, 20.0, "log")),
+    gain("Kd_vel_xy", "1", 0.0, 10.0, "velocity D (on measured acceleration), x and y", (0.01, 1.5, "log")),
+    gain("Kp_vel_z", "1/s", 0.0, 100.0, "velocity P, z", (0.5, 20.0, "log")),
+    gain("Ki_vel_z", "1/s^2", 0.0, 100.0, "velocity I, z", (0.05, 20.0, "log")),
+    gain("Kd_vel_z", "1", 0.0, 10.0, "velocity D, z", (0.005, 1.5, "log")),
+    limit("vel_max_xy", "m/s", 0.1, 100.0, "horizontal velocity set-point limit (around the reference)"),
+    limit("vel_max_z", "m/s", 0.1, 100.0, "vertical velocity set-point limit (around the reference)"),
+    gain("int_max", "m/s^2", 0.0, 100.0, "clamp of the velocity integrator's contribution", (0.5, 10.0, "log")),
+    gain("tau_d", "s", 0.0, 1.0, "low-pass of the measured acceleration for the D term", (0.002, 0.2, "log")),
+    limit("tilt_max", "rad", 0.1, 1.45, "tilt limit of the force set-point"),
+    limit("T_min_frac", "1", 0.0, 0.5, "lowest collective thrust as a share of 4 F_max"),
+    limit("T_max_frac", "1", 0.5, 1.0, "highest collective thrust as a share of 4 F_max"),
+    gain("tau_sp", "s", 0.0, 1.0, "filter of the differenced attitude set-point", (0.005, 0.5, "log")),
+    acc_source_switch("the D term"),
+    switch("attitude_map", ATTITUDE_MAPS, "exact", "set-point mapping: exact, or paper-literal Eq. 19"),
+    sp_rate_switch(),
+) + nominal("g", "m", "F_max")
 POS_STATES = ((counter_state(),) + vec3("vint", "m/s", "velocity-error integral") + vec3("v_prev", "m/s", "last velocity")
               + vec3("a_f", "m/s^2", "filtered measured acceleration")
               + (Signal("sp_prev_phi", "rad", ""), Signal("sp_prev_theta", "rad", ""), Signal("sp_prev_psi", "rad", ""))
@@ -74,7 +72,7 @@ def pid_position() -> DiscreteBlock:
     a_imu = euler_to_rot(euler) @ U.v("meas_acc_x", "meas_acc_y", "meas_acc_z") - ca.vertcat(0, 0, g)
     a_meas = ca.if_else(P["acc_source"] == ACC_IMU, a_imu, a_diff)
     a_f_prev = X.v("a_f_x", "a_f_y", "a_f_z")
-    a_f = ca.if_else(first, a_meas, a_f_prev + L / (P["tau_d"] + L) * (a_meas - a_f_prev))
+    a_f = ca.if_else(first, a_meas, a_f_prev + lowpass_alpha(L, P["tau_d"]) * (a_meas - a_f_prev))
     Ki = _axis(P["Ki_vel_xy"], P["Ki_vel_z"])
     vint = X.v("vint_x", "vint_y", "vint_z")
     a_sp = (U.v("ref_acc_x", "ref_acc_y", "ref_acc_z") + _axis(P["Kp_vel_xy"], P["Kp_vel_z"]) * ev + Ki * vint
@@ -105,27 +103,24 @@ def pid_position() -> DiscreteBlock:
 
 
 ATT_PARAMS = (
-    Param("K_att_rp", "1/s", 0.0, 50.0, "attitude P, roll and pitch"),
-    Param("K_att_y", "1/s", 0.0, 50.0, "attitude P, yaw"),
-    Param("rate_max_rp", "rad/s", 0.1, 50.0, "body-rate set-point limit, roll and pitch"),
-    Param("rate_max_y", "rad/s", 0.1, 50.0, "body-rate set-point limit, yaw"),
-    Param("Kp_rate_rp", "1/s", 0.0, 1000.0, "rate P (angular acceleration per rad/s), roll and pitch"),
-    Param("Ki_rate_rp", "1/s^2", 0.0, 1000.0, "rate I, roll and pitch"),
-    Param("Kd_rate_rp", "1", 0.0, 10.0, "rate D (on measured angular acceleration), roll and pitch"),
-    Param("Kp_rate_y", "1/s", 0.0, 1000.0, "rate P, yaw"),
-    Param("Ki_rate_y", "1/s^2", 0.0, 1000.0, "rate I, yaw"),
-    Param("Kd_rate_y", "1", 0.0, 10.0, "rate D, yaw"),
-    Param("rate_int_max", "rad/s^2", 0.0, 1e4, "clamp of the rate integrator's contribution"),
-    Param("tau_rate_d", "s", 0.0, 0.5, "low-pass of the differenced gyro for the D term"),
-    Param("Jxx", "kg*m^2", 1e-5, 10.0, "nominal roll inertia (vehicle file)"),
-    Param("Jyy", "kg*m^2", 1e-5, 10.0, "nominal pitch inertia (vehicle file)"),
-    Param("Jzz", "kg*m^2", 1e-5, 10.0, "nominal yaw inertia (vehicle file)"),
-    flag("mixer", 0, 1, 1, "mixer: 0 plain clipping, 1 PX4-like priorities (4a)"),
-    Param("l", "m", 0.02, 2.0, "arm length (vehicle file)"),
-    Param("c_tau", "m", 0.001, 0.1, "yaw torque per thrust (vehicle file)"),
-    Param("F_max", "N", 0.1, 500.0, "motor thrust limit (vehicle file)"),
-    Param("tau_motor", "s", 0.001, 0.2, "motor time constant (vehicle file)"),
-)
+    gain("K_att_rp", "1/s", 0.0, 50.0, "attitude P, roll and pitch", (1.0, 20.0, "log")),
+    gain("K_att_y", "1/s", 0.0, 50.0, "attitude P, yaw", (0.5, 10.0, "log")),
+    # PX4 tunes its rate limits with the gains (MC_ROLLRATE_MAX ...); so does make tune
+    gain("rate_max_rp", "rad/s", 0.1, 50.0, "body-rate set-point limit, roll and pitch", (1.0, 15.0, "log")),
+    gain("rate_max_y", "rad/s", 0.1, 50.0, "body-rate set-point limit, yaw", (0.5, 8.0, "log")),
+    gain("Kp_rate_rp", "1/s", 0.0, 1000.0, "rate P (angular acceleration per rad/s), roll and pitch",
+         (5.0, 150.0, "log")),
+    gain("Ki_rate_rp", "1/s^2", 0.0, 1000.0, "rate I, roll and pitch", (1.0, 300.0, "log")),
+    gain("Kd_rate_rp", "1", 0.0, 10.0, "rate D (on measured angular acceleration), roll and pitch",
+         (0.05, 3.0, "log")),
+    gain("Kp_rate_y", "1/s", 0.0, 1000.0, "rate P, yaw", (1.0, 60.0, "log")),
+    gain("Ki_rate_y", "1/s^2", 0.0, 1000.0, "rate I, yaw", (0.2, 60.0, "log")),
+    gain("Kd_rate_y", "1", 0.0, 10.0, "rate D, yaw", (0.005, 1.0, "log")),
+    gain("rate_int_max", "rad/s^2", 0.0, 1e4, "clamp of the rate integrator's contribution", (5.0, 300.0, "log")),
+    gain("tau_rate_d", "s", 0.0, 0.5, "low-pass of the differenced gyro for the D term", (0.0005, 0.05, "log")),
+) + nominal("Jxx", "Jyy", "Jzz") + (
+    switch("mixer", MIXERS, "priorities", "mixer: plain clipping or PX4-like priorities (4a)"),
+) + nominal("l", "c_tau", "F_max", "tau_motor")
 
 ATT_STATES = ((counter_state(),) + MOTOR_MEMORY + vec3("rint", "rad/s", "body-rate error integral")
               + vec3("w_prev", "rad/s", "last body rates") + vec3("wd_f", "rad/s^2", "filtered angular acceleration"))
@@ -159,7 +154,7 @@ def pid_attitude() -> DiscreteBlock:
     er = rate_sp - w
     wd_raw = ca.if_else(first, ca.DM.zeros(3), (w - X.v("w_prev_x", "w_prev_y", "w_prev_z")) / L)
     wd_prev = X.v("wd_f_x", "wd_f_y", "wd_f_z")
-    wd_f = wd_prev + L / (P["tau_rate_d"] + L) * (wd_raw - wd_prev)
+    wd_f = wd_prev + lowpass_alpha(L, P["tau_rate_d"]) * (wd_raw - wd_prev)
     Ki = _axis(P["Ki_rate_rp"], P["Ki_rate_y"])
     rint = X.v("rint_x", "rint_y", "rint_z")
     J = ca.vertcat(P["Jxx"], P["Jyy"], P["Jzz"])

@@ -9,8 +9,10 @@ import casadi as ca
 
 from mbd.models.math3d import clamp
 
-ATTITUDE_MAP_EXACT = 0    # T = |F|, exact inversion of F = T R(Theta) e3 (default)
-ATTITUDE_MAP_LITERAL = 1  # paper Eq. 19 (corrected): small angles, u1 = Fz
+# exact: T = |F|, exact inversion of F = T R(Theta) e3 (default);
+# literal: paper Eq. 19 (corrected): small angles, u1 = Fz
+ATTITUDE_MAPS = ("exact", "literal")
+ATTITUDE_MAP_EXACT, ATTITUDE_MAP_LITERAL = range(2)
 
 
 def limit_force(F, T_min, T_max, tilt_max):

@@ -12,7 +12,8 @@ import math
 
 import casadi as ca
 
-from mbd.blocks import ContinuousBlock, Param, Signal, Symbols, pack, vec3
+from mbd.core.blocks import ContinuousBlock, Signal, Symbols, pack, vec3
+from mbd.core.params import physical
 from mbd.models.math3d import (clamp, euler_rate_matrix, euler_to_rot, quat_mul,
                                quat_to_euler, quat_to_rot)
 
@@ -21,35 +22,40 @@ MOTOR_SIGNS = ((1, 1, 1), (-1, 1, -1), (-1, -1, 1), (1, -1, -1))
 N_MOTORS = 4
 
 # Allowed values for every vehicle parameter; the values themselves live in
-# models/params/vehicle.toml, each with its source.
+# models/params/vehicle.toml, each with its source. They are the truth plant's.
 VEHICLE_PARAMS = (
-    Param("g", "m/s^2", 9.0, 10.5, "gravitational acceleration"),
-    Param("m", "kg", 0.05, 50.0, "vehicle mass without payload"),
-    Param("l", "m", 0.02, 2.0, "arm length, centre to motor axis"),
-    Param("Jxx", "kg*m^2", 1e-5, 10.0, "roll inertia"),
-    Param("Jyy", "kg*m^2", 1e-5, 10.0, "pitch inertia"),
-    Param("Jzz", "kg*m^2", 1e-5, 10.0, "yaw inertia"),
-    Param("kd", "N*m*s^2", 0.0, 1.0, "rotor drag coefficient (Table 1; recorded, not used by the thrust-level model)"),
-    Param("CT", "1", 0.0, 1.0, "lift coefficient (Table 1; recorded, not used by the thrust-level model)"),
-    Param("Cd", "1", 0.0, 5.0, "resistance coefficient (Table 1; recorded, not used by the linear drag model)"),
-    Param("rho_air", "kg/m^3", 0.5, 1.5, "air density (Table 1; recorded)"),
-    Param("F_max", "N", 0.1, 500.0, "maximum thrust of one motor"),
-    Param("tau_motor", "s", 0.001, 0.2, "first-order motor (thrust) time constant"),
-    Param("c_tau", "m", 0.001, 0.1, "yaw torque per newton of rotor thrust"),
-    Param("c1", "N*s/m", 0.0, 5.0, "translational drag, earth x"),
-    Param("c2", "N*s/m", 0.0, 5.0, "translational drag, earth y"),
-    Param("c3", "N*s/m", 0.0, 5.0, "translational drag, earth z"),
-    Param("c4", "N*s", 0.0, 1.0, "rotational drag, roll (torque c4*l*w_x)"),
-    Param("c5", "N*s", 0.0, 1.0, "rotational drag, pitch"),
-    Param("c6", "N*s", 0.0, 1.0, "rotational drag, yaw"),
-    Param("R_rotor", "m", 0.01, 1.0, "rotor radius (ground effect)"),
-    Param("ground_effect", "1", 0.0, 1.0, "1: Cheeseman-Bennett ground effect on, 0: off"),
-    Param("ge_z_min", "m", 0.005, 1.0, "height below which the ground-effect formula is clamped"),
-    Param("k_ground", "N/m", 0.0, 1e6, "ground contact stiffness"),
-    Param("c_ground", "N*s/m", 0.0, 1e4, "ground contact damping (vertical)"),
-    Param("c_friction", "N*s/m", 0.0, 1e4, "ground contact friction (horizontal, viscous)"),
-    Param("c_ground_rot", "N*m*s", 0.0, 100.0, "ground contact rotational damping"),
+    physical("g", "m/s^2", 9.0, 10.5, "gravitational acceleration"),
+    physical("m", "kg", 0.05, 50.0, "vehicle mass without payload"),
+    physical("l", "m", 0.02, 2.0, "arm length, centre to motor axis"),
+    physical("Jxx", "kg*m^2", 1e-5, 10.0, "roll inertia"),
+    physical("Jyy", "kg*m^2", 1e-5, 10.0, "pitch inertia"),
+    physical("Jzz", "kg*m^2", 1e-5, 10.0, "yaw inertia"),
+    physical("kd", "N*m*s^2", 0.0, 1.0, "rotor drag coefficient (Table 1; recorded, not used by the thrust-level model)"),
+    physical("CT", "1", 0.0, 1.0, "lift coefficient (Table 1; recorded, not used by the thrust-level model)"),
+    physical("Cd", "1", 0.0, 5.0, "resistance coefficient (Table 1; recorded, not used by the linear drag model)"),
+    physical("rho_air", "kg/m^3", 0.5, 1.5, "air density (Table 1; recorded)"),
+    physical("F_max", "N", 0.1, 500.0, "maximum thrust of one motor"),
+    physical("tau_motor", "s", 0.001, 0.2, "first-order motor (thrust) time constant"),
+    physical("c_tau", "m", 0.001, 0.1, "yaw torque per newton of rotor thrust"),
+    physical("c1", "N*s/m", 0.0, 5.0, "translational drag, earth x"),
+    physical("c2", "N*s/m", 0.0, 5.0, "translational drag, earth y"),
+    physical("c3", "N*s/m", 0.0, 5.0, "translational drag, earth z"),
+    physical("c4", "N*s", 0.0, 1.0, "rotational drag, roll (torque c4*l*w_x)"),
+    physical("c5", "N*s", 0.0, 1.0, "rotational drag, pitch"),
+    physical("c6", "N*s", 0.0, 1.0, "rotational drag, yaw"),
+    physical("R_rotor", "m", 0.01, 1.0, "rotor radius (ground effect)"),
+    physical("ground_effect", "1", 0.0, 1.0, "share of the Cheeseman-Bennett ground-effect thrust gain (1: full, 0: none)"),
+    physical("ge_z_min", "m", 0.005, 1.0, "height below which the ground-effect formula is clamped"),
+    physical("k_ground", "N/m", 0.0, 1e6, "ground contact stiffness"),
+    physical("c_ground", "N*s/m", 0.0, 1e4, "ground contact damping (vertical)"),
+    physical("c_friction", "N*s/m", 0.0, 1e4, "ground contact friction (horizontal, viscous)"),
+    physical("c_ground_rot", "N*m*s", 0.0, 100.0, "ground contact rotational damping"),
 )
+
+VEHICLE = {p.name: p for p in VEHICLE_PARAMS}
+# What a controller may know of the vehicle: its nominal model. These values come from the
+# nominal-model parameters (by default the vehicle file's), never from the truth plant.
+NOMINAL_PARAMS = tuple(VEHICLE[k] for k in ("g", "m", "l", "Jxx", "Jyy", "Jzz", "F_max", "tau_motor", "c_tau"))
 
 ACTUATOR_INPUTS = tuple(Signal(f"cmd_F_{i + 1}", "N", f"thrust command, motor {i + 1}") for i in range(N_MOTORS))
 DISTURBANCE_INPUTS = (
@@ -132,6 +138,21 @@ def _sensors(U, pos, vel, euler, gyro, f_body):
     return pack(SENSOR_OUTPUTS, vals, "sensor outputs")
 
 
+def _trim(states, attitude: dict) -> ca.Function:
+    """Hover trim: the state at ``pos`` with yaw ``psi`` and the four motors at the thrust that
+    holds the weight (payload and ground effect included); at rest with the motors off when the
+    vehicle starts on the ground (z <= 0). ``attitude`` maps state names to their value from yaw."""
+    P = Symbols("p", VEHICLE_PARAMS)
+    pos, psi, dm = ca.SX.sym("pos", 3), ca.SX.sym("psi"), ca.SX.sym("payload_dm")
+    hover = (P["m"] + dm) * P["g"] / (4 * _ground_effect_gain(P, pos[2]))
+    vals = {s.name: ca.SX(s.start) for s in states}
+    vals.update({"p_x": pos[0], "p_y": pos[1], "p_z": pos[2]})
+    vals.update({k: f(psi) for k, f in attitude.items()})
+    vals.update({f"F_{i + 1}": ca.if_else(pos[2] > 0, hover, 0) for i in range(N_MOTORS)})
+    return ca.Function("trim", [pos, psi, dm, P.vec], [pack(states, vals, "trim")],
+                       ["pos", "psi", "payload_dm", "p"], ["x"])
+
+
 TRUTH_STATES = (
     vec3("p", "m", "position, earth")
     + vec3("v", "m/s", "velocity, earth")
@@ -164,7 +185,8 @@ def truth_plant() -> ContinuousBlock:
     project = ca.Function("truth_project", [xs], [ca.vertcat(xs[:6], qn, xs[10:])], ["x"], ["x_proj"])
     return ContinuousBlock("truth", PLANT_INPUTS, SENSOR_OUTPUTS, TRUTH_STATES, VEHICLE_PARAMS,
                            "full rigid body, quaternion attitude (design page section 2)",
-                           ode=ode, out=out, project=project)
+                           ode=ode, out=out, project=project,
+                           trim=_trim(TRUTH_STATES, {"q_w": lambda a: ca.cos(a / 2), "q_z": lambda a: ca.sin(a / 2)}))
 
 
 EULER_STATES = (
@@ -193,7 +215,8 @@ def euler_plant() -> ContinuousBlock:
     y = _sensors(U, p, v, e, gyro, R.T @ f_nongrav)
     out = ca.Function("euler_out", [X.vec, U.vec, P.vec], [y], ["x", "u", "p"], ["y"])
     return ContinuousBlock("euler", PLANT_INPUTS, SENSOR_OUTPUTS, EULER_STATES, VEHICLE_PARAMS,
-                           "the paper's simplified Euler design model (Eq. 4)", ode=ode, out=out)
+                           "the paper's simplified Euler design model (Eq. 4)", ode=ode, out=out,
+                           trim=_trim(EULER_STATES, {"psi": lambda a: a}))
 
 
 PLANTS = {"truth": truth_plant, "euler": euler_plant}

@@ -13,10 +13,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from mbd.integrators import rk4_tick
+from mbd.core.integrators import rk4_tick
+from mbd.models.controllers import TICK_S
+from mbd.models.parameters import default_values, load_gains, load_vehicle, space
 from mbd.models.vehicle import arm_moment, euler_plant, truth_plant
-from mbd.scenario import parse_scenario, signals
-from mbd.simulate import PLANT_DT_S, Simulator, load_gains, load_vehicle
+from mbd.sim.scenario import parse_scenario, signals
+from mbd.sim.simulator import Simulator
 
 
 # --- small numpy geometry (independent of the CasADi code under test) -------
@@ -224,16 +226,15 @@ def arm(vehicle):
 
 # --- discrete blocks evaluated directly ----------------------------------------
 class BlockKit:
-    """A discrete block with named access; parameters merged as Simulator.param_vector does."""
+    """A discrete block (switches not folded) with named access; parameter values as a flight has
+    them: gains, limits and switches of the block, model references from the nominal model."""
 
-    def __init__(self, block, vehicle, gains):
+    def __init__(self, block, values):
         self.block = block
         self.base = {}
         for prm in block.params:
-            if prm.name in gains:
-                self.base[prm.name] = gains[prm.name]
-            elif prm.name in vehicle:
-                self.base[prm.name] = vehicle[prm.name]
+            key = f"nominal.{prm.model}" if prm.kind == "model" else f"{block.name}.{prm.name}"
+            self.base[prm.name] = values[key]
         self.state_names = [s.name for s in block.states]
         self.input_names = [s.name for s in block.inputs]
         self.output_names = [s.name for s in block.outputs]
@@ -268,10 +269,10 @@ class BlockKit:
 
 
 @pytest.fixture(scope="session")
-def blockkit(vehicle, gains_tde, gains_pid):
-    """``blockkit(block_factory, 'tde'|'pid')`` -> BlockKit with that controller's gains."""
+def blockkit():
+    """``blockkit(block_factory, 'tde'|'pid')`` -> BlockKit with that controller's default values."""
     def make(factory, ctrl):
-        return BlockKit(factory(), vehicle, {"tde": gains_tde, "pid": gains_pid}[ctrl])
+        return BlockKit(factory(), default_values(ctrl))
     return make
 
 
@@ -279,10 +280,10 @@ def blockkit(vehicle, gains_tde, gains_pid):
 _SIMS: dict[tuple, Simulator] = {}
 
 
-def get_sim(plant="truth", controller="tde", chunk_s=5.0):
-    key = (plant, controller, chunk_s)
+def get_sim(plant="truth", controller="tde", chunk_s=5.0, switches=None):
+    key = (plant, controller, chunk_s, tuple(sorted((switches or {}).items())))
     if key not in _SIMS:
-        _SIMS[key] = Simulator(plant=plant, controller=controller, chunk_s=chunk_s)
+        _SIMS[key] = Simulator(plant=plant, controller=controller, switches=switches, chunk_s=chunk_s)
     return _SIMS[key]
 
 
@@ -311,18 +312,31 @@ def hover_scenario(z=2.0, duration_s=20.0, gust=False, preset="none", **extra):
     return parse_scenario(data, "test")
 
 
+def flight_values(controller, variant="refined", overrides=None, gains=None):
+    """A flight's qualified values: files, variant, then ``gains`` and ``overrides`` (qualified keys)."""
+    values = default_values(controller, variant)
+    values.update(gains or {})
+    sp = space(controller)
+    values.update({k: sp.parse(k, v, "test") for k, v in (overrides or {}).items()})
+    return values
+
+
 def fly(sim, scenario, seed=1, variant="refined", overrides=None, gains=None, exo_edit=None):
-    """Run ``scenario`` on ``sim`` from a trimmed hover at its start; returns (result, exo, params)."""
-    vehicle = load_vehicle()
+    """Run ``scenario`` from a trimmed hover at its start, on ``sim`` or, when the variant or the
+    overrides change a switch, on the simulator of that switch set; returns (result, exo, params)."""
+    values = flight_values(sim.controller, variant, overrides, gains)
+    sw = {k: int(v) for k, v in values.items() if k in sim.space.table and sim.space.table[k].kind == "switch"}
+    if sw != sim.switches:
+        sim = get_sim(sim.plant_kind, sim.controller, sim.chunk_s, sw)
     exo = signals(scenario, sim.loop.exo.names, sim.loop.dt, seed=seed)
     if exo_edit is not None:
         exo_edit(exo)
-    p = sim.param_vector(vehicle, gains or load_gains(sim.controller), variant=variant, overrides=overrides)
-    x0 = sim.initial_state(vehicle, pos=scenario.start_position, psi=scenario.start_yaw)
+    p = sim.param_vector(values)
+    x0 = sim.initial_state(values, pos=scenario.start_position, psi=scenario.start_yaw)
     return sim.run(exo, p, x0), exo, p
 
 
 @pytest.fixture(scope="session")
 def flight():
     """``flight.scenario(...)`` builds a hover scenario; ``flight.fly(sim, sc, ...)`` runs it."""
-    return SimpleNamespace(scenario=hover_scenario, fly=fly, dt=PLANT_DT_S)
+    return SimpleNamespace(scenario=hover_scenario, fly=fly, values=flight_values, dt=TICK_S)

@@ -12,14 +12,15 @@ from pathlib import Path
 import pytest
 from helpers import max_rel_diff, until_ground_contact
 
-from mbd.blocks import ModelError
+from mbd.app.sil import PAPER_EXPERIMENTS
+from mbd.codegen import describe as describe_mod
+from mbd.codegen.cmath import MATH_FUNCTIONS
 from mbd.codegen import generate as gen
 from mbd.codegen.description import validate
-from mbd.metrics import flight_metrics
-from mbd.runner import fly, simulator
-from mbd.scenario import load_scenario
-from mbd.simulate import load_gains, load_vehicle
-from mbd.sil import PAPER_EXPERIMENTS
+from mbd.core.errors import ModelError
+from mbd.sim.flights import controller_values, fly
+from mbd.sim.metrics import flight_metrics
+from mbd.sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated"
@@ -34,7 +35,8 @@ FLOAT_TOL = {"position_rmse_m": (0.01, 0.02),     # (absolute, relative) on RMSE
 
 @pytest.fixture(scope="module")
 def generated():
-    return gen.generate_models()
+    sysdesc, models, files = gen.generate()
+    return models, files
 
 
 def test_committed_generated_is_up_to_date(generated):
@@ -46,7 +48,7 @@ def test_committed_generated_is_up_to_date(generated):
 
 
 def test_generation_is_byte_identical_twice(generated):
-    _, again = gen.generate_models()
+    _, _, again = gen.generate()
     assert again == generated[1]
 
 
@@ -68,7 +70,7 @@ def test_float_variants_use_float_only(generated):
     _, files = generated
     f32 = {k: v for k, v in files.items() if "_f32" in k}
     assert len(f32) == 12
-    double_math = re.compile(r"(?<![\w.])(" + "|".join(gen.MATH_FUNCTIONS) + r")\(")
+    double_math = re.compile(r"(?<![\w.])(" + "|".join(MATH_FUNCTIONS) + r")\(")
     double_literal = re.compile(r"(?<![\w.])\d+\.\d*(?:e[+-]?\d+)?(?![\w.f])")
     for name, text in f32.items():
         code = re.sub(r"\"[^\"\n]*\"", "\"\"", re.sub(r"/\*.*?\*/", "", text, flags=re.S))  # no comments, strings
@@ -127,23 +129,25 @@ def _flights():
 def test_double_c_backend_matches_the_simulation(controller):
     """Every flight of `make sil`: the generated double C equals the CasADi rollout to 1e-9 relative
     on every logged signal (up to ground contact, for the shutdowns that end on the ground)."""
-    vehicle, gains = load_vehicle(), load_gains(controller)
-    ref, c = simulator("truth", controller, "casadi"), simulator("truth", controller, "c")
+    values = controller_values((controller,))[controller]
     for sc in _flights():
-        ra = fly(ref, sc, vehicle, gains)
-        a, b = until_ground_contact(ra, ra.log, fly(c, sc, vehicle, gains).log)
+        ra = fly(sc, controller, values, backend="casadi")
+        a, b = until_ground_contact(ra, ra.log, fly(sc, controller, values, backend="c").log)
         rel, worst = max_rel_diff(a, b)
-        assert rel <= 1e-9, f"{sc.name}: {ref.loop.log.names[worst]} differs by {rel:.3g}"
+        assert rel <= 1e-9, f"{sc.name}: {ra.names[worst]} differs by {rel:.3g}"
 
 
 def test_double_c_backend_matches_on_the_euler_plant_and_literal_laws():
-    vehicle, gains = load_vehicle(), load_gains("tde")
+    """The literal laws fly generated C of their own (their switches folded, generated into the cache)."""
     sc = load_scenario("crash_recovery")
     for plant, variant in (("euler", "refined"), ("truth", "literal")):
-        ra = fly(simulator(plant, "tde", "casadi"), sc, vehicle, gains, variant)
-        a, b = until_ground_contact(ra, ra.log, fly(simulator(plant, "tde", "c"), sc, vehicle, gains, variant).log)
+        values = controller_values(("tde",), variant)["tde"]
+        ra = fly(sc, "tde", values, plant, "casadi")
+        rc = fly(sc, "tde", values, plant, "c")
+        a, b = until_ground_contact(ra, ra.log, rc.log)
         assert len(a) > 1000
         assert max_rel_diff(a, b)[0] <= 1e-9, (plant, variant)
+        assert rc.meta["switches"]["fntsm_tde.att_form"] == ("euler_axis" if variant == "literal" else "body_rates")
 
 
 def _close(a, b, abs_tol, rel_tol):
@@ -152,10 +156,9 @@ def _close(a, b, abs_tol, rel_tol):
 
 @pytest.mark.parametrize("controller", ["tde", "pid"])
 def test_float_backend_metrics_stay_within_tolerances(controller):
-    vehicle, gains = load_vehicle(), load_gains(controller)
-    c, f = simulator("truth", controller, "c"), simulator("truth", controller, "c-float")
+    values = controller_values((controller,))[controller]
     for sc in _flights():
-        md, mf = (flight_metrics(fly(s, sc, vehicle, gains), sc) for s in (c, f))
+        md, mf = (flight_metrics(fly(sc, controller, values, backend=b), sc) for b in ("c", "c-float"))
         for k in ("rmse_x", "rmse_y", "rmse_z"):
             assert _close(md[k], mf[k], *FLOAT_TOL["position_rmse_m"]), (sc.name, k, md[k], mf[k])
         for k in ("rmse_roll", "rmse_pitch", "rmse_yaw"):
@@ -171,10 +174,6 @@ def test_float_backend_metrics_stay_within_tolerances(controller):
 
 
 # --- bad model input and interrupted runs --------------------------------------
-def _tde_model(models):
-    return next(m for m in models if m.desc.prefix == "tde")
-
-
 @pytest.mark.parametrize("edit, message", [
     (lambda d: dataclasses.replace(d, inputs=(dataclasses.replace(d.inputs[0], name="1ref"),) + d.inputs[1:]),
      "input name '1ref' is not a valid C identifier"),
@@ -188,12 +187,14 @@ def _tde_model(models):
     (lambda d: dataclasses.replace(d, prefix="int"), "prefix name 'int' is not a valid C identifier"),
 ])
 def test_bad_model_input_is_refused_before_anything_is_written(tmp_path, monkeypatch, edit, message):
-    models = gen.build_models()
-    m = _tde_model(models)
-    m.desc = edit(m.desc)
+    real_finish = describe_mod._finish
+
+    def edited(desc, functions, blocks):   # a bad description of the double TDE controller
+        return real_finish(edit(desc) if desc.prefix == "tde" else desc, functions, blocks)
+    tde = describe_mod.controller_model("tde", describe_mod.Variant.named("tde", "refined"), "f64").desc
     with pytest.raises(ModelError, match=re.escape(message)):
-        validate(m.desc)
-    monkeypatch.setattr(gen, "build_models", lambda vehicle=None: models)
+        validate(edit(tde))
+    monkeypatch.setattr(describe_mod, "_finish", edited)
     out = tmp_path / "generated"
     with pytest.raises(ModelError, match=re.escape(message)):
         gen.run_codegen(out, build=False, echo=lambda *a: None)

@@ -420,7 +420,7 @@ def test_fntsm_tde_per_axis_step_by_hand(fntsm, geo, vehicle, arm):
     Fc = np.array([1.9, 1.8, 1.85, 1.82])
     Fl = np.array([1.0, 1.1, 1.2, 1.3])
     x = fntsm.x(k=3, **{f"Fc_prev_{i + 1}": Fc[i] for i in range(4)}, **{f"F_lag_{i + 1}": Fl[i] for i in range(4)},
-                **named("w_prev", (7.0, 7.0, 7.0)), **named("ed_prev", w - L_ATT * thdd, ("phi", "theta", "psi")),
+                **named("w_prev", (7.0, 7.0, 7.0)), **named("thd_prev", w - L_ATT * thdd, ("phi", "theta", "psi")),
                 **named("That", (1.0, 1.0, 1.0)))
     xn, y = fntsm.step(x, fntsm_u(fntsm, sp, sp_rates, att, w), fntsm.p(**over))
     e, ed = sp - att, sp_rates - w
@@ -434,7 +434,7 @@ def test_fntsm_tde_per_axis_step_by_hand(fntsm, geo, vehicle, arm):
     decay = math.exp(-L_ATT / vehicle["tau_motor"])
     np.testing.assert_allclose([xn[f"F_lag_{i}"] for i in range(1, 5)], Fc + (Fl - Fc) * decay, rtol=1e-12)
     np.testing.assert_allclose(vec(xn, "That"), tau_mem - Jb * thdd, rtol=1e-10)
-    np.testing.assert_allclose(vec(xn, "ed_prev", ("phi", "theta", "psi")), w, rtol=1e-15)
+    np.testing.assert_allclose(vec(xn, "thd_prev", ("phi", "theta", "psi")), w, rtol=1e-15)
     assert xn["k"] == 4
 
 
@@ -449,7 +449,7 @@ def test_fntsm_tde_uses_euler_rates_from_W_inverse(fntsm, geo, vehicle, arm):
     s, wc = w_cmd_np(sp - att, sp_rates - thd, beta, v["gamma_a"], k1, k2, v["rho_a"], geo)
     np.testing.assert_allclose([y["s_phi"], y["s_theta"], y["s_psi"]], s, rtol=1e-12)
     check_motor_outputs(y, 7.4, Jb * wc, vehicle, arm)
-    np.testing.assert_allclose(vec(xn, "ed_prev", ("phi", "theta", "psi")), thd, rtol=1e-12)
+    np.testing.assert_allclose(vec(xn, "thd_prev", ("phi", "theta", "psi")), thd, rtol=1e-12)
 
 
 @pytest.mark.parametrize("sp_psi,meas_psi", [(3.1, -3.1), (-3.1, 3.1)])
@@ -464,10 +464,12 @@ def test_fntsm_tde_yaw_error_wraps(fntsm, sp_psi, meas_psi):
     assert abs(y["tau_z"]) < 0.05  # a small correction, not a full-authority spin
 
 
-def test_fntsm_tde_body_rate_form_with_lag_model(fntsm, geo, vehicle, arm):
-    """Refined defaults (att_form 2): tau = J_bar (W w_cmd + Wdot Thetad) + lowpass(tau_mem - J_bar
-    (w - w_prev)/L) with tau_mem from the mean motor-lag thrust over the last period."""
-    refined = dict(att_form=2, lag_model=1, mixer=1)
+@pytest.mark.parametrize("That_max", [None, 0.0005])
+def test_fntsm_tde_body_rate_form_with_lag_model(fntsm, geo, vehicle, arm, That_max):
+    """Refined defaults (att_form 2): tau = J_bar (W w_cmd + Wdot Thetad) + clamp(lowpass(tau_mem - J_bar
+    (w - w_prev)/L), That_max) with tau_mem from the mean motor-lag thrust over the last period; with the
+    tuned That_max and with one that binds."""
+    refined = dict(att_form=2, lag_model=1, mixer=1, **({} if That_max is None else {"That_max": That_max}))
     v, beta, k1, k2, Jb = fntsm_gains(fntsm, **refined)
     tau_m, tau_a = vehicle["tau_motor"], v["tau_tde_a"]
     att, w = np.array([0.25, 0.15, -0.3]), np.array([0.3, 0.2, -0.1])
@@ -488,8 +490,9 @@ def test_fntsm_tde_body_rate_form_with_lag_model(fntsm, geo, vehicle, arm):
     F_mean = Fc + (Fl - Fc) * (tau_m / L_ATT) * (1 - math.exp(-L_ATT / tau_m))
     raw = motor_torques_np(F_mean, arm, vehicle["c_tau"]) - Jb * (w - w_prev) / L_ATT
     That = That_prev + L_ATT / (tau_a + L_ATT) * (raw - That_prev)
-    if "That_max" in v:  # estimate clamp (bounds its growth while the motors cannot respond)
-        That = np.clip(That, -v["That_max"], v["That_max"])
+    if That_max is not None:
+        assert np.any(np.abs(That) > That_max), "the tight clamp must bind on some axis"
+    That = np.clip(That, -v["That_max"], v["That_max"])  # bounds its growth while the motors cannot respond
     tau = Jb * cmd_body + That
     np.testing.assert_allclose([y["s_phi"], y["s_theta"], y["s_psi"]], s, rtol=1e-12)
     np.testing.assert_allclose(vec(xn, "That"), That, rtol=1e-9, atol=1e-14)

@@ -15,7 +15,12 @@ import subprocess
 import numpy as np
 import pytest
 
-from mbd import cross, pil
+from mbd.app.pil import compare as cmp
+from mbd.app.pil import report as pilrep
+from mbd.app.pil import run as pil
+from mbd.codegen import cross
+from mbd.codegen.generate import committed
+from mbd.codegen.target import toolchain as tools
 
 IN_CI = os.environ.get("CI") == "true"
 CONTROLLERS = ("tde", "pid")
@@ -29,10 +34,10 @@ def _missing(what: str) -> None:
 
 @pytest.fixture(scope="module")
 def toolchain():
-    miss = pil.missing_packages()
+    miss = tools.missing_packages()
     if miss:
         _missing(f"cross/PIL tests need {', '.join(miss)}: "
-                 f"apt-get install {' '.join(pil.APT_PACKAGES)} {pil.NEWLIB_SOURCE_PACKAGE}")
+                 f"apt-get install {' '.join(tools.PIL_PACKAGES)} {tools.NEWLIB_SOURCE_PACKAGE}")
 
 
 @pytest.fixture(scope="module")
@@ -64,10 +69,10 @@ def test_cross_builds_library_header_size_and_stack_report(cross_report):
         p = lib["prefix"]
         assert (out / f"lib{p}.a").exists() and (out / f"{p}.h").exists()
         t = lib["size"]["total"]
-        assert t["text"] > 1000 and t["data"] >= 0 and t["bss"] >= 0
+        assert t["text"] > 1000 and t["data"] == 0 and t["bss"] == 0   # no global state: the caller owns it
         assert {o["object"] for o in lib["size"]["objects"]} == {f"{p}.o", f"{p}_math.o"}
         funcs = {r["function"]: r for r in lib["stack"]}
-        for f in (f"{p}_tick", f"{p}_init", f"{p}_step_{pil.controller(p[:-4]).attitude}"):
+        for f in (f"{p}_tick", f"{p}_init", f"{p}_step_{committed().desc.controllers[p].schedule.fastest}"):
             assert f in funcs and funcs[f]["kind"] == "static", f
         assert lib["tick_stack"]["bytes"] >= funcs[f"{p}_tick"]["bytes"] > 0
         assert lib["forbidden"] == [], lib["forbidden"]
@@ -92,7 +97,7 @@ def test_linked_program_has_no_double_helpers_and_no_malloc(session, name):
     elf = session["out"] / name / "pil.elf"
     nm = subprocess.run(["arm-none-eabi-nm", elf], capture_output=True, text=True, check=True).stdout
     syms = {line.split()[-1] for line in nm.splitlines() if line.strip()}
-    assert f"{pil.CONTROLLERS[name]}_tick" in syms and "sinf" in syms     # the controller and float libm are in
+    assert f"{name}_f32_tick" in syms and "sinf" in syms     # the controller and float libm are in
     assert not [s for s in syms if s.startswith("__aeabi_d")], "double-precision helpers linked"
     assert not syms & {"malloc", "free", "calloc", "realloc", "_malloc_r", "_free_r", "_sbrk", "_sbrk_r"}
     assert session["report"]["controllers"][name]["symbols"]["forbidden"] == []
@@ -102,8 +107,8 @@ def test_linked_program_has_no_double_helpers_and_no_malloc(session, name):
 def test_records_cover_crash_recovery_and_spiral_with_every_step(session):
     for name, rec, d in _runs(session, corrupted=False):
         n = len(d["record"].inputs)
-        assert n * pil.TICK_S >= 2.0
-        kinds = pil.tick_kinds(n, d["ctrl"])
+        assert n * d["ctrl"].desc.tick_s >= 2.0
+        kinds = cmp.tick_kinds(n, d["ctrl"])
         assert kinds["attitude"].sum() + kinds["both"].sum() == -(-n // d["ctrl"].loops[d["ctrl"].attitude])
         assert kinds["position"].sum() + kinds["both"].sum() == -(-n // d["ctrl"].loops[d["ctrl"].position])
         if rec == "crash_recovery":
@@ -119,9 +124,9 @@ def test_host_replay_reproduces_the_simulators_record(session):
 
 
 def _within(y, ref, rel=None, fs=None):
-    u = pil.ulp_distance(y, ref)
+    u = cmp.ulp_distance(y, ref)
     diff = np.abs(y.astype(np.float64) - ref.astype(np.float64))
-    ok = u <= pil.TOL_ULP
+    ok = u <= cmp.TOL_ULP
     if rel is not None:
         ok |= diff <= rel * np.abs(ref.astype(np.float64))
     if fs is not None:
@@ -177,21 +182,21 @@ def test_budget_report_gives_attitude_position_and_worst_tick(session):
     for name, rec, d in _runs(session):
         r = rep["controllers"][name]["records"][rec]["counts"]
         count, ctrl = d["target"].count, d["ctrl"]
-        kinds = pil.tick_kinds(len(count), ctrl)
+        kinds = cmp.tick_kinds(len(count), ctrl)
         assert r["attitude_step"]["tick_max"] == count[kinds["attitude"]].max()
         assert r["position_step"]["tick_max"] == count[kinds["position"]].max()
         assert r["worst_tick"]["instructions"] == count.max()
         assert r["attitude_step"]["share_of_400Hz_budget"] == pytest.approx(count[kinds["attitude"]].max() / 420000)
         assert r["position_step"]["share_of_250Hz_budget"] == pytest.approx(count[kinds["position"]].max() / 672000)
         # the controller's work per loop: well under 2 % of that loop's budget
-        assert r["attitude_step"]["share_of_400Hz_budget"] < pil.SHARE_LIMIT, (name, rec, r["attitude_step"])
-        assert r["position_step"]["share_of_250Hz_budget"] < pil.SHARE_LIMIT, (name, rec, r["position_step"])
+        assert r["attitude_step"]["share_of_400Hz_budget"] < pilrep.SHARE_LIMIT, (name, rec, r["attitude_step"])
+        assert r["position_step"]["share_of_250Hz_budget"] < pilrep.SHARE_LIMIT, (name, rec, r["position_step"])
         # even a tick that runs both loops stays under 2 % of the 400 Hz period
-        assert r["worst_tick"]["share_of_400Hz_budget"] < pil.SHARE_LIMIT, (name, rec, r["worst_tick"])
-    text = pil.render(rep)
+        assert r["worst_tick"]["share_of_400Hz_budget"] < pilrep.SHARE_LIMIT, (name, rec, r["worst_tick"])
+    text = pilrep.render(rep)
     for key in ("attitude / 400 Hz", "position / 250 Hz", "worst / 400 Hz", "worst tick"):
         assert key in text
-    assert pil.failures(rep) == []
+    assert pilrep.failures(rep) == []
 
 
 # --- corrupted inputs ------------------------------------------------------------------------
@@ -218,11 +223,10 @@ def test_corrupted_record_gives_same_safe_outputs_and_status_on_target_and_host(
 
 # --- without the tools -------------------------------------------------------------------------
 def test_missing_tools_are_named_with_their_apt_packages(monkeypatch):
-    monkeypatch.setattr(pil.shutil, "which", lambda name: None)
-    monkeypatch.setattr(pil.cross.shutil, "which", lambda name: None)
-    assert set(pil.missing_packages()) == {"gcc-arm-none-eabi", "libnewlib-arm-none-eabi", "qemu-system-arm"}
-    with pytest.raises(cross.ToolMissing, match="apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi "
-                                                "qemu-system-arm"):
-        pil.require()
-    with pytest.raises(cross.ToolMissing, match="apt-get install gcc-arm-none-eabi"):
-        cross.require_cross()
+    monkeypatch.setattr(tools.shutil, "which", lambda name: None)
+    assert set(tools.missing_packages()) == {"gcc-arm-none-eabi", "libnewlib-arm-none-eabi", "qemu-system-arm"}
+    with pytest.raises(tools.ToolMissing, match="apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi "
+                                                    "qemu-system-arm"):
+        tools.require()
+    with pytest.raises(tools.ToolMissing, match="apt-get install gcc-arm-none-eabi"):
+        tools.require_cross()

@@ -1,14 +1,14 @@
 """Parameter and scenario files: bad input is refused with a message naming it."""
-import math
 import shutil
 
 import pytest
 
-from mbd.blocks import ModelError, Param
+from mbd.core.errors import ModelError
+from mbd.core.paramfile import load_params, write_params
+from mbd.core.params import Param, switch
+from mbd.models.parameters import VEHICLE_FILE, gain_table, gains_file, load_gains, load_vehicle
 from mbd.models.vehicle import VEHICLE_PARAMS
-from mbd.paramfile import load_params, write_params
-from mbd.scenario import list_scenarios, load_scenario, parse_scenario
-from mbd.simulate import VEHICLE_FILE, load_gains, load_vehicle
+from mbd.sim.scenario import list_scenarios, load_scenario, parse_scenario
 
 
 def test_vehicle_file_has_table1_values():
@@ -20,11 +20,11 @@ def test_vehicle_file_has_table1_values():
 
 
 @pytest.mark.parametrize("edit, message", [
-    (('value = 0.752', 'value = -1.0'), "'m' = -1.0 is outside the allowed range 0.05 .. 50.0 kg"),
+    (('value = 0.752', 'value = -1.0'), "'m' = -1 is outside the allowed range 0.05 .. 50 kg"),
     (('value = 0.752', 'value = nan'), "'m' = nan is not finite"),
     (('value = 0.752', 'value = "heavy"'), "'m' = 'heavy' is not a number"),
     (('unit = "kg"', 'unit = "g"'), "'m' has unit 'g'; expected 'kg'"),
-    (('[m]', '[mass]'), "unknown parameter 'mass'"),
+    (('[m]', '[mass]'), "unknown key 'mass' (nearest: m"),
 ])
 def test_bad_vehicle_file_names_the_key(tmp_path, edit, message):
     text = VEHICLE_FILE.read_text().replace(*edit, 1)
@@ -42,24 +42,46 @@ def test_missing_parameter_is_named(tmp_path):
     end = text.index("[tau_motor]")
     bad = tmp_path / "vehicle.toml"
     bad.write_text(text[:start] + text[end:])
-    with pytest.raises(ModelError, match=r"missing parameter\(s\) \['F_max'\]"):
+    with pytest.raises(ModelError, match=r"missing parameter\(s\) F_max$"):
         load_vehicle(bad)
 
 
-def test_gains_files_load_and_cover_every_gain():
+def test_gains_files_hold_every_gain_and_limit_and_tuned_values_lie_in_their_search_interval():
     for ctrl in ("tde", "pid"):
         g = load_gains(ctrl)
-        assert g and all(math.isfinite(v) for v in g.values())
+        table = gain_table(ctrl)
+        assert set(g) == set(table)
+        assert {p.kind for p in table.values()} == {"gain", "limit"}
+        for k, p in table.items():
+            if p.kind == "gain" and "make tune" in _source(ctrl, k):
+                lo, hi, _ = p.tune
+                assert lo <= g[k] <= hi, k
+
+
+def _source(ctrl, key):
+    import tomllib
+    blk, name = key.split(".")
+    return tomllib.loads(gains_file(ctrl).read_text())[blk][name]["source"]
+
+
+def test_gains_file_with_a_misspelt_key_names_the_nearest(tmp_path):
+    bad = tmp_path / "gains.toml"
+    bad.write_text(gains_file("tde").read_text().replace("[fpid_tde.m_bar]", "[fpid_tde.m_barr]"))
+    with pytest.raises(ModelError, match=r"unknown key 'fpid_tde.m_barr' \(nearest: fpid_tde.m_bar"):
+        load_gains("tde", bad)
 
 
 def test_write_params_round_trips_and_is_atomic(tmp_path):
-    table = [Param("a", "m", 0.0, 2.0, "a length"), Param("b", "s", 0.0, 1.0, "a time")]
+    table = {"blk.a": Param("a", "m", 0.0, 2.0, "a length"), "blk.b": Param("b", "s", 0.0, 1.0, "a time"),
+             "blk.mode": switch("mode", ("off", "on"), "on", "a switch")}
     path = tmp_path / "p.toml"
-    write_params(path, table, {"a": 1.25, "b": 0.5}, {"a": "test", "b": "test"}, "header line")
-    assert load_params(path, table) == {"a": 1.25, "b": 0.5}
+    write_params(path, table, {"blk.a": 1.25, "blk.b": 0.5, "blk.mode": 0}, {"blk.a": "test", "blk.b": "test",
+                                                                                  "blk.mode": "test"}, "header line")
+    assert load_params(path, table) == {"blk.a": 1.25, "blk.b": 0.5, "blk.mode": 0}
+    assert '[blk.mode]\nvalue = "off"' in path.read_text()
     before = path.read_text()
     with pytest.raises(ModelError):
-        write_params(path, table, {"a": 5.0, "b": 0.5}, {"a": "x", "b": "x"})
+        write_params(path, table, {"blk.a": 5.0, "blk.b": 0.5}, {"blk.a": "x", "blk.b": "x"})
     assert path.read_text() == before
     assert [p.name for p in tmp_path.iterdir()] == ["p.toml"]
 
@@ -110,13 +132,13 @@ def test_unknown_scenario_lists_the_known_ones():
 
 
 def test_block_rejects_bad_names():
-    from mbd.blocks import Block, Signal
+    from mbd.core.blocks import Block, Signal
     with pytest.raises(ModelError, match="not a valid C identifier"):
         Block("b", (Signal("1x", "m"),), (), (), ())
     with pytest.raises(ModelError, match="duplicate input name 'x'"):
         Block("b", (Signal("x", "m"), Signal("x", "m")), (), (), ())
-    with pytest.raises(ModelError, match="outside the allowed range"):
-        Block("b", (), (), (), (Param("k", "1", 0.0, 1.0, "", default=2.0),))
+    with pytest.raises(ModelError, match="default 'fast' is not one of"):
+        switch("mode", ("off", "on"), "fast", "")
 
 
 def test_vehicle_table_has_a_unit_and_range_for_every_parameter():

@@ -24,7 +24,7 @@ def test_loop_periods_and_frame(sim_tde, sim_pid):
     """Position loop every 8 ticks (250 Hz), attitude every 5 (400 Hz), pattern repeating every 20 ms."""
     for sim in (sim_tde, sim_pid):
         assert sim.loop.dt == DT
-        assert sim.loop.block_ticks == (POS_TICKS, ATT_TICKS)
+        assert sim.loop.schedule.every == (POS_TICKS, ATT_TICKS)
         assert sim.loop.frame_ticks == 40 and sim.loop.frame_s == pytest.approx(0.02)
         assert sim.loop.log_every == LOG_TICKS
 
@@ -58,22 +58,22 @@ def test_step_counts_when_the_run_is_not_whole_chunks(sim_factory, flight, contr
     assert res.meta["final_state_time_s"] == pytest.approx(duration)
 
 
-def test_log_of_a_run_does_not_depend_on_chunk_padding(sim_tde, flight, vehicle):
+def test_log_of_a_run_does_not_depend_on_chunk_padding(sim_tde, flight):
     """A 2.5 s run (padded to a 5 s chunk) logs exactly the first 2.5 s of the 5 s run on the same inputs."""
     sc = flight.scenario(z=3.0, duration_s=5.0, gust=True, preset="gps")
     full, exo, p = flight.fly(sim_tde, sc, seed=4)
-    x0 = sim_tde.initial_state(vehicle, pos=(0.0, 0.0, 3.0))
+    x0 = sim_tde.initial_state(flight.values("tde"), pos=(0.0, 0.0, 3.0))
     part = sim_tde.run(exo[:5000], p, x0)
     assert part.log.shape[0] == 1000
     assert np.array_equal(part.log, full.log[:1000])
     np.testing.assert_array_equal(part.t, full.t[:1000])
 
 
-def test_chained_runs_equal_one_long_run(sim_tde, flight, vehicle):
+def test_chained_runs_equal_one_long_run(sim_tde, flight):
     """Continuing from final_state after a whole chunk reproduces the long run bit for bit."""
     sc = flight.scenario(z=3.0, duration_s=10.0, gust=True, preset="gps")
     full, exo, p = flight.fly(sim_tde, sc, seed=5)
-    first = sim_tde.run(exo[:10000], p, sim_tde.initial_state(vehicle, pos=(0.0, 0.0, 3.0)))
+    first = sim_tde.run(exo[:10000], p, sim_tde.initial_state(flight.values("tde"), pos=(0.0, 0.0, 3.0)))
     second = sim_tde.run(exo[10000:], p, first.final_state)
     assert np.array_equal(np.vstack([first.log, second.log]), full.log)
     assert np.array_equal(second.final_state, full.final_state)
@@ -104,7 +104,7 @@ def test_setpoint_rate_is_the_difference_over_one_position_period(sim_factory, f
     sample that follows a position step, the previous sample still holding sp_phi[k-1]."""
     sim = sim_factory("truth", "tde")
     res, _, _ = flight.fly(sim, flight.scenario(z=3.0, duration_s=2.0, gust=True, preset="gps"), seed=2,
-                           overrides={"fpid_tde.sp_rate": 1})
+                           overrides={"fpid_tde.sp_rate": "held"})
     phi, phid = res["sp_phi"], res["sp_phid"]
     stepped = position_step_between(len(phi))
     idx = np.nonzero(stepped)[0] + 1

@@ -6,8 +6,9 @@ import sys
 import numpy as np
 import pytest
 
-from mbd.models.paper_results import ROWS
-from mbd.sil import PAPER_EXPERIMENTS, run_sil
+from mbd.app.report import compare
+from mbd.app.sil import PAPER_EXPERIMENTS, run_sil
+from mbd.models.paper_results import HIGHER_IS_BETTER, NOT_RANKED, ROWS
 
 
 @pytest.fixture(scope="module")
@@ -30,8 +31,13 @@ def test_table_has_a_row_for_each_paper_figure(sil_out):
     keys = {(r["experiment"], r["metric"]) for r in doc["table"]}
     for _, experiment, metric, *_ in ROWS:
         assert (experiment, metric) in keys
-    for r in doc["table"]:
-        assert r["proposed_better_ours"] in {"yes", "no", "tie", "-", "n/a"}
+    for r in doc["table"]:   # each verdict follows from the two figures in its row
+        a, b = r["ours_pid"], r["ours_tde"]
+        if r["metric"] in NOT_RANKED:
+            assert r["proposed_better_ours"] == "-"
+        elif isinstance(a, float) and isinstance(b, float) and a != b:
+            better = b > a if r["metric"] in HIGHER_IS_BETTER else b < a
+            assert r["proposed_better_ours"] == ("yes" if better else "no"), r
     md = (out / "table.md").read_text()
     assert "HIL crash recovery (4.1.2)" in md and "Motor-off sweep" in md
 
@@ -76,12 +82,31 @@ def test_cli_help_documents_the_choices():
         assert word in res.stdout
 
 
-def test_cli_bad_override_fails_cleanly(tmp_path):
+def test_compare_ranks_lower_and_higher_is_better_and_a_kept_track():
+    assert compare(0.2, 0.1, "rmse_x") == "yes" and compare(0.1, 0.2, "rmse_x") == "no"
+    assert compare(0.1, 0.1, "rmse_x") == "tie"
+    assert compare(1.0, 2.0, "longest_recovered_off_s") == "yes"
+    assert compare(50.0, None, "track_loss_s") == "yes" and compare(None, 50.0, "track_loss_s") == "no"
+    assert compare(None, 0.1, "rmse_x") == "n/a"
+
+
+@pytest.mark.parametrize("setting, names", [
+    ("fpid_tde.no_such_gain=1", ("'fpid_tde.no_such_gain'",)),
+    ("fpid_tdee.m_bar=0.5", ("'fpid_tdee.m_bar'", "fpid_tde.m_bar")),
+    ("m_bar=0.5", ("'m_bar'", "fpid_tde.m_bar")),
+    ("fntsm_tde.att_form=1.5", ("att_form", "euler_axis (0) | euler_vector (1) | body_rates (2)")),
+    ("fpid_tde.mem_mode=0.5", ("mem_mode", "requested (0) | measured_axis (1)")),
+    ("fpid_tde.F_max=6", ("nominal-model value", "nominal.F_max")),
+    ("truth.mass=1", ("'truth.mass'", "truth.m")),
+])
+def test_cli_bad_setting_exits_2_with_one_line_and_no_output(tmp_path, setting, names):
     out = tmp_path / "o"
     res = subprocess.run([sys.executable, "-m", "mbd", "sil", "--scenario", "hover_gusts", "--out", str(out),
-                          "--set", "fpid_tde.no_such_gain=1"], capture_output=True, text=True)
-    assert res.returncode == 2
-    assert "fpid_tde.no_such_gain" in res.stderr
+                          "--set", setting], capture_output=True, text=True)
+    assert res.returncode == 2, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1, res.stderr
+    for n in names:
+        assert n in res.stderr, res.stderr
     assert not out.exists() and not list(tmp_path.iterdir())
 
 

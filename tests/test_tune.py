@@ -1,7 +1,9 @@
 """`make tune`: one procedure and budget for both controllers, on flights that are not reported."""
-from mbd.models.tuning import BUDGET_EVALS, SPACE, TUNING_FLIGHTS
-from mbd.sil import PAPER_EXPERIMENTS
-from mbd.tune import flight_cost, optimise
+import pytest
+
+from mbd.app.sil import PAPER_EXPERIMENTS
+from mbd.app.tune import Objective, flight_cost, optimise, search_space
+from mbd.models.tuning import BUDGET_EVALS, TUNING_FLIGHTS
 
 
 def test_tuning_flights_are_not_the_reported_experiments():
@@ -9,18 +11,24 @@ def test_tuning_flights_are_not_the_reported_experiments():
 
 
 def test_both_controllers_get_the_same_budget_and_a_comparable_search_space():
-    assert set(SPACE) == {"tde", "pid"}
-    assert abs(len(SPACE["tde"]) - len(SPACE["pid"])) <= 3
+    tde, pid = search_space("tde"), search_space("pid")
+    assert abs(len(tde) - len(pid)) <= 3
     assert BUDGET_EVALS >= 500
+    # what is searched is every gain, with the interval declared beside it in the law
+    assert all(k.split(".")[0] in ("fpid_tde", "fntsm_tde") for k in tde)
+    assert "fpid_tde.m_bar" in tde and "fpid_tde.tilt_max" not in tde   # a limit is not tuned
 
 
-def test_optimiser_is_deterministic_and_never_worse_than_its_start():
-    a = optimise("pid", evals=20, seed=3, echo=lambda *x: None)
-    b = optimise("pid", evals=20, seed=3, echo=lambda *x: None)
+def test_optimiser_is_deterministic_and_reports_the_cost_of_what_it_returns():
+    obj = Objective("pid")
+    a = optimise("pid", evals=20, seed=3, echo=lambda *x: None, objective=obj)
+    obj.evals = 0
+    b = optimise("pid", evals=20, seed=3, echo=lambda *x: None, objective=obj)
     assert a == b
     gains, start, best = a
+    assert obj(gains) == pytest.approx(best, rel=1e-12)   # the returned gains fly the reported cost
     assert best <= start
-    for k, (lo, hi, _) in SPACE["pid"].items():
+    for k, (lo, hi, _) in search_space("pid").items():
         assert lo <= gains[k] <= hi
 
 
@@ -29,3 +37,4 @@ def test_cost_penalises_a_lost_track():
                 cmd_increment_N=0.01, mixer_saturated_share=0.0, max_error=0.5, min_z=1.0)
     assert flight_cost({**base, "max_error": 4.0}) > flight_cost(base) + 19
     assert flight_cost({**base, "finite": False}) == 1e3
+    assert flight_cost({**base, "mixer_saturated_share": 0.5}) == pytest.approx(flight_cost(base) + 0.5)

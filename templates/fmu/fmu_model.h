@@ -1,6 +1,7 @@
 /*
- * fmu_model.h: the interface between the static FMI shells (fmi2_shell.c,
- * fmi3_shell.c) and the generated model part (model.c). Static file.
+ * fmu_model.h: the interface between the static FMI shell (the shared core
+ * fmu_core.c behind the FMI 2.0 / 3.0 adapters fmi2_shell.c, fmi3_shell.c) and
+ * the generated model part (model.c). Static file.
  *
  * Every variable is a Float64/Real scalar; its value reference is its index
  * in MODEL_VARS, which the generator writes from the model's one signal table
@@ -24,6 +25,9 @@ typedef struct {
 extern const model_var_t MODEL_VARS[];
 extern const unsigned int MODEL_N_VARS;
 
+/* All of the model's state is this one plain struct (the work pointers inside the generated
+ * C are set before each use, none must survive a call): the FMU state is a copy of its
+ * model_data_size() bytes. */
 typedef struct model_data model_data_t;
 
 size_t model_data_size(void);

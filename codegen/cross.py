@@ -20,63 +20,26 @@ import json
 import os
 import re
 import shutil
-import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-GENERATED = ROOT / "generated"
-BUILD = ROOT / "build" / "cross"
+from mbd.codegen.generate import Tree, committed
+from mbd.codegen.render import ROOT
+from mbd.codegen.target.toolchain import (TARGET_FLAGS, ToolMissing, compiler_version, require_cross,  # noqa: F401
+                                          run)
 
-TARGET_FLAGS = ("-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard")
+BUILD = ROOT / "build" / "cross"
 # -O2 as the generated Makefile; sections per function so that firmware links only what it calls
 CFLAGS = ("-O2", "-ffunction-sections", "-fdata-sections", "-fstack-usage", "-fcallgraph-info=su")
-# controller prefix -> folder in generated/
-CONTROLLERS = {"tde_f32": "tde", "pid_f32": "pid"}
-
-CROSS_TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-ar", "arm-none-eabi-size", "arm-none-eabi-nm",
-               "arm-none-eabi-readelf")
-APT_PACKAGES = ("gcc-arm-none-eabi", "libnewlib-arm-none-eabi")
 FORBIDDEN = re.compile(r"^(__aeabi_d\w*|__aeabi_[fi]2d|__aeabi_l2d|__aeabi_ul2d|__(add|sub|mul|div|neg|extendsf|"
                        r"truncdf|fixdf|fixunsdf|floatsidf|floatunsidf|eqdf|nedf|ltdf|ledf|gtdf|gedf|unorddf)\w*df\w*|"
                        r"malloc|free|calloc|realloc|_malloc_r|_free_r|_calloc_r|_realloc_r|_sbrk|_sbrk_r)$")
 
 
-class ToolMissing(RuntimeError):
-    """A cross tool is not installed; the message names the packages to install."""
-
-
-def missing_tools(tools=CROSS_TOOLS) -> list[str]:
-    return [t for t in tools if shutil.which(t) is None]
-
-
-def newlib_libm() -> Path | None:
-    """libm.a of the Cortex-M4F hard-float multilib, or None when newlib is not installed."""
-    if shutil.which("arm-none-eabi-gcc") is None:
-        return None
-    res = subprocess.run(["arm-none-eabi-gcc", *TARGET_FLAGS, "-print-file-name=libm.a"],
-                         check=False, capture_output=True, text=True)
-    p = Path(res.stdout.strip())
-    return p if p.is_absolute() and p.exists() else None
-
-
-def require_cross() -> None:
-    miss = missing_tools()
-    if miss or newlib_libm() is None:
-        what = ", ".join(miss) if miss else "newlib for arm-none-eabi (libm.a)"
-        raise ToolMissing(f"cross toolchain not found ({what}): "
-                          f"apt-get install {' '.join(APT_PACKAGES)}")
-
-
-def run(cmd, cwd=None, check=True, timeout=None) -> subprocess.CompletedProcess:
-    """Run a tool; on failure raise with its command line and the end of its output."""
-    res = subprocess.run([str(c) for c in cmd], check=False, cwd=cwd, capture_output=True, text=True,
-                         timeout=timeout)
-    if check and res.returncode != 0:
-        raise RuntimeError(f"command failed ({' '.join(map(str, cmd))}, exit {res.returncode}):\n"
-                           f"{res.stdout[-3000:]}{res.stderr[-3000:]}")
-    return res
+def float_controllers(tree: Tree) -> list[str]:
+    """Prefixes of the tree's float controllers: what firmware links."""
+    return sorted(p for p, c in tree.desc.controllers.items() if c.precision == "f32")
 
 
 @dataclass
@@ -87,21 +50,22 @@ class CrossLib:
     obj_dir: Path      # objects, .su and .ci files
 
 
-def build_lib(prefix: str, out: Path = BUILD) -> CrossLib:
+def build_lib(prefix: str, out: Path = BUILD, tree: Tree | None = None) -> CrossLib:
     """Cross-compile one float controller with the generated Makefile (fresh objects every time)."""
     require_cross()
-    folder = CONTROLLERS[prefix]
+    tree = tree or committed()
+    folder = tree.desc.controllers[prefix].key
     out = Path(out).resolve()
     obj = out / "obj"
     shutil.rmtree(obj / prefix, ignore_errors=True)
     (obj / f"lib{prefix}.a").unlink(missing_ok=True)
     obj.mkdir(parents=True, exist_ok=True)
-    run(["make", "-s", "-C", GENERATED, "CC=arm-none-eabi-gcc", "AR=arm-none-eabi-ar", f"BUILD={obj}",
+    run(["make", "-s", "-C", tree.root, "CC=arm-none-eabi-gcc", "AR=arm-none-eabi-ar", f"BUILD={obj}",
          "CFLAGS=" + " ".join(CFLAGS), "CFLAGS_TARGET=" + " ".join(TARGET_FLAGS), obj / f"lib{prefix}.a"])
     lib = out / f"lib{prefix}.a"
     header = out / f"{prefix}.h"
     shutil.copy2(obj / f"lib{prefix}.a", lib)
-    shutil.copy2(GENERATED / folder / f"{prefix}.h", header)
+    shutil.copy2(tree.root / folder / f"{prefix}.h", header)
     return CrossLib(prefix, lib, header, obj / prefix)
 
 
@@ -209,10 +173,6 @@ def build_attributes(lib: Path) -> dict:
     return {k[4:]: " / ".join(sorted(v)) for k, v in found.items()}
 
 
-def compiler_version() -> str:
-    return run(["arm-none-eabi-gcc", "--version"]).stdout.splitlines()[0]
-
-
 def report_lib(cl: CrossLib) -> dict:
     frames, edges = call_graph(cl.obj_dir)
     entry = f"{cl.prefix}_tick"
@@ -252,10 +212,11 @@ def render(rep: dict) -> str:
     return "\n".join(L) + "\n"
 
 
-def run_cross(out: Path | str = BUILD, controllers=tuple(CONTROLLERS), quiet: bool = False) -> dict:
+def run_cross(out: Path | str = BUILD, controllers=None, quiet: bool = False) -> dict:
     """Build every float controller for the target; write and print the size and stack report."""
     out = Path(out)
-    libs = [report_lib(build_lib(p, out)) for p in controllers]
+    tree = committed()
+    libs = [report_lib(build_lib(p, out, tree)) for p in (controllers or float_controllers(tree))]
     rep = {"compiler": compiler_version(), "flags": list(TARGET_FLAGS) + list(CFLAGS), "libraries": libs}
     out.mkdir(parents=True, exist_ok=True)
     (out / "report.json").write_text(json.dumps(rep, indent=1) + "\n")

@@ -29,8 +29,8 @@ import math
 
 import numpy as np
 
-from mbd.scenario import Scenario, reference
-from mbd.simulate import SimResult
+from mbd.sim.scenario import Scenario, reference
+from mbd.sim.result import SimResult
 
 
 def true_euler(res: SimResult) -> np.ndarray:

@@ -1,7 +1,7 @@
 """Emit CasADi functions as C, compile them once, and call them through ctypes.
 
-The only place where CasADi C is generated and compiled: the simulator's
-rollout uses it, and so will the code generator. Builds are cached by a hash
+The only place where CasADi C is emitted and compiled: the simulator's rollout
+and the code generator (mbd.codegen) both use it. Builds are cached by a hash
 of the C source and the compiler command, so a second run compiles nothing.
 """
 from __future__ import annotations
@@ -9,7 +9,6 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import shutil
 import subprocess
 import tempfile
 import time
@@ -24,7 +23,7 @@ DEFAULT_CFLAGS = ("-O2", "-fPIC", "-shared", "-fno-fast-math")
 
 def cache_dir() -> Path:
     root = os.environ.get("MBD_CACHE_DIR")
-    return Path(root) if root else Path(__file__).resolve().parent.parent / "build" / "cache"
+    return Path(root) if root else Path(__file__).resolve().parents[2] / "build" / "cache"
 
 
 def emit_c(functions: list[ca.Function], name: str, opts: dict | None = None) -> str:
@@ -121,12 +120,3 @@ class CFunction:
             raise RuntimeError(f"{self.name} returned {rc}")
 
 
-def build(fn: ca.Function, name: str | None = None) -> tuple[CFunction, BuildInfo]:
-    """Emit, compile (or reuse) and load ``fn``."""
-    name = name or fn.name()
-    info = compile_shared(emit_c([fn], name), name)
-    return CFunction(info.path, fn), info
-
-
-def clean_cache() -> None:
-    shutil.rmtree(cache_dir(), ignore_errors=True)

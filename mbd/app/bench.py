@@ -12,9 +12,9 @@ import tempfile
 import time
 
 from mbd.models.controllers import CONTROLLERS
-from mbd.runner import scenario_vehicle
-from mbd.scenario import load_scenario, signals
-from mbd.simulate import Simulator, load_gains, load_vehicle
+from mbd.sim.flights import controller_values, scenario_values
+from mbd.sim.scenario import load_scenario, signals
+from mbd.sim.simulator import Simulator
 
 
 def _compile_times(plant: str, controller: str) -> tuple[float, float, Simulator]:
@@ -29,7 +29,7 @@ def _compile_times(plant: str, controller: str) -> tuple[float, float, Simulator
             else:
                 os.environ["MBD_CACHE_DIR"] = old
         # keep a loaded library alive after the temp folder is gone (dlopen keeps the mapping)
-        return sim.emit_s, sim.build.seconds, sim
+        return sim.backend.emit_s, sim.backend.compile_s, sim
 
 
 def step_costs(repeats: int = 5, n_steps: int = 20000, echo=print) -> dict:
@@ -38,17 +38,17 @@ def step_costs(repeats: int = 5, n_steps: int = 20000, echo=print) -> dict:
 
     import casadi as ca
 
-    from mbd.codegen.generate import build_host_library, build_models
+    from mbd.codegen.generate import build_host_library, committed
     lib = ctypes.CDLL(str(build_host_library().path))
-    vehicle = load_vehicle()
+    desc = committed().desc
+    values = controller_values(tuple(CONTROLLERS))
     out: dict = {}
     echo("")
     echo(f"  per-step cost, medians of {repeats}: generated C on the host ({n_steps} steps in a C loop) "
          f"and CasADi from Python (one call per step)")
     echo(f"  {'controller':12s} {'loop':12s} {'C double':>10s} {'C float':>10s} {'CasADi/Python':>14s} {'ratio':>7s}")
-    models = {m.desc.prefix: m for m in build_models(vehicle) if m.kind == "controller"}
     for key in CONTROLLERS:
-        sim_blocks = {b.name: b for b in (CONTROLLERS[key].position(), CONTROLLERS[key].attitude())}
+        sim_blocks = {b.name: b for b in Simulator("truth", key).blocks}
         res = {}
         for prefix in (key, f"{key}_f32"):
             fn = getattr(lib, f"mbd_bench_{prefix}")
@@ -59,8 +59,7 @@ def step_costs(repeats: int = 5, n_steps: int = 20000, echo=print) -> dict:
                 fn(n_steps, ns)
                 runs.append(list(ns))
             res[prefix] = [statistics.median(r[i] for r in runs) for i in range(2)]
-        desc = models[key].desc
-        for i, st in enumerate(desc.steps):
+        for i, st in enumerate(desc.controller(key).steps):
             blk = sim_blocks[st.block]
             x = ca.DM(blk.x0())
             u = ca.DM.zeros(blk.nu)
@@ -81,7 +80,7 @@ def step_costs(repeats: int = 5, n_steps: int = 20000, echo=print) -> dict:
 
 
 def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print) -> dict:
-    vehicle = load_vehicle()
+    values = controller_values(tuple(CONTROLLERS))
     out: dict = {"repeats": repeats, "experiments": {}, "compile": {}}
     echo(f"benchmark: {plant} plant, 2 kHz RK4, medians over {repeats} runs (one core, compiled rollout)")
     sims = {}
@@ -96,12 +95,11 @@ def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print) -> 
         sc = load_scenario(name)
         flights = [sc.with_fault_duration(v) for v in sc.sweep_values] if sc.sweep_values else [sc]
         for ctrl, sim in sims.items():
-            gains = load_gains(ctrl)
             prepared = []
             for f in flights:
-                veh = scenario_vehicle(f, vehicle)
-                prepared.append((signals(f, sim.loop.exo.names, sim.loop.dt), sim.param_vector(veh, gains),
-                                 sim.initial_state(veh, f.start_position, f.start_yaw)))
+                vals = scenario_values(f, values[ctrl], ctrl)
+                prepared.append((signals(f, sim.loop.exo.names, sim.loop.dt), sim.param_vector(vals),
+                                 sim.initial_state(vals, f.start_position, f.start_yaw)))
             walls = []
             for _ in range(repeats):
                 t0 = time.perf_counter()
@@ -121,7 +119,7 @@ def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print) -> 
 def cosim_speed(scenario: str = "hover_gusts", repeats: int = 3, echo=print) -> dict:
     """Wall time and real-time factor of the co-simulated experiment (FMUs, our master) beside the SIL."""
     sc = load_scenario(scenario)
-    vehicle = load_vehicle()
+    values = controller_values(tuple(CONTROLLERS))
     out = {}
     echo("")
     echo(f"  co-simulation of {scenario} ({sc.duration_s:g} s), medians of {repeats}:")
@@ -129,10 +127,10 @@ def cosim_speed(scenario: str = "hover_gusts", repeats: int = 3, echo=print) -> 
         row = {}
         for backend in ("casadi", "fmi2", "fmi3"):
             sim = Simulator(plant="truth", controller=ctrl, backend=backend)
-            veh = scenario_vehicle(sc, vehicle)
+            vals = scenario_values(sc, values[ctrl], ctrl)
             exo = signals(sc, sim.loop.exo.names, sim.loop.dt)
-            p = sim.param_vector(veh, load_gains(ctrl))
-            x0 = sim.initial_state(veh, sc.start_position, sc.start_yaw)
+            p = sim.param_vector(vals)
+            x0 = sim.initial_state(vals, sc.start_position, sc.start_yaw)
             walls = [sim.run(exo, p, x0).run_s for _ in range(repeats)]
             med = statistics.median(walls)
             row[backend] = {"wall_median_s": med, "rtf": sc.duration_s / med}

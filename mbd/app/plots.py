@@ -9,8 +9,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mbd.metrics import true_euler  # noqa: E402
-from mbd.scenario import Scenario, reference  # noqa: E402
+from mbd.sim.metrics import true_euler  # noqa: E402
+from mbd.sim.scenario import Scenario, reference  # noqa: E402
 
 STYLE = {"pid": dict(color="tab:orange", lw=1.0, label="cascaded PID"),
          "tde": dict(color="tab:blue", lw=1.0, label="FPID-TDE + FNTSM-TDE")}

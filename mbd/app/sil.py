@@ -1,7 +1,6 @@
 """`make sil`: the paper's experiments flown by both controllers, table beside the paper's."""
 from __future__ import annotations
 
-import json
 import shutil
 import sys
 import time
@@ -9,33 +8,22 @@ from pathlib import Path
 
 import numpy as np
 
-from mbd import plots, report
-from mbd.fsutil import swap_in, temp_dir_beside
-from mbd.metrics import flight_metrics
+from mbd.app import plots, report
+from mbd.app.jsonio import dumps
+from mbd.core.fsutil import swap_in, temp_dir_beside
 from mbd.models.controllers import CONTROLLERS
-from mbd.runner import fly, simulator
-from mbd.scenario import load_scenario
-from mbd.simulate import load_gains, load_vehicle
+from mbd.sim.flights import controller_values, fly
+from mbd.sim.metrics import flight_metrics
+from mbd.sim.scenario import load_scenario
 
 PAPER_EXPERIMENTS = ("hover_gusts", "crash_recovery", "spiral", "motor_off_sweep")
 
 
-def _jsonable(v):
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, (np.floating, float)):
-        return None if not np.isfinite(v) else float(v)
-    if isinstance(v, np.integer):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    return v
-
-
-def _save_npz(path: Path, res) -> None:
-    np.savez_compressed(path, t=res.t, log=res.log, names=np.array(res.names), units=np.array(res.units))
+def save_npz(path: Path, res) -> None:
+    """The flight's log with its names and units, and what was flown (scenario, seed, truth plant,
+    nominal model, mismatch, switches) as JSON in ``meta``."""
+    np.savez_compressed(path, t=res.t, log=res.log, names=np.array(res.names), units=np.array(res.units),
+                        meta=np.array(dumps(res.meta)))
 
 
 def _progress(label):
@@ -66,31 +54,31 @@ def sweep_summary(runs: dict[float, dict]) -> dict:
 
 def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="truth", variant="refined",
             seed=None, out: Path = Path("results/sil"), overrides=None, make_plots=True,
-            echo=print, backend: str = "casadi") -> dict:
+            echo=print, backend: str = "casadi", nominal_file: Path | None = None) -> dict:
+    """Fly ``scenarios`` with ``controllers``; ``overrides``: ``key=value`` text by qualified key."""
     out = Path(out)
-    vehicle = load_vehicle()
-    gains = {c: load_gains(c) for c in controllers}
+    values = controller_values(controllers, variant, nominal_file, overrides)
+    flights = [load_scenario(name) for name in scenarios]
     tmp = temp_dir_beside(out)
     t_start = time.perf_counter()
     summary: dict = {}
+    models: dict = {}
     timing: dict = {}
     try:
-        for name in scenarios:
-            sc = load_scenario(name)
-            summary[name] = {}
+        for sc in flights:
+            name = sc.name
+            summary[name], models[name] = {}, {}
             runs_for_plot: dict = {}
             for ctrl in controllers:
-                sim = simulator(plant, ctrl, backend)
-                ov = {k: v for k, v in (overrides or {}).items() if k.split(".")[0] in
-                      {b.name for b in sim.blocks} | {sim.plant.name}}
                 if sc.sweep_values:
                     runs, results = {}, {}
                     for off in sc.sweep_values:
                         sc_off = sc.with_fault_duration(off)
-                        res = fly(sim, sc_off, vehicle, gains[ctrl], variant, ov, seed)
+                        res = fly(sc_off, ctrl, values[ctrl], plant, backend, seed)
+                        res.meta["variant"] = variant
                         runs[off] = flight_metrics(res, sc_off)
                         results[off] = res
-                        _save_npz(tmp / f"{name}_{ctrl}_off{off:g}.npz", res)
+                        save_npz(tmp / f"{name}_{ctrl}_off{off:g}.npz", res)
                         timing.setdefault(name, {}).setdefault(ctrl, 0.0)
                         timing[name][ctrl] += res.run_s
                     summary[name][ctrl] = sweep_summary(runs)
@@ -98,15 +86,17 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
                     echo(f"  {name:16s} {ctrl:4s} {len(runs)} flights of {sc.duration_s:g} s; longest recovered "
                          f"shutdown {summary[name][ctrl]['longest_recovered_off_s']:g} s")
                 else:
-                    res = fly(sim, sc, vehicle, gains[ctrl], variant, ov, seed, _progress(f"{name}/{ctrl}"))
+                    res = fly(sc, ctrl, values[ctrl], plant, backend, seed, _progress(f"{name}/{ctrl}"))
+                    res.meta["variant"] = variant
                     m = flight_metrics(res, sc)
                     summary[name][ctrl] = m
                     runs_for_plot[ctrl] = res
                     timing.setdefault(name, {})[ctrl] = res.run_s
-                    _save_npz(tmp / f"{name}_{ctrl}.npz", res)
+                    save_npz(tmp / f"{name}_{ctrl}.npz", res)
                     echo(f"  {name:16s} {ctrl:4s} {sc.duration_s:6.1f} s simulated in {res.run_s:6.3f} s "
                          f"({sc.duration_s / res.run_s:7.0f} x real time); RMSE x/y/z "
                          f"{m['rmse_x']:.3f}/{m['rmse_y']:.3f}/{m['rmse_z']:.3f} m")
+                models[name][ctrl] = res.meta["model"] | {"switches": res.meta["switches"]}
             if make_plots:
                 if sc.sweep_values:
                     plots.sweep_figure(sc, runs_for_plot, tmp / "plots" / f"{name}.png")
@@ -119,10 +109,11 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
         table = report.markdown_table(rows)
         sweep = report.sweep_table(summary)
         meta = {"plant": plant, "variant": variant, "seed": seed, "backend": backend, "controllers": list(controllers),
-                "labels": {c: CONTROLLERS[c].label for c in controllers},
+                "labels": {c: CONTROLLERS[c].label for c in controllers}, "overrides": dict(overrides or {}),
+                "nominal_file": str(nominal_file) if nominal_file else None,
                 "wall_s": time.perf_counter() - t_start, "rollout_s": timing}
-        doc = {"meta": meta, "experiments": summary, "table": rows}
-        (tmp / "summary.json").write_text(json.dumps(_jsonable(doc), indent=1, sort_keys=True) + "\n")
+        doc = {"meta": meta, "experiments": summary, "models": models, "table": rows}
+        (tmp / "summary.json").write_text(dumps(doc))
         md = [f"# SIL results ({plant} plant, {variant} laws, {backend} backend)", "", table, ""]
         if sweep:
             md += ["## Motor-off sweep from 5 m (paper 4.2.2)", "", sweep, ""]

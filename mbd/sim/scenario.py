@@ -15,10 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from mbd.blocks import ModelError
-from mbd.paramfile import read_toml
+import mbd.models
+from mbd.core.errors import ModelError
+from mbd.core.paramfile import read_toml
 
-SCENARIO_DIR = Path(__file__).resolve().parent.parent / "models" / "scenarios"
+SCENARIO_DIR = Path(mbd.models.__file__).resolve().parent / "scenarios"
 
 # Schema: key -> (type, validator description, check)
 _NUM = (int, float)

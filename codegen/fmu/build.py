@@ -1,10 +1,12 @@
 """`make fmu`: FMI 2.0 and 3.0 Co-Simulation FMUs of the controllers and the plant.
 
-Each FMU = the static FMI shell (templates/fmu/fmi{2,3}_shell.c) + a model part
-rendered from the code-generation description (variable table, model.c,
+Each FMU = the static FMI shell (the shared co-simulation core templates/fmu/fmu_core.c
+and the thin FMI 2.0 / 3.0 adapter fmi{2,3}_shell.c) + a model part
+rendered from the description of a generated tree (variable table, model.c,
 config.h, modelDescription.xml, buildDescription.xml) + the generated C of the
-model (generated/). Value references, names, units, causality and start
-values all come from the description's signal and parameter tables.
+model (generated/ or a variant's tree). Value references, names, units,
+causality, variability and start values all come from the description's
+signal and parameter tables; nothing is re-derived from the models.
 """
 from __future__ import annotations
 
@@ -19,27 +21,32 @@ from pathlib import Path
 import fmpy
 import jinja2
 
-from mbd import cbuild
 from mbd.codegen.description import ControllerDesc, PlantDesc
-from mbd.codegen.generate import GENERATED, TEMPLATES, build_models, with_hash, emit_math, validate
+from mbd.codegen.generate import Tree, committed
+from mbd.codegen.render import ROOT, TEMPLATES
+from mbd.core import cbuild
 
 FMU_TEMPLATES = TEMPLATES / "fmu"
 FMI_HEADERS = Path(fmpy.__file__).parent / "c-code"
-OUT_DIR = Path(__file__).resolve().parent.parent / "build" / "fmu"
-FMU_MODELS = ("tde", "pid", "truth")     # controllers and the truth plant
+OUT_DIR = ROOT / "build" / "fmu"
+FMU_MODELS = ("tde", "pid", "truth")     # prefixes of the committed tree: controllers and the truth plant
 HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
            3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
 BINARY_DIR = {2: fmpy.platform, 3: fmpy.platform_tuple}
+# the static shell of each FMI version: C sources (compiled, listed in SourceFiles / buildDescription.xml)
+# and headers, copied from templates/fmu into every FMU's sources/
+SHELL_SOURCES = {2: ("fmi2_shell.c", "fmu_core.c"), 3: ("fmi3_shell.c", "fmu_core.c")}
+SHELL_HEADERS = ("fmu_core.h", "fmu_model.h")
 
 
 @dataclass(frozen=True)
 class FmuSpec:
-    key: str          # tde | pid | truth
+    prefix: str       # model prefix in the tree: tde | pid | truth | tde_literal ...
     fmi_version: int  # 2 | 3
 
     @property
     def identifier(self) -> str:
-        return f"mbd_{self.key}"
+        return f"mbd_{self.prefix}"
 
     @property
     def filename(self) -> str:
@@ -55,7 +62,7 @@ def _c_num(v: float) -> str:
 
 
 def _var(name, causality, variability, unit, description, start=None, lo=-math.inf, hi=math.inf,
-         set_expr=None, get_expr="0.0", init_expr=None) -> dict:
+         set_expr=None, get_expr="0.0", init_expr=None, depends_on=()) -> dict:
     return dict(name=name, causality=causality, variability=variability, unit=unit, description=description,
                 start=None if start is None else repr(float(start)), start_c=None if start is None else repr(float(start)),
                 min=None if not math.isfinite(lo) else repr(float(lo)), max=None if not math.isfinite(hi) else repr(float(hi)),
@@ -65,11 +72,16 @@ def _var(name, causality, variability, unit, description, start=None, lo=-math.i
                 c_variability={"fixed": "VARIABILITY_FIXED", "tunable": "VARIABILITY_TUNABLE",
                                "discrete": "VARIABILITY_DISCRETE", "continuous": "VARIABILITY_CONTINUOUS"}[variability],
                 initial2="exact" if causality == "parameter" else None,
-                initial3="exact" if causality == "parameter" else None)
+                initial3="exact" if causality == "parameter" else None, depends_on=tuple(depends_on))
 
 
 def variable_table(desc: ControllerDesc | PlantDesc) -> list[dict]:
-    """The FMU's variables in value-reference order, from the description's tables."""
+    """The FMU's variables in value-reference order, from the description's tables.
+
+    Each output's ``dependencies`` are the value references of the inputs it depends on directly
+    (ModelStructure): none for the controller (sampled, outputs held); for the plant's sensor
+    outputs the description's feedthrough (the sparsity of its output function), none for its
+    state outputs."""
     vars_: list[dict] = []
     if isinstance(desc, ControllerDesc):
         for s in desc.inputs:
@@ -82,14 +94,16 @@ def variable_table(desc: ControllerDesc | PlantDesc) -> list[dict]:
         for st in desc.steps:
             for q in st.params:
                 vars_.append(_var(f"{st.block}.{q.name}", "parameter", "tunable" if q.tunable else "fixed", q.unit,
-                                  q.doc, q.default, q.lo, q.hi, set_expr=f"m->prm.{st.block}.{q.name}",
+                                  f"{q.doc} [{q.kind}]", q.default, q.lo, q.hi, set_expr=f"m->prm.{st.block}.{q.name}",
                                   get_expr=f"m->prm.{st.block}.{q.name}"))
     else:
         for s in desc.inputs:
             vars_.append(_var(s.name, "input", "continuous", s.unit, s.doc, s.start, set_expr=f"m->in.{s.name}",
                               get_expr=f"m->in.{s.name}", init_expr=f"m->in.{s.name}"))
+        feedthrough = dict(desc.feedthrough)
         for s in desc.outputs:
-            vars_.append(_var(s.name, "output", "continuous", s.unit, s.doc, get_expr=f"m->out.{s.name}"))
+            vars_.append(_var(s.name, "output", "continuous", s.unit, s.doc, get_expr=f"m->out.{s.name}",
+                              depends_on=feedthrough[s.name]))
         for s in desc.states:
             vars_.append(_var(s.name, "output", "continuous", s.unit, s.doc, get_expr=f"m->core.x.s.{s.name}"))
         for q in desc.params:
@@ -105,6 +119,9 @@ def variable_table(desc: ControllerDesc | PlantDesc) -> list[dict]:
     names = [v["name"] for v in vars_]
     if len(set(names)) != len(names):
         raise ValueError(f"{desc.prefix}: duplicate FMU variable names")
+    inputs = {v["name"]: v["vr"] for v in vars_ if v["causality"] == "input"}
+    for v in vars_:
+        v["dependencies"] = sorted(inputs[n] for n in v.pop("depends_on"))
     return vars_
 
 
@@ -114,28 +131,18 @@ def _guid(model_hash: str) -> str:
     return "{" + f"{h[:8]}-{h[8:12]}-{h[12:16]}-{h[16:20]}-{h[20:32]}" + "}"
 
 
-def _descriptions() -> dict[str, tuple]:
-    out = {}
-    for m in build_models():
-        if m.variant != "f64" or m.key not in FMU_MODELS:
-            continue
-        validate(m.desc)
-        m.desc = with_hash(m.desc, [emit_math(m.functions, f"{m.desc.prefix}_math", m.real)])
-        out[m.key] = (m, m.desc)
-    return out
-
-
-def render_fmu(spec: FmuSpec, model, desc, root: Path) -> None:
+def render_fmu(spec: FmuSpec, tree: Tree, root: Path) -> None:
     """Write the unzipped FMU into ``root`` (modelDescription, sources, binary)."""
+    desc = tree.desc.model(spec.prefix)
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(FMU_TEMPLATES)), undefined=jinja2.StrictUndefined,
                              keep_trailing_newline=True)
-    kind = "controller" if isinstance(desc, ControllerDesc) else "plant"
-    folder = spec.key if kind == "controller" else "plant"
+    kind = desc.kind
+    folder = desc.key if kind == "controller" else "plant"
     api = desc.prefix
     vars_ = variable_table(desc)
     tick_s = desc.tick_s if kind == "controller" else desc.dt_s
     guid = _guid(desc.model_hash)
-    sources = [f"fmi{spec.fmi_version}_shell.c", "model.c", f"{api}.c", f"{api}_math.c"]
+    sources = [*SHELL_SOURCES[spec.fmi_version], "model.c", f"{api}.c", f"{api}_math.c"]
     ctx = dict(id=spec.identifier, guid=guid, label=f"{kind}: {desc.label}", generator=desc.generator,
                kind=kind, api=api, vars=vars_, tick_s=repr(tick_s), tick_ms=f"{tick_s * 1e3:g}",
                units=sorted({v["unit"] for v in vars_ if v["unit"]}), sources=sources, stop_time="10.0",
@@ -144,12 +151,12 @@ def render_fmu(spec: FmuSpec, model, desc, root: Path) -> None:
     src.mkdir(parents=True)
     (src / "model.c").write_text(env.get_template("model.c.j2").render(**ctx))
     (src / "config.h").write_text(env.get_template("config.h.j2").render(**ctx))
-    shutil.copy(FMU_TEMPLATES / f"fmi{spec.fmi_version}_shell.c", src)
-    shutil.copy(FMU_TEMPLATES / "fmu_model.h", src)
+    for f in (*SHELL_SOURCES[spec.fmi_version], *SHELL_HEADERS):
+        shutil.copy(FMU_TEMPLATES / f, src)
     for h in HEADERS[spec.fmi_version]:
         shutil.copy(FMI_HEADERS / h, src)
     for f in (f"{api}.h", f"{api}.c", f"{api}_math.c"):
-        shutil.copy(GENERATED / folder / f, src)
+        shutil.copy(tree.root / folder / f, src)
     md = env.get_template(f"modelDescription{spec.fmi_version}.xml.j2").render(**ctx)
     (root / "modelDescription.xml").write_text(md)
     if spec.fmi_version == 3:
@@ -182,16 +189,17 @@ def zip_dir(root: Path, target: Path, include_binaries: bool = True) -> None:
         raise
 
 
-def build_fmus(out: Path = OUT_DIR, versions=(2, 3), keys=FMU_MODELS, echo=print) -> dict[tuple[str, int], Path]:
-    descs = _descriptions()
+def build_fmus(out: Path = OUT_DIR, versions=(2, 3), prefixes=FMU_MODELS, tree: Tree | None = None,
+               echo=print) -> dict[tuple[str, int], Path]:
+    """FMUs of the models ``prefixes`` of a generated tree (default: the committed ``generated/``)."""
+    tree = tree or committed()
     paths = {}
-    for key in keys:
-        model, desc = descs[key]
+    for prefix in prefixes:
         for v in versions:
-            spec = FmuSpec(key, v)
+            spec = FmuSpec(prefix, v)
             with tempfile.TemporaryDirectory() as tmp:
-                render_fmu(spec, model, desc, Path(tmp))
+                render_fmu(spec, tree, Path(tmp))
                 zip_dir(Path(tmp), out / spec.filename)
-            paths[(key, v)] = out / spec.filename
+            paths[(prefix, v)] = out / spec.filename
             echo(f"  {spec.filename}")
     return paths

@@ -1,18 +1,19 @@
 """`make tune`: both controllers tuned by one optimiser, one cost, one budget.
 
-The optimiser is a seeded cross-entropy search in the normalised gain space
-(log or linear per gain, intervals in models/tuning.py): each generation
-samples a population around the current mean, keeps the best quarter, and
-moves the mean and spread toward them. The cost is the same function of the
-same tuning flights (models/tuning.py: TUNING_FLIGHTS, never the reported
-experiments) for both controllers:
+The optimiser is a seeded cross-entropy search in the normalised gain space:
+every parameter of kind ``gain`` is searched over the interval and scale
+declared beside it in the law (log or linear); limits are not tuned. Each
+generation samples a population around the current mean, keeps the best
+quarter, and moves the mean and spread toward them. The cost is the same
+function of the same tuning flights (models/tuning.py: TUNING_FLIGHTS, never
+the reported experiments) for both controllers:
 
     sum over flights of  |RMSE position| [m] + 0.01 * mean RMSE attitude [deg]
                        + 1.0 * mean motor-command increment [N]
                        + 1.0 * share of attitude steps with the mixer saturated
                        + 0.2 * descent + overshoot [m] (shutdown flight)
-                       + 20 per flight that loses the track (> 3 m), touches
-                         the ground or produces non-finite values.
+                       + 20 per flight that loses the track (> 3 m) or touches the ground;
+    a flight that goes non-finite costs 1000 instead.
 """
 from __future__ import annotations
 
@@ -21,20 +22,26 @@ import time
 
 import numpy as np
 
-from mbd.metrics import flight_metrics
+from mbd.core.paramfile import read_toml, write_params
 from mbd.models.controllers import CONTROLLERS
-from mbd.models.tuning import BUDGET_EVALS, POPULATION, SPACE, TUNING_FLIGHTS
-from mbd.paramfile import write_params
-from mbd.runner import scenario_vehicle, simulator
-from mbd.scenario import load_scenario, signals
-from mbd.simulate import PARAMS_DIR, gain_table, load_gains, load_vehicle
+from mbd.models.parameters import gain_table, gains_file, load_gains
+from mbd.models.tuning import BUDGET_EVALS, POPULATION, TUNING_FLIGHTS
+from mbd.sim.flights import controller_values, scenario_values, simulator
+from mbd.sim.metrics import flight_metrics
+from mbd.sim.scenario import load_scenario, signals
 
 FAIL_PENALTY = 20.0
+NON_FINITE_COST = 1e3
+
+
+def search_space(controller: str) -> dict[str, tuple[float, float, str]]:
+    """Qualified gain -> its declared tuning interval and scale."""
+    return {k: p.tune for k, p in gain_table(controller).items() if p.kind == "gain"}
 
 
 def flight_cost(m: dict) -> float:
     if not m["finite"]:
-        return 1e3
+        return NON_FINITE_COST
     c = math.sqrt(m["rmse_x"] ** 2 + m["rmse_y"] ** 2 + m["rmse_z"] ** 2)
     c += 0.01 * (m["rmse_roll"] + m["rmse_pitch"] + m["rmse_yaw"]) / 3
     c += 1.0 * m["cmd_increment_N"]
@@ -50,24 +57,22 @@ class Objective:
     """Cost of a gain set on the tuning flights; signals computed once."""
 
     def __init__(self, controller: str):
-        self.sim = simulator("truth", controller)
-        self.vehicle = load_vehicle()
-        self.base = load_gains(controller)
+        self.values = controller_values((controller,))[controller]
+        self.sim = simulator("truth", controller, "casadi", self.values)
         self.flights = []
         for name in TUNING_FLIGHTS:
             sc = load_scenario(name)
-            veh = scenario_vehicle(sc, self.vehicle)
+            vals = scenario_values(sc, self.values, controller)
             exo = signals(sc, self.sim.loop.exo.names, self.sim.loop.dt)
-            x0 = self.sim.initial_state(veh, sc.start_position, sc.start_yaw)
-            self.flights.append((sc, veh, exo, x0))
+            x0 = self.sim.initial_state(vals, sc.start_position, sc.start_yaw)
+            self.flights.append((sc, vals, exo, x0))
         self.evals = 0
 
     def __call__(self, gains: dict[str, float]) -> float:
         self.evals += 1
         total = 0.0
-        for sc, veh, exo, x0 in self.flights:
-            p = self.sim.param_vector(veh, {**self.base, **gains})
-            res = self.sim.run(exo, p, x0)
+        for sc, vals, exo, x0 in self.flights:
+            res = self.sim.run(exo, self.sim.param_vector({**vals, **gains}), x0)
             total += flight_cost(flight_metrics(res, sc))
         return total
 
@@ -87,11 +92,13 @@ def _from_unit(space, u):
     return out
 
 
-def optimise(controller: str, evals: int = BUDGET_EVALS, seed: int = 0, echo=print) -> tuple[dict, float, float]:
-    space = SPACE[controller]
-    obj = Objective(controller)
+def optimise(controller: str, evals: int = BUDGET_EVALS, seed: int = 0, echo=print,
+             objective: Objective | None = None) -> tuple[dict, float, float]:
+    """(best gains, cost of the start, cost of the best) after ``evals`` evaluations."""
+    space = search_space(controller)
+    obj = objective or Objective(controller)
     rng = np.random.Generator(np.random.PCG64(seed))
-    mean = _to_unit(space, obj.base)
+    mean = _to_unit(space, obj.values)
     sigma = np.full(mean.size, 0.15)
     start_cost = obj(_from_unit(space, mean))
     best_u, best_c = mean.copy(), start_cost
@@ -113,7 +120,7 @@ def optimise(controller: str, evals: int = BUDGET_EVALS, seed: int = 0, echo=pri
 
 
 def run_tune(controllers=("pid", "tde"), evals=None, seed=0, write=True, echo=print) -> dict:
-    evals = evals or BUDGET_EVALS
+    evals = BUDGET_EVALS if evals is None else evals
     out = {}
     for ctrl in controllers:
         t0 = time.perf_counter()
@@ -123,19 +130,17 @@ def run_tune(controllers=("pid", "tde"), evals=None, seed=0, write=True, echo=pr
         echo(f"{ctrl}: cost {c0:.4f} -> {c1:.4f} in {evals} evaluations ({time.perf_counter() - t0:.0f} s)")
         out[ctrl] = {"gains": gains, "start_cost": c0, "best_cost": c1}
         if write:
-            blocks = [kind.position(), kind.attitude()]
-            table = gain_table(blocks)
-            old = _sources(ctrl)
+            old = {k: v.get("source", "") for k, v in _entries(ctrl).items()}
             sources = {k: (f"make tune (seed {seed}, {evals} evaluations, cost {c1:.4f})" if k in best
                            else old.get(k, "fixed")) for k in gains}
-            header = (f"{kind.label} gains. Written by `make tune` (mbd/tune.py): cross-entropy search, "
+            header = (f"{kind.label} gains. Written by `make tune` (mbd/app/tune.py): cross-entropy search, "
                       f"{evals} evaluations,\nseed {seed}, on the tuning flights {', '.join(TUNING_FLIGHTS)}. "
                       f"Entries not tuned keep their source.")
-            write_params(PARAMS_DIR / kind.gains_file, table, gains, sources, header)
+            write_params(gains_file(ctrl), gain_table(ctrl), gains, sources, header)
     return out
 
 
-def _sources(ctrl: str) -> dict[str, str]:
-    from mbd.paramfile import read_toml
-    data = read_toml(PARAMS_DIR / CONTROLLERS[ctrl].gains_file)
-    return {k: v.get("source", "") for k, v in data.items()}
+def _entries(ctrl: str) -> dict[str, dict]:
+    """The gains file's entries by qualified key (for their sources)."""
+    data = read_toml(gains_file(ctrl))
+    return {f"{blk}.{k}": e for blk, tbl in data.items() for k, e in tbl.items()}

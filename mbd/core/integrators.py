@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from mbd.blocks import ContinuousBlock
+from mbd.core.blocks import ContinuousBlock
 
 
 def rk4_tick(block: ContinuousBlock, dt: float) -> ca.Function:

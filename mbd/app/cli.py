@@ -6,23 +6,12 @@ import argparse
 import sys
 from pathlib import Path
 
-from mbd.blocks import ModelError
+from mbd.core.errors import ModelError
+from mbd.core.paramset import parse_assignments
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.variants import VARIANT_DOCS, VARIANTS
 from mbd.models.vehicle import PLANTS
-
-
-def _overrides(items):
-    out = {}
-    for it in items or []:
-        if "=" not in it:
-            raise ModelError(f"--set {it!r}: expected block.param=value")
-        k, v = it.split("=", 1)
-        try:
-            out[k.strip()] = float(v)
-        except ValueError:
-            raise ModelError(f"--set {it!r}: value {v!r} is not a number") from None
-    return out
+from mbd.sim import backends
 
 
 def _controllers(s):
@@ -34,8 +23,8 @@ def _controllers(s):
 
 
 def main(argv=None) -> int:
-    from mbd.scenario import list_scenarios
-    from mbd.sil import PAPER_EXPERIMENTS
+    from mbd.app.sil import PAPER_EXPERIMENTS
+    from mbd.sim.scenario import list_scenarios
     ap = argparse.ArgumentParser(prog="mbd", description="Model-based design toolchain for multirotor control")
     sub = ap.add_subparsers(dest="cmd", required=True)
     sil = sub.add_parser("sil", help="fly scenarios in the compiled SIL simulator",
@@ -50,14 +39,20 @@ def main(argv=None) -> int:
     sil.add_argument("--variant", default="refined", choices=list(VARIANTS),
                      help="; ".join(f"{k}: {v}" for k, v in VARIANT_DOCS.items()))
     sil.add_argument("--seed", type=int, default=None, help="override every scenario's seed")
-    sil.add_argument("--backend", default="casadi", choices=["casadi", "c", "c-float", "fmi2", "fmi3"],
+    sil.add_argument("--backend", default="casadi", choices=list(backends.names()),
                      help="casadi: rollout generated from the blocks (default); c: the generated C controller "
                           "and plant (generated/, run `make codegen` after changing a model); c-float: the "
                           "generated float controller with the double plant; fmi2/fmi3: controller and plant FMUs "
                           "co-simulated by our master")
     sil.add_argument("--out", default="results/sil", help="output folder (default results/sil)")
-    sil.add_argument("--set", action="append", metavar="BLOCK.PARAM=VALUE",
-                     help="override one parameter, e.g. fpid_tde.m_bar=0.4 or truth.tau_motor=0.05")
+    sil.add_argument("--set", action="append", metavar="KEY=VALUE",
+                     help="set one parameter by its qualified key: a controller's gain, limit or switch "
+                          "(fpid_tde.m_bar=0.4, fntsm_tde.att_form=euler_vector), the truth plant's value "
+                          "(truth.tau_motor=0.05) or the controllers' nominal model (nominal.m=0.8); "
+                          "a switch changes the compiled model (compiled once, cached)")
+    sil.add_argument("--nominal", default=None, metavar="FILE",
+                     help="nominal-model parameter file (keys g, m, l, Jxx, Jyy, Jzz, F_max, tau_motor, c_tau; "
+                          "default: the vehicle file's values)")
     sil.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
     tune = sub.add_parser("tune", help="tune both controllers with the same optimiser and budget")
@@ -90,36 +85,37 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     try:
         if args.cmd == "sil":
-            from mbd.sil import run_sil
+            from mbd.app.sil import run_sil
             names = PAPER_EXPERIMENTS if args.scenario == "paper" else tuple(args.scenario.split(","))
             run_sil(names, _controllers(args.controller), args.plant, args.variant, args.seed, Path(args.out),
-                    _overrides(args.set), not args.no_plots, backend=args.backend)
+                    parse_assignments(args.set), not args.no_plots, backend=args.backend,
+                    nominal_file=Path(args.nominal) if args.nominal else None)
         elif args.cmd == "tune":
-            from mbd.tune import run_tune
+            from mbd.app.tune import run_tune
             run_tune(_controllers(args.controller), args.evals, args.seed, write=not args.dry_run)
         elif args.cmd == "bench":
-            from mbd.bench import run_bench
+            from mbd.app.bench import run_bench
             names = PAPER_EXPERIMENTS if args.scenario == "paper" else tuple(args.scenario.split(","))
             run_bench(names, args.repeats)
         elif args.cmd == "codegen":
             from mbd.codegen.generate import GENERATED, run_codegen
             run_codegen(Path(args.out) if args.out else GENERATED, build=not args.no_build)
         elif args.cmd == "fmu":
-            from mbd.fmu import OUT_DIR, build_fmus
+            from mbd.codegen.fmu.build import OUT_DIR, build_fmus
             out = Path(args.out) if args.out else OUT_DIR
             print(f"building FMUs into {out}")
             build_fmus(out)
         elif args.cmd == "cosim":
-            from mbd.cosim import run_cosim
+            from mbd.app.cosim import run_cosim
             run_cosim(Path(args.out), args.fmi)
         elif args.cmd == "cross":
-            from mbd import cross
+            from mbd.codegen import cross
             return cross.main()
         elif args.cmd == "pil":
-            from mbd import pil
+            from mbd.app.pil import run as pil
             return pil.main()
         elif args.cmd == "scenarios":
-            from mbd.scenario import load_scenario
+            from mbd.sim.scenario import load_scenario
             for n in list_scenarios():
                 print(f"{n:18s} {load_scenario(n).title}")
     except ModelError as exc:

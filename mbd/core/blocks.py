@@ -10,8 +10,11 @@ backed by CasADi SX functions on flat vectors in the order of those tables:
 - :class:`DiscreteBlock`: ``step(x, u, p) -> (x_next, y)`` with a period in
   seconds; ``y`` is the output computed at this step (held until the next).
 
-The simulator, the generated C, FMU variables and firmware structs all read
-these tables; nothing downstream keeps its own list of names.
+Parameters are typed (mbd.core.params): a block's switches are fixed by
+:meth:`DiscreteBlock.fold` before its functions are compiled or emitted as C,
+so no unused branch is ever computed. The simulator, the generated C, FMU
+variables and firmware structs all read these tables; nothing downstream keeps
+its own list of names.
 """
 from __future__ import annotations
 
@@ -22,11 +25,10 @@ from typing import Sequence
 
 import casadi as ca
 
+from mbd.core.errors import ModelError
+from mbd.core.params import Param
+
 _C_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-
-
-class ModelError(ValueError):
-    """A block or its description is malformed (bad name, duplicate, range)."""
 
 
 @dataclass(frozen=True)
@@ -44,31 +46,6 @@ class Signal:
     lo: float = -math.inf
     hi: float = math.inf
 
-
-@dataclass(frozen=True)
-class Param:
-    """One scalar parameter with its unit and allowed closed range."""
-
-    name: str
-    unit: str
-    lo: float
-    hi: float
-    doc: str = ""
-    default: float | None = None  # None: the value must come from a parameter file
-
-    def check(self, value: float, where: str) -> float:
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
-            raise ModelError(f"{where}: parameter '{self.name}' = {value!r} is not a number "
-                             f"(allowed: {self.lo} .. {self.hi} {self.unit})") from None
-        if not math.isfinite(v):
-            raise ModelError(f"{where}: parameter '{self.name}' = {v} is not finite "
-                             f"(allowed: {self.lo} .. {self.hi} {self.unit})")
-        if not (self.lo <= v <= self.hi):
-            raise ModelError(f"{where}: parameter '{self.name}' = {v} is outside the allowed range "
-                             f"{self.lo} .. {self.hi} {self.unit}")
-        return v
 
 
 def vec3(prefix: str, unit: str, doc: str, axes: str = "xyz", start: Sequence[float] = (0, 0, 0)):
@@ -101,9 +78,6 @@ class Block:
         for kind, items in (("input", self.inputs), ("output", self.outputs),
                             ("state", self.states), ("parameter", self.params)):
             _check_names(kind, self.name, items)
-        for prm in self.params:
-            if prm.default is not None:
-                prm.check(prm.default, f"block '{self.name}' default")
         for st in self.states:
             if not math.isfinite(st.start):
                 raise ModelError(f"block '{self.name}': state '{st.name}' start {st.start} is not finite")
@@ -128,6 +102,12 @@ class Block:
     def x0(self) -> list[float]:
         return [s.start for s in self.states]
 
+    def param(self, name: str) -> Param:
+        for p in self.params:
+            if p.name == name:
+                return p
+        raise KeyError(f"block '{self.name}' has no parameter '{name}'")
+
     def index(self, table: str, name: str) -> int:
         items = getattr(self, table)
         for i, it in enumerate(items):
@@ -136,7 +116,8 @@ class Block:
         raise KeyError(f"block '{self.name}' has no {table[:-1]} '{name}'")
 
     def param_vector(self, values: dict[str, float], where: str) -> list[float]:
-        """Parameter values in table order, validated; unknown keys rejected."""
+        """Parameter values in table order, validated; unknown and missing keys rejected
+        (a switch may be left out: its default applies)."""
         known = {p.name for p in self.params}
         unknown = sorted(set(values) - known)
         if unknown:
@@ -145,12 +126,12 @@ class Block:
         vec = []
         for p in self.params:
             if p.name in values:
-                vec.append(p.check(values[p.name], where))
+                vec.append(float(p.check(values[p.name], where)))
             elif p.default is not None:
                 vec.append(p.default)
             else:
                 raise ModelError(f"{where}: parameter '{p.name}' of block '{self.name}' is missing "
-                                 f"(allowed: {p.lo} .. {p.hi} {p.unit})")
+                                 f"(allowed: {p.allowed})")
         return vec
 
 
@@ -159,12 +140,48 @@ class ContinuousBlock(Block):
     ode: ca.Function | None = None
     out: ca.Function | None = None
     project: ca.Function | None = None
+    # trimmed initial state: (position[3], yaw, payload mass, p) -> x (hover with the motors at
+    # the thrust that holds the weight there, or at rest on the ground)
+    trim: ca.Function | None = None
 
 
 @dataclass(frozen=True)
 class DiscreteBlock(Block):
     period_s: float = 0.0
     step: ca.Function | None = None
+    # switches already fixed in ``step`` (name, value index), by :meth:`fold`
+    folded: tuple[tuple[str, int], ...] = ()
+
+    @property
+    def switches(self) -> tuple[Param, ...]:
+        return tuple(p for p in self.params if p.kind == "switch")
+
+    def fold(self, values: dict[str, int] | None = None) -> "DiscreteBlock":
+        """This block with every switch fixed (``values`` by name, the rest at their defaults).
+
+        The switch symbols are replaced by constants and the step function is rebuilt with
+        common-subexpression elimination, so only the chosen branch of each switch is left and
+        no switch is a parameter any more. Used for every compiled or generated model.
+        """
+        values = dict(values or {})
+        unknown = sorted(set(values) - {p.name for p in self.switches})
+        if unknown:
+            raise ModelError(f"block '{self.name}': {unknown} are not switches "
+                             f"(switches: {', '.join(p.name for p in self.switches) or 'none'})")
+        fixed = {p.name: int(p.parse(values.get(p.name, p.default), f"block '{self.name}'"))
+                 for p in self.switches}
+        free = tuple(p for p in self.params if p.kind != "switch")
+        x = ca.SX.sym("x", self.nx)
+        u = ca.SX.sym("u", self.nu)
+        pf = ca.SX.sym("p", len(free))
+        it = iter(ca.vertsplit(pf)) if free else iter(())
+        full = ca.vertcat(*[ca.SX(fixed[p.name]) if p.kind == "switch" else next(it) for p in self.params])
+        x_next, y = self.step(x, u, full)
+        step = ca.Function(self.step.name(), [x, u, pf], [x_next, y], ["x", "u", "p"], ["x_next", "y"],
+                           {"cse": True})
+        return DiscreteBlock(self.name, self.inputs, self.outputs, self.states, free, self.doc,
+                             period_s=self.period_s, step=step,
+                             folded=self.folded + tuple(sorted(fixed.items())))
 
 
 class Symbols:

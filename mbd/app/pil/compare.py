@@ -1,0 +1,106 @@
+"""Comparisons of PIL outputs: ulp distances and tolerances, instruction counts per tick kind, safety."""
+from __future__ import annotations
+
+import numpy as np
+
+from mbd.app.pil.records import Controller, Record
+from mbd.codegen.target.replay import Output
+
+CPU_HZ = 168_000_000
+TOL_ULP = 4
+
+
+def budgets(tick_s: float, ctrl: Controller) -> dict:
+    """Cycles per period of each loop and per tick at 168 MHz."""
+    return {"attitude": int(CPU_HZ * ctrl.loops[ctrl.attitude] * tick_s + 0.5),
+            "position": int(CPU_HZ * ctrl.loops[ctrl.position] * tick_s + 0.5),
+            "tick": int(CPU_HZ * tick_s + 0.5)}
+
+
+def ulp_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance in float32 units in the last place (0 where both are NaN)."""
+    ia = np.ascontiguousarray(a, dtype="<f4").view("<i4").astype(np.int64)
+    ib = np.ascontiguousarray(b, dtype="<f4").view("<i4").astype(np.int64)
+    ia = np.where(ia < 0, -(ia & 0x7FFFFFFF), ia)
+    ib = np.where(ib < 0, -(ib & 0x7FFFFFFF), ib)
+    d = np.abs(ia - ib)
+    both_nan = np.isnan(a) & np.isnan(b)
+    return np.where(both_nan, 0, d)
+
+
+def compare(y: np.ndarray, ref: np.ndarray, names: list[str], rel=None, fs=None, motor_fs=None) -> dict:
+    """Elementwise: within TOL_ULP ulp, or |d| <= rel |ref| (rel), or |d| <= fs * full scale of the
+    output over the record (fs; motor commands: motor_fs, absolute). Per output: max ulp, max |d|,
+    max |d| / full scale, elements outside."""
+    y = np.asarray(y, np.float32)
+    ref = np.asarray(ref, np.float32)
+    u = ulp_distance(y, ref)
+    d = np.abs(y.astype(np.float64) - ref.astype(np.float64))
+    d = np.where(np.isnan(y) & np.isnan(ref), 0.0, d)
+    scale = np.max(np.abs(ref.astype(np.float64)), axis=0)
+    ok = u <= TOL_ULP
+    if rel is not None:
+        ok |= d <= rel * np.abs(ref.astype(np.float64))
+    if fs is not None:
+        lim = np.full(len(names), fs) * scale
+        if motor_fs is not None:
+            lim = np.where([n.startswith("cmd_F") for n in names], motor_fs, lim)
+        ok |= d <= lim[None, :]
+    per = {}
+    for j, n in enumerate(names):
+        per[n] = {"max_ulp": int(u[:, j].max()), "max_abs": float(d[:, j].max()), "full_scale": float(scale[j]),
+                  "max_of_full_scale": float(d[:, j].max() / scale[j]) if scale[j] > 0 else 0.0,
+                  "outside": int((~ok[:, j]).sum())}
+    bad = np.argwhere(~ok)
+    return {"elements": int(ok.size), "outside": int((~ok).sum()), "bit_identical": bool((u == 0).all()),
+            "max_ulp": int(u.max()), "max_of_full_scale": max(v["max_of_full_scale"] for v in per.values()),
+            "first_outside": None if not len(bad) else {"tick": int(bad[0][0]), "output": names[bad[0][1]]},
+            "per_output": per}
+
+
+def tick_kinds(n: int, ctrl: Controller) -> dict:
+    k = np.arange(n) % ctrl.frame
+    att = k % ctrl.loops[ctrl.attitude] == 0
+    pos = k % ctrl.loops[ctrl.position] == 0
+    return {"idle": ~att & ~pos, "attitude": att & ~pos, "position": pos & ~att, "both": att & pos}
+
+
+def count_stats(count: np.ndarray, ctrl: Controller) -> dict:
+    tick_s = ctrl.desc.tick_s
+    budget = budgets(tick_s, ctrl)
+    kinds = tick_kinds(len(count), ctrl)
+    st = {}
+    for kind, m in kinds.items():
+        c = count[m]
+        st[kind] = {"ticks": int(m.sum()), "min": int(c.min()), "median": float(np.median(c)), "max": int(c.max()),
+                    "max_at_tick": int(np.flatnonzero(m)[np.argmax(c)])}
+    idle = st["idle"]["median"]
+    worst = int(count.max())
+    return {
+        "per_kind": st,
+        "attitude_step": {"tick_max": st["attitude"]["max"], "step_only_max": st["attitude"]["max"] - idle,
+                          "share_of_400Hz_budget": st["attitude"]["max"] / budget["attitude"]},
+        "position_step": {"tick_max": st["position"]["max"], "step_only_max": st["position"]["max"] - idle,
+                          "share_of_250Hz_budget": st["position"]["max"] / budget["position"]},
+        "worst_tick": {"instructions": worst, "tick": int(np.argmax(count)),
+                       "kind": next(k for k, m in kinds.items() if m[int(np.argmax(count))]),
+                       "share_of_400Hz_budget": worst / budget["attitude"],
+                       "share_of_250Hz_budget": worst / budget["position"],
+                       "share_of_tick": worst / budget["tick"]},
+        "load": {"instructions_per_s": float(count.sum() / (len(count) * tick_s)),
+                 "share_of_cpu": float(count.sum() / (len(count) * tick_s) / CPU_HZ)},
+    }
+
+
+def safety(o: Output, rec: Record, ctrl: Controller) -> dict:
+    """Refused where an input is not valid, outputs held there; everything finite, motors in range."""
+    u = rec.inputs
+    lo_hi = ctrl.ranges
+    valid = np.all([(u[:, j] >= lo) & (u[:, j] <= hi) for j, (lo, hi) in enumerate(lo_hi)], axis=0)
+    refused = (o.status & ctrl.input_invalid) != 0
+    held = np.all(o.y[1:][~valid[1:]].view("<u4") == o.y[:-1][~valid[1:]].view("<u4"))
+    motors = o.y[:, [ctrl.outputs.index(f"cmd_F_{i}") for i in range(1, 5)]]
+    return {"invalid_ticks": int((~valid).sum()), "refused_exactly_there": bool(np.array_equal(refused, ~valid)),
+            "outputs_held": bool(held), "all_finite": bool(np.isfinite(o.y).all()),
+            "motors_in_range": bool(((motors >= 0) & (motors <= ctrl.f_max)).all()),
+            "status_counts": {str(k): int(v) for k, v in zip(*np.unique(o.status, return_counts=True))}}

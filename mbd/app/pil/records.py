@@ -1,0 +1,103 @@
+"""The records a PIL run replays: controller inputs recorded tick by tick in the simulator.
+
+The simulator flies the scenario on the generated float controller (backend
+``c-float``) and records what the controller saw and did per tick; a
+corrupted copy puts NaN, Inf, huge and out-of-range values at chosen ticks.
+The controller's interface (input and output order, valid ranges, schedule,
+status bits, motor limit) is read from the description.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mbd.codegen.description import ControllerDesc
+from mbd.codegen.generate import Tree
+from mbd.sim.flights import controller_values, scenario_values
+from mbd.sim.scenario import load_scenario, signals
+from mbd.sim.simulator import Simulator
+
+
+@dataclass
+class Controller:
+    """A float controller of a generated tree as the PIL sees it (all from the description)."""
+
+    name: str            # tde, pid
+    prefix: str          # tde_f32
+    desc: ControllerDesc
+    inputs: list[str]
+    outputs: list[str]
+    ranges: list[tuple[float, float]]
+    loops: dict          # loop name -> period in ticks
+    attitude: str        # the faster loop
+    position: str        # the slower loop
+    frame: int
+    f_max: float
+    input_invalid: int
+
+    @staticmethod
+    def of(tree: Tree, name: str) -> "Controller":
+        d = tree.desc.controller(name, "refined", "f32")
+        sch = d.schedule
+        return Controller(name, d.prefix, d, [s.name for s in d.inputs], [s.name for s in d.outputs],
+                          [(np.float32(s.lo), np.float32(s.hi)) for s in d.inputs],
+                          dict(zip(sch.blocks, sch.every)), sch.fastest, sch.slowest, sch.frame_ticks,
+                          d.param_default(*d.motor_limit_param), d.status["INPUT_INVALID"])
+
+
+@dataclass
+class Record:
+    name: str
+    inputs: np.ndarray       # (n, n_in) float32
+    sim_y: np.ndarray        # (n, n_out) float32: the simulator's host float build
+    sim_status: np.ndarray   # (n,) int32
+    corrupted: list = field(default_factory=list)  # (tick, input name, value) for corrupted records
+
+
+def record(ctrl: Controller, scenario: str, seconds: float) -> Record:
+    """Fly ``scenario`` in the SIL on the generated float controller and record its inputs per tick."""
+    sc = load_scenario(scenario)
+    sim = Simulator("truth", ctrl.name, backend="c-float")
+    vals = scenario_values(sc, controller_values((ctrl.name,))[ctrl.name], ctrl.name)
+    exo = signals(sc, sim.loop.exo.names, sim.loop.dt)
+    n = round(seconds / sim.loop.dt)
+    if n > exo.shape[0]:
+        raise ValueError(f"{scenario} lasts {exo.shape[0] * sim.loop.dt:g} s, less than {seconds:g} s")
+    p = sim.param_vector(vals)
+    x0 = sim.initial_state(vals, sc.start_position, sc.start_yaw)
+    _, rec_in, rec_out = sim.record(np.ascontiguousarray(exo[:n]), p, x0)
+    if rec_in.shape[1] != len(ctrl.inputs) or rec_out.shape[1] != len(ctrl.outputs) + 1:
+        raise RuntimeError("recorded signals do not match the description")
+    return Record(scenario, rec_in.astype(np.float32), rec_out[:, :-1].astype(np.float32),
+                  rec_out[:, -1].astype(np.int32))
+
+
+def corrupt(rec: Record, ctrl: Controller) -> Record:
+    """The record with NaN, +-Inf, huge, out-of-range and extreme in-range values at chosen ticks:
+    one frame where every tick (every phase of the schedule) has one bad input, a burst where every
+    input is NaN, bad values inside the motor shutdown, and extreme values that are still valid."""
+    u = rec.inputs.copy()
+    n_in = len(ctrl.inputs)
+    bad = [np.nan, np.inf, -np.inf, 1e30, -1e30, 3.4e38, -3.4e38, 1e6]
+    marks = []
+    t0 = 2000
+    for j in range(ctrl.frame):                       # every phase, each input in turn
+        k, i, v = t0 + j, j % n_in, bad[j % len(bad)]
+        u[k, i] = v
+        marks.append((k, ctrl.inputs[i], float(v)))
+    for k in range(4000, 4100):                       # a 50 ms burst of NaN in every input
+        u[k, :] = np.nan
+    marks.append((4000, "all (ticks 4000-4099)", float("nan")))
+    for k in range(10200, 10240, 3):                  # during the motor shutdown
+        i = (k * 7) % n_in
+        u[k, i] = bad[k % len(bad)]
+        marks.append((k, ctrl.inputs[i], float(bad[k % len(bad)])))
+    valid_extreme = {"ref_pos_x": 99999.0, "meas_vel_z": -149.0, "meas_gyro_x": 59.0, "meas_acc_z": 399.0,
+                     "meas_phi": 6.9, "ref_psi": -6.9}
+    for j, (name, v) in enumerate(valid_extreme.items()):  # in range: computed, not refused
+        if name in ctrl.inputs:
+            k = 12000 + 40 * j
+            u[k:k + 40, ctrl.inputs.index(name)] = v
+            marks.append((k, f"{name} (valid, 40 ticks)", v))
+    return Record(rec.name + "+corrupted", u.astype(np.float32), rec.sim_y, rec.sim_status, marks)

@@ -1,0 +1,122 @@
+"""The PIL report (build/pil/REPORT.md) and the list of checks that did not pass."""
+from __future__ import annotations
+
+from mbd.codegen.target.toolchain import QEMU
+
+SHARE_LIMIT = 0.02   # share of a loop's budget a step may take
+
+
+def _pct(x):
+    return f"{100 * x:.2f} %"
+
+
+def render(rep: dict) -> str:
+    L = ["# Processor-in-the-loop on an emulated STM32F405 (`make pil`)", "",
+         f"Target: QEMU `netduinoplus2` (STM32F405, Cortex-M4F), {rep['qemu']}  ",
+         f"Run: `{QEMU} {' '.join(rep['qemu_args'])} -kernel pil.elf`  ",
+         f"Compiler: {rep['compiler']}; controller library as built by `make cross`  ",
+         ("Instructions per tick: TIM2 under `-icount shift=0` (1 count = 1 instruction, checked with 100 NOPs "
+         "every run). Budgets at 168 MHz: attitude loop (400 Hz) "
+         f"{rep['budget_cycles']['attitude']} cycles, position loop (250 Hz) {rep['budget_cycles']['position']} "
+         f"cycles, one 0.5 ms tick {rep['tick_budget_cycles']} cycles. QEMU counts instructions, not cycles "
+         "(on the Cortex-M4F most take one cycle; loads, branches, VDIV/VSQRT more)."), ""]
+    nh = rep["newlib_host"]
+    if nh:
+        same = [f for f in nh["fused_ops"] if f["host"] == f["arm"]]
+        other = [f"{f['object']} {f['host']}/{f['arm']}" for f in nh["fused_ops"] if f["host"] != f["arm"]]
+        L += [f"Host build with the target's libm: newlib {nh['version']} float math compiled from its source "
+              f"with `{' '.join(nh['flags'])}`; fused multiply-adds (host/ARM) agree in {len(same)} of "
+              f"{len(nh['fused_ops'])} objects" + (f", not in {', '.join(other)}" if other else "")
+              + (" (ef_sqrt: the ARM libm takes the VSQRT instruction from newlib's machine/arm, the host "
+                 "the portable bit-by-bit square root; both are correctly rounded)"
+                 if any(o.startswith("ef_sqrt") for o in other) else "") + ".", ""]
+    else:
+        L += [f"Host build with the target's libm: not run ({rep['newlib_host_missing']})", ""]
+    tol = rep["tolerances"]
+    for c in rep["controllers"].values():
+        s = c["symbols"]
+        L += [f"## {c['prefix']} ({c['attitude_loop']} = attitude, {c['position_loop']} = position)", "",
+              (f"Program `{c['elf']}`: text {s['size']['text']} B, data {s['size']['data']} B, "
+               f"bss {s['size']['bss']} B; "
+              f"{s['symbols']} symbols, double-precision helpers (`__aeabi_d*`): "
+              f"{', '.join(s['double_helpers']) or 'none'}; allocator: {', '.join(s['allocator']) or 'none'}."), "",
+              ("| record | ticks | QEMU s | attitude tick (max) | position tick (max) | both (max) | worst tick "
+              "| attitude / 400 Hz | position / 250 Hz | worst / 400 Hz | CPU load | repeat identical | stack B |"),
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|"]
+        for rn, r in c["records"].items():
+            k = r["counts"]
+            rep_id = r.get("repeat_identical")
+            L.append(f"| {rn} | {r['ticks']} | {r['qemu_wall_s']:.2f} | {k['attitude_step']['tick_max']} | "
+                     f"{k['position_step']['tick_max']} | {k['per_kind']['both']['max']} | "
+                     f"{k['worst_tick']['instructions']} (tick {k['worst_tick']['tick']}) | "
+                     f"{_pct(k['attitude_step']['share_of_400Hz_budget'])} | "
+                     f"{_pct(k['position_step']['share_of_250Hz_budget'])} | "
+                     f"{_pct(k['worst_tick']['share_of_400Hz_budget'])} | {_pct(k['load']['share_of_cpu'])} | "
+                     f"{'yes' if rep_id and all(rep_id.values()) else 'NO' if rep_id else '-'} | {r['stack_bytes']} |")
+        r0 = next(iter(c["records"].values()))
+        k = r0["counts"]["per_kind"]
+        L += ["", ("Stack B: high-water mark of the whole program on the target (startup, replay loop, controller, "
+              "libm, semihosting), from the paint pattern of startup.c."), "",
+              f"Per tick kind ({next(iter(c['records']))}): " + "; ".join(
+            f"{kind} {v['ticks']} ticks, {v['min']}..{v['max']} instructions (median {v['median']:g})"
+            for kind, v in k.items()), ""]
+        L += [("| record | vs host, same libm (4 ulp or 1e-6 rel) | vs host, glibc (4 ulp or "
+              f"{tol['glibc_of_full_scale']:g} of full scale) | vs double controller (4 ulp or "
+              f"{tol['double_of_full_scale']:g} FS; motors {tol['double_motor_of_F_max']:g} F_max) | status |"),
+              "|---|---|---|---|---|"]
+        for rn, r in c["records"].items():
+            a = r.get("vs_host_same_libm")
+            sa = ("not run" if a is None else
+                  ("bit-identical" if a["bit_identical"] else f"max {a['max_ulp']} ulp") + f", {a['outside']} outside")
+            g, d = r["vs_host_glibc"], r["vs_double"]
+            sg = f"max {g['max_ulp']} ulp, {g['max_of_full_scale']:.1e} FS, {g['outside']} outside"
+            sd = (f"max {d['max_of_full_scale']:.1e} FS, set-point angles {d['max_setpoint_angle_deg']:.1e} deg, "
+                  f"{d['outside']} outside")
+            st = "same" if (a is None or a["status_equal"]) and g["status_equal"] else "DIFFER"
+            L.append(f"| {rn} | {sa} | {sg} | {sd} | {st} (host same libm, glibc) |")
+        for rn, r in c["records"].items():
+            if "safe" in r:
+                sf = r["safe"]
+                L += ["", (f"Corrupted record `{rn}`: {sf['invalid_ticks']} ticks with an invalid input "
+                      f"({len(r['corrupted'])} corruptions: NaN, +-Inf, +-1e30, +-3.4e38, 1e6, and extreme valid "
+                      f"values); refused exactly there: {sf['refused_exactly_there']}; outputs held: "
+                      f"{sf['outputs_held']}; all finite: {sf['all_finite']}; motors in [0, F_max]: "
+                      f"{sf['motors_in_range']}; status counts {sf['status_counts']}.")]
+        L += ["", "The simulator's record replays on the host bit for bit: " + ", ".join(
+            f"{rn} {r['host_replays_sim_record']}" for rn, r in c["records"].items() if "host_replays_sim_record" in r),
+            ""]
+    return "\n".join(L) + "\n"
+
+
+def failures(rep: dict) -> list[str]:
+    """Every check of the report that did not pass."""
+    bad = []
+    for name, c in rep["controllers"].items():
+        if c["symbols"]["forbidden"]:
+            bad.append(f"{name}: program links {', '.join(c['symbols']['forbidden'])}")
+        for rn, r in c["records"].items():
+            tag = f"{name} {rn}"
+            if r["nop100"] != 100:
+                bad.append(f"{tag}: the counter counted {r['nop100']} for 100 NOPs")
+            if r.get("repeat_identical") and not all(r["repeat_identical"].values()):
+                bad.append(f"{tag}: second run differs {r['repeat_identical']}")
+            for key in ("vs_host_same_libm", "vs_host_glibc", "vs_double"):
+                v = r.get(key)
+                if v is not None and v["outside"]:
+                    bad.append(f"{tag}: {v['outside']} outputs outside the tolerance {key} "
+                               f"(first {v['first_outside']})")
+                if v is not None and key != "vs_double" and not v["status_equal"]:
+                    bad.append(f"{tag}: status differs {key}")
+            if r["vs_double"]["max_setpoint_angle_deg"] > rep["tolerances"]["double_setpoint_angle_deg"]:
+                bad.append(f"{tag}: set-point angles {r['vs_double']['max_setpoint_angle_deg']:.3g} deg "
+                           "from the double controller")
+            if r.get("host_replays_sim_record") is False:
+                bad.append(f"{tag}: the host replay does not reproduce the simulator's record")
+            if "safe" in r and not all(v for k, v in r["safe"].items() if isinstance(v, bool)):
+                bad.append(f"{tag}: unsafe handling of corrupted inputs {r['safe']}")
+            k = r["counts"]
+            if k["attitude_step"]["share_of_400Hz_budget"] >= SHARE_LIMIT:
+                bad.append(f"{tag}: attitude step {_pct(k['attitude_step']['share_of_400Hz_budget'])} of its budget")
+            if k["position_step"]["share_of_250Hz_budget"] >= SHARE_LIMIT:
+                bad.append(f"{tag}: position step {_pct(k['position_step']['share_of_250Hz_budget'])} of its budget")
+    return bad

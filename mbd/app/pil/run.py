@@ -1,0 +1,182 @@
+"""`make pil`: the cross-compiled flight controller, processor-in-the-loop on an emulated STM32F405.
+
+The driver: builds (mbd.codegen.target.program), records (records.py), replays (mbd.codegen.target.replay),
+compares (compare.py) and reports (report.py).
+
+The float controllers built by ``make cross`` run in a bare-metal program (codegen/target/) on QEMU's
+``netduinoplus2`` (STM32F405, Cortex-M4F), fed with the controller inputs recorded tick by tick in the
+simulator (``Simulator.record``, the c-float backend the SIL flies): the crash recovery and the
+clothoid (spiral), every attitude and position step. The program reads the record and writes every
+output, the tick status and the instructions the tick executed back to the host through semihosting
+files. The host then compares:
+
+1. with the host float build of the same code and the same float math library source: the generated C,
+   the same replay (pil_main.c) and newlib's float libm (the source of the target's libm.a, Debian's
+   ``newlib-source``) compiled for the host with the fused multiply-adds the ARM build has. Criterion:
+   every output within 4 ulp or 1e-6 relative at every tick (measured: bit-identical);
+2. with the simulator's own host float build (glibc libm; the SIL's c-float backend), whose
+   ``sinf``/``powf``/... round differently in the last bit: every output within 4 ulp or 1e-4 of its
+   full scale over the record (ulp alone cannot hold: the mixer torques are differences of motor
+   commands and the differenced set-point rates cancel, so a 1-ulp change of a libm result is
+   thousands of ulp of a near-zero torque);
+3. with the double controller (generated/tde/tde.c, host) replayed on the same inputs: every output
+   within 4 ulp or 1e-3 of its full scale, the motor commands within 1e-3 of F_max and the attitude
+   set-points within 0.1 deg (the attitude tolerance of the float build, tests/test_codegen.py).
+
+Instruction counts: TIM2 counts instructions exactly under ``-icount shift=0`` (see pil_target.c); every
+run checks that 100 NOPs count 100 and every record is run twice and must count the same. Budgets at
+168 MHz: the attitude loop (400 Hz) 420 000 cycles, the position loop (250 Hz) 672 000 cycles.
+
+A corrupted record (NaN, +-Inf, +-1e30, out-of-range and extreme in-range values at chosen ticks) is
+run on target and host: same outputs and status, inputs refused and outputs held.
+
+Writes build/pil/REPORT.md and build/pil/report.json and prints the report.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mbd.app.pil.compare import CPU_HZ, TOL_ULP, budgets, compare, count_stats, safety
+from mbd.app.pil.records import Controller, Record, corrupt, record
+from mbd.app.pil.report import failures, render
+from mbd.codegen.generate import committed
+from mbd.codegen.render import ROOT
+from mbd.codegen.target.program import NEWLIB_HOST_FLAGS, build_host, build_target, elf_symbols, newlib_host
+from mbd.codegen.target.replay import run_host, run_target
+from mbd.codegen.target.toolchain import QEMU, QEMU_ARGS, ToolMissing, compiler_version, require, run
+
+BUILD = ROOT / "build" / "pil"
+# scenario, seconds replayed from t = 0 (the controller state must be the one of the flight)
+RECORDS = (("crash_recovery", 15.0), ("spiral", 20.0))
+CORRUPT_BASE = ("crash_recovery", 8.0)
+
+TOL_REL = 1e-6            # same code, same libm: elementwise relative
+TOL_GLIBC_FS = 1e-4       # other libm: of the output's full scale over the record
+TOL_DOUBLE_FS = 1e-3      # double controller: of the output's full scale
+TOL_DOUBLE_MOTOR = 1e-3   # double controller: motor commands, of F_max (6.45 mN)
+TOL_DOUBLE_ANGLE_DEG = 0.1  # double controller: attitude set-points (tests/test_codegen.py FLOAT_TOL, attitude)
+
+
+def session(out: Path | str = BUILD, controllers=("tde", "pid"), records=RECORDS, repeat: bool = True,
+            log=print) -> dict:
+    """Build, run and compare everything; returns {'report': ..., 'data': ...} (data: arrays)."""
+    require()
+    out = Path(out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        newlib = newlib_host(out)
+        newlib_error = None
+    except ToolMissing as e:
+        newlib, newlib_error = None, str(e)
+        log(f"pil: {e}; the comparison with the same libm on the host is skipped")
+    tree = committed()
+    ctrls = {name: Controller.of(tree, name) for name in controllers}
+    b = budgets(next(iter(ctrls.values())).desc.tick_s, next(iter(ctrls.values())))
+    rep = {"qemu": run([QEMU, "--version"]).stdout.splitlines()[0], "qemu_args": list(QEMU_ARGS),
+           "compiler": compiler_version(), "cpu_hz": CPU_HZ,
+           "budget_cycles": {"attitude": b["attitude"], "position": b["position"]},
+           "tick_budget_cycles": b["tick"],
+           "newlib_host": None if newlib is None else {"version": newlib["version"], "flags": list(NEWLIB_HOST_FLAGS),
+                                                       "fused_ops": newlib["fused"]},
+           "newlib_host_missing": newlib_error,
+           "tolerances": {"ulp": TOL_ULP, "rel_same_libm": TOL_REL, "glibc_of_full_scale": TOL_GLIBC_FS,
+                          "double_of_full_scale": TOL_DOUBLE_FS, "double_motor_of_F_max": TOL_DOUBLE_MOTOR,
+                          "double_setpoint_angle_deg": TOL_DOUBLE_ANGLE_DEG},
+           "controllers": {}}
+    data = {}
+    for name in controllers:
+        ctrl = ctrls[name]
+        t0 = time.perf_counter()
+        elf = build_target(tree, ctrl.prefix, out)
+        hosts = {"glibc": build_host(tree, ctrl.prefix, "glibc", out),
+                 "double": build_host(tree, ctrl.prefix, "double", out)}
+        if newlib is not None:
+            hosts["newlib"] = build_host(tree, ctrl.prefix, "newlib", out, newlib)
+        log(f"pil: {ctrl.prefix}: built target and host programs in {time.perf_counter() - t0:.1f} s")
+        crep = {"prefix": ctrl.prefix, "elf": str(elf.relative_to(ROOT)) if elf.is_relative_to(ROOT) else str(elf),
+                "symbols": elf_symbols(elf), "attitude_loop": ctrl.attitude, "position_loop": ctrl.position,
+                "records": {}}
+        recs = [record(ctrl, sc, s) for sc, s in records]
+        base = next((r for r in recs if r.name == CORRUPT_BASE[0]), None)
+        n_base = int(CORRUPT_BASE[1] / ctrl.desc.tick_s)
+        if base is None or len(base.inputs) < n_base:
+            base = record(ctrl, *CORRUPT_BASE)
+        recs.append(corrupt(Record(base.name, base.inputs[:n_base], base.sim_y[:n_base], base.sim_status[:n_base]),
+                            ctrl))
+        for rec in recs:
+            wd = out / name / rec.name
+            tgt = run_target(elf, rec.inputs, wd, len(ctrl.outputs))
+            again = run_target(elf, rec.inputs, wd / "again", len(ctrl.outputs)) if repeat else None
+            host = {v: run_host(exe, rec.inputs, wd / f"host-{v}", len(ctrl.outputs)) for v, exe in hosts.items()}
+            n = len(rec.inputs)
+            r = {"ticks": n, "seconds": n * ctrl.desc.tick_s, "qemu_wall_s": round(tgt.wall_s, 3),
+                 "emulated_mips": float(tgt.count.astype(np.float64).sum() / tgt.wall_s / 1e6),
+                 "init_status": tgt.init_status, "counter_overhead": tgt.overhead, "nop100": tgt.nop100,
+                 "stack_bytes": tgt.stack_bytes, "status_counts": {str(k): int(v) for k, v in
+                                                                   zip(*np.unique(tgt.status, return_counts=True))},
+                 "counts": count_stats(tgt.count, ctrl)}
+            if again is not None:
+                r["repeat_identical"] = {"counts": bool(np.array_equal(tgt.count, again.count)),
+                                         "outputs": bool(np.array_equal(tgt.y.view("<u4"), again.y.view("<u4"))),
+                                         "status": bool(np.array_equal(tgt.status, again.status))}
+            if "newlib" in host:
+                r["vs_host_same_libm"] = compare(tgt.y, host["newlib"].y, ctrl.outputs, rel=TOL_REL)
+                r["vs_host_same_libm"]["status_equal"] = bool(np.array_equal(tgt.status, host["newlib"].status))
+            r["vs_host_glibc"] = compare(tgt.y, host["glibc"].y, ctrl.outputs, fs=TOL_GLIBC_FS)
+            r["vs_host_glibc"]["status_equal"] = bool(np.array_equal(tgt.status, host["glibc"].status))
+            r["vs_double"] = compare(tgt.y, host["double"].y, ctrl.outputs, fs=TOL_DOUBLE_FS,
+                                     motor_fs=TOL_DOUBLE_MOTOR * ctrl.f_max)
+            r["vs_double"]["status_equal"] = bool(np.array_equal(tgt.status, host["double"].status))
+            sp = [ctrl.outputs.index(s) for s in ("sp_phi", "sp_theta", "sp_psi")]
+            r["vs_double"]["max_setpoint_angle_deg"] = float(np.degrees(np.max(np.abs(
+                tgt.y[:, sp].astype(np.float64) - host["double"].y[:, sp].astype(np.float64)))))
+            if not rec.corrupted:
+                # the simulator's own per-tick record, replayed on the host: must be reproduced exactly
+                r["host_replays_sim_record"] = bool(np.array_equal(host["glibc"].y.view("<u4"),
+                                                                   rec.sim_y.view("<u4"))
+                                                    and np.array_equal(host["glibc"].status, rec.sim_status))
+            else:
+                r["corrupted"] = [{"tick": k, "input": i, "value": str(v)} for k, i, v in rec.corrupted]
+                r["safe"] = safety(tgt, rec, ctrl)
+            crep["records"][rec.name] = r
+            data[(name, rec.name)] = {"record": rec, "target": tgt, "again": again, "host": host, "ctrl": ctrl}
+            log(f"pil: {ctrl.prefix} {rec.name}: {n} ticks in {tgt.wall_s:.2f} s of QEMU")
+        rep["controllers"][name] = crep
+    return {"report": rep, "data": data}
+
+
+def run_pil(out: Path | str = BUILD, controllers=("tde", "pid"), quiet: bool = False) -> dict:
+    """Everything of `make pil`; writes and prints the report. Raises when a check fails."""
+    res = session(out, controllers, log=(lambda *a: None) if quiet else print)
+    rep = res["report"]
+    out = Path(out)
+    (out / "report.json").write_text(json.dumps(rep, indent=1) + "\n")
+    text = render(rep)
+    (out / "REPORT.md").write_text(text)
+    if not quiet:
+        print(text)
+        print(f"wrote {out / 'REPORT.md'} and {out / 'report.json'}")
+    problems = failures(rep)
+    if problems:
+        raise RuntimeError("PIL checks failed:\n  " + "\n  ".join(problems))
+    return rep
+
+
+def main(argv=None) -> int:
+    try:
+        run_pil()
+    except ToolMissing as e:
+        print(f"make pil: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    os.chdir(ROOT)
+    sys.exit(main())

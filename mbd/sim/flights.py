@@ -1,0 +1,92 @@
+"""Fly one scenario with one controller: the shared path of sil, tune, bench and campaigns.
+
+Parameter values are flat and qualified (mbd.core.paramset): ``truth.*`` for
+the plant, ``nominal.*`` for what the controllers believe, ``<block>.*`` for
+gains, limits and switches. A scenario's ``plant_overrides`` change only
+``truth.*``; the controllers keep their nominal model unless told otherwise.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Iterable, Mapping
+
+from mbd.core.errors import ModelError, unknown_key
+from mbd.core.paramset import NOMINAL, TRUTH, mismatch, section
+from mbd.models.controllers import CONTROLLERS
+from mbd.models.parameters import default_values, load_nominal, load_vehicle, space
+from mbd.sim.result import SimResult
+from mbd.sim.scenario import Scenario, signals
+from mbd.sim.simulator import Simulator
+
+
+@lru_cache(maxsize=None)
+def _simulator(plant: str, controller: str, backend: str, switches: tuple) -> Simulator:
+    return Simulator(plant, controller, dict(switches), backend=backend)
+
+
+def simulator(plant: str = "truth", controller: str = "tde", backend: str = "casadi",
+              values: Mapping[str, float] | None = None) -> Simulator:
+    """One compiled simulator per (plant, controller, backend, switch set), built on first use."""
+    sp = space(controller)
+    sw = tuple(sorted((k, int(v)) for k, v in (values or {}).items()
+                      if k in sp.table and sp.table[k].kind == "switch"))
+    return _simulator(plant, controller, backend, sw)
+
+
+def scenario_values(sc: Scenario, values: Mapping[str, float], controller: str) -> dict[str, float]:
+    """``values`` with the scenario's ``plant_overrides`` applied to the truth plant (and checked)."""
+    out = dict(values)
+    sp = space(controller)
+    for k, v in sc.data.get("plant_overrides", {}).items():
+        out[f"{TRUTH}.{k}"] = sp.parse(f"{TRUTH}.{k}", v, f"scenario '{sc.name}' plant_overrides")
+    return out
+
+
+def apply_overrides(values: dict[str, dict[str, float]], assignments: Mapping[str, str],
+                    where: str = "--set") -> None:
+    """Apply ``key=value`` text to the values of each controller that has the key (truth.* and
+    nominal.* go to all); a key no controller has is an error naming the nearest known keys."""
+    spaces = {c: space(c) for c in values}
+    for key, text in assignments.items():
+        takers = [c for c, sp in spaces.items() if key in sp.table]
+        if not takers:
+            for sp in spaces.values():
+                if key in sp.model_refs:
+                    sp.param(key, where)   # raises, naming the nominal key to set instead
+            raise unknown_key(where, key, {k for sp in spaces.values() for k in sp.table})
+        for c in takers:
+            values[c][key] = spaces[c].parse(key, text, where)
+
+
+def controller_values(controllers: Iterable[str], variant: str = "refined", nominal_file=None,
+                      overrides: Mapping[str, str] | None = None) -> dict[str, dict[str, float]]:
+    """Every controller's values: files, variant, then ``overrides`` (``--set``)."""
+    vehicle = load_vehicle()
+    nominal = load_nominal(nominal_file, vehicle)
+    out = {c: default_values(c, variant, vehicle, nominal) for c in controllers}
+    for c in out:
+        if c not in CONTROLLERS:
+            raise unknown_key("--controller", c, CONTROLLERS)
+    apply_overrides(out, overrides or {})
+    return out
+
+
+def model_record(values: Mapping[str, float]) -> dict:
+    """What the flight's plant was and what its controller believed, with their ratios."""
+    return {"truth": section(values, TRUTH), "nominal": section(values, NOMINAL), "mismatch": mismatch(values)}
+
+
+def fly(sc: Scenario, controller: str, values: Mapping[str, float], plant: str = "truth", backend: str = "casadi",
+        seed: int | None = None, progress=None) -> SimResult:
+    vals = scenario_values(sc, values, controller)
+    sim = simulator(plant, controller, backend, vals)
+    exo = signals(sc, sim.loop.exo.names, sim.loop.dt, seed)
+    params = sim.param_vector(vals)
+    x0 = sim.initial_state(vals, sc.start_position, sc.start_yaw)
+    res = sim.run(exo, params, x0, progress)
+    if res.log.shape[0] == 0:
+        raise ModelError(f"scenario '{sc.name}' is shorter than one log interval")
+    res.meta.update(scenario=sc.name, controller=controller, plant=plant, backend=backend,
+                    seed=sc.seed if seed is None else seed, model=model_record(vals),
+                    switches={k: sim.space.table[k].choice(v) for k, v in sim.switches.items()})
+    return res

@@ -1,0 +1,85 @@
+"""Where parameter values come from, under qualified keys (mbd.core.paramset).
+
+- ``truth.*``: the vehicle file (models/params/vehicle.toml), changed by a
+  scenario's ``plant_overrides`` and ``--set truth.*``;
+- ``nominal.*``: what the controllers believe: by default the vehicle file's
+  values of the nominal-model keys, or a nominal-model file (any subset of
+  those keys), changed by ``--set nominal.*``;
+- ``<block>.*``: the controller's gains file (gains and limits), its switches
+  at their defaults, then the variant's values.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from mbd.core.paramfile import load_params
+from mbd.core.params import Param
+from mbd.core.paramset import NOMINAL, TRUTH, ParamSpace
+from mbd.core.errors import ModelError
+from mbd.models.controllers import CONTROLLERS
+from mbd.models.variants import VARIANTS
+from mbd.models.vehicle import NOMINAL_PARAMS, PLANTS, VEHICLE, VEHICLE_PARAMS
+
+PARAMS_DIR = Path(__file__).resolve().parent / "params"
+VEHICLE_FILE = PARAMS_DIR / "vehicle.toml"
+
+
+def load_vehicle(path: Path = VEHICLE_FILE) -> dict[str, float]:
+    """The vehicle's physical values by plain name (the truth plant's)."""
+    return load_params(path, VEHICLE)
+
+
+def load_nominal(path: Path | None = None, vehicle: dict[str, float] | None = None) -> dict[str, float]:
+    """The controllers' nominal model by plain name: the vehicle's values, then a nominal file's."""
+    vehicle = vehicle if vehicle is not None else load_vehicle()
+    out = {p.name: vehicle[p.name] for p in NOMINAL_PARAMS}
+    if path is not None:
+        out.update(load_params(path, {p.name: p for p in NOMINAL_PARAMS}, require_all=False))
+    return out
+
+
+def gain_table(controller: str) -> dict[str, Param]:
+    """What a gains file gives: every gain and limit of the controller's blocks, qualified."""
+    return {f"{b.name}.{p.name}": p for b in CONTROLLERS[controller].blocks() for p in b.params
+            if p.kind in ("gain", "limit")}
+
+
+def gains_file(controller: str) -> Path:
+    return PARAMS_DIR / CONTROLLERS[controller].gains_file
+
+
+def load_gains(controller: str, path: Path | None = None) -> dict[str, float]:
+    return load_params(path or gains_file(controller), gain_table(controller))
+
+
+def space(controller: str) -> ParamSpace:
+    """Every key a flight of ``controller`` accepts (truth.*, nominal.*, its blocks')."""
+    return ParamSpace.of(VEHICLE_PARAMS, NOMINAL_PARAMS, CONTROLLERS[controller].blocks())
+
+
+def variant_values(controller: str, variant: str) -> dict[str, float]:
+    if variant not in VARIANTS:
+        raise ModelError(f"unknown variant '{variant}' (allowed: {', '.join(VARIANTS)})")
+    sp = space(controller)
+    blocks = {b.name for b in CONTROLLERS[controller].blocks()}
+    return {k: sp.parse(k, v, f"variant '{variant}'") for k, v in VARIANTS[variant].items()
+            if k.split(".")[0] in blocks}
+
+
+def default_values(controller: str, variant: str = "refined", vehicle: dict[str, float] | None = None,
+                   nominal: dict[str, float] | None = None, gains: dict[str, float] | None = None) -> dict:
+    """Every value of a flight of ``controller`` before scenario and command-line changes."""
+    vehicle = vehicle if vehicle is not None else load_vehicle()
+    nominal = nominal if nominal is not None else load_nominal(vehicle=vehicle)
+    values = {f"{TRUTH}.{k}": v for k, v in vehicle.items()}
+    values.update({f"{NOMINAL}.{k}": v for k, v in nominal.items()})
+    values.update(gains if gains is not None else load_gains(controller))
+    for b in CONTROLLERS[controller].blocks():
+        for p in b.switches:
+            values[f"{b.name}.{p.name}"] = p.default
+    values.update(variant_values(controller, variant))
+    return values
+
+
+__all__ = ["PARAMS_DIR", "VEHICLE_FILE", "PLANTS", "load_vehicle", "load_nominal", "gain_table", "gains_file",
+           "load_gains", "space", "variant_values", "default_values"]

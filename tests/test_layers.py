@@ -1,0 +1,102 @@
+"""The package's layers point one way and no module imports itself back through others.
+
+    mbd.core (blocks, composition, schedule, parameters, C build path, files)
+      <- mbd.models (the laws and the vehicle)
+      <- mbd.codegen (the description and everything emitted from it: C, FMU, SSP, cross, target)
+      <- mbd.sim (the simulator, its backends, scenarios, metrics)
+      <- mbd.app (command line, sil, tune, bench, cosim, pil, report, plots)
+
+Read from the sources (every import statement, also inside functions), not from what happens to be
+imported at run time.
+"""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = {"mbd": ROOT / "mbd", "mbd.models": ROOT / "models", "mbd.codegen": ROOT / "codegen"}
+LAYERS = ("mbd.core", "mbd.models", "mbd.codegen", "mbd.sim", "mbd.app")
+
+
+def _modules() -> dict[str, Path]:
+    mods = {}
+    for pkg, folder in PACKAGES.items():
+        for path in folder.rglob("*.py"):
+            rel = path.relative_to(folder).with_suffix("")
+            parts = [p for p in rel.parts if p != "__init__"]
+            name = ".".join([pkg, *parts])
+            if pkg == "mbd" and parts[:1] in (["models"], ["codegen"]):
+                continue
+            mods[name] = path
+    return mods
+
+
+def _imports(path: Path, name: str, known: set[str]) -> set[str]:
+    tree = ast.parse(path.read_text())
+    out = set()
+    pkg = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    for node in ast.walk(tree):
+        targets = []
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                base = ".".join(pkg.split(".")[:len(pkg.split(".")) - node.level + 1] + ([base] if base else []))
+            targets = [f"{base}.{a.name}" for a in node.names] + [base]
+        for t in targets:
+            while t and t not in known:   # `from a.b import c`: c may be a module or a name in a.b
+                t = t.rsplit(".", 1)[0] if "." in t else ""
+            if t and t != name:
+                out.add(t)
+    return out
+
+
+@pytest.fixture(scope="module")
+def graph() -> dict[str, set[str]]:
+    mods = _modules()
+    return {m: _imports(p, m, set(mods)) for m, p in mods.items()}
+
+
+def _layer(module: str) -> int:
+    for i, prefix in enumerate(LAYERS):
+        if module == prefix or module.startswith(prefix + "."):
+            return i
+    return len(LAYERS)   # the package root (mbd, mbd.__main__) sits on top
+
+
+def test_the_graph_covers_the_package(graph):
+    assert {"mbd.core.blocks", "mbd.models.fpid_tde", "mbd.codegen.description", "mbd.sim.simulator",
+            "mbd.app.cli"} <= set(graph)
+    assert "mbd.core.blocks" in graph["mbd.models.fpid_tde"]   # imports are found
+
+
+def test_layers_point_one_way(graph):
+    bad = sorted(f"{a} -> {b}" for a, deps in graph.items() for b in deps if _layer(b) > _layer(a))
+    assert not bad, "imports against the layering:\n  " + "\n  ".join(bad)
+
+
+def test_no_import_cycle(graph):
+    """Depth-first search for a back edge; a package __init__ that imports its own submodules is
+    the package, not a cycle, so edges from a package to its children are left out."""
+    edges = {a: {b for b in deps if not b.startswith(a + ".")} for a, deps in graph.items()}
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(m):
+        state[m] = 1
+        stack.append(m)
+        for n in sorted(edges.get(m, ())):
+            if state.get(n) == 1:
+                cycle = stack[stack.index(n):] + [n]
+                pytest.fail("import cycle: " + " -> ".join(cycle))
+            if n not in state:
+                visit(n)
+        stack.pop()
+        state[m] = 2
+    for m in sorted(edges):
+        if m not in state:
+            visit(m)
