@@ -26,8 +26,7 @@ from pathlib import Path
 
 from mbd.codegen.generate import Tree, committed
 from mbd.codegen.render import ROOT
-from mbd.codegen.target.toolchain import (TARGET_FLAGS, ToolMissing, compiler_version, require_cross,  # noqa: F401
-                                          run)
+from mbd.codegen.target.toolchain import TARGET_FLAGS, ToolMissing, compiler_version, require_cross, run  # noqa: F401
 
 BUILD = ROOT / "build" / "cross"
 # -O2 as the generated Makefile; sections per function so that firmware links only what it calls

@@ -13,17 +13,29 @@ import json
 from dataclasses import dataclass
 
 import casadi as ca
-
 from mbd.codegen.cmath import emit_math, renamed
-from mbd.codegen.description import (PRECISIONS, ControllerDesc, FunctionDesc, LoopDesc, ParamDesc, PlantDesc,
-                                     SignalDesc, StepDesc, SwitchDesc, SystemDesc, validate, with_hash)
+from mbd.codegen.description import (
+    PRECISIONS,
+    ControllerDesc,
+    FunctionDesc,
+    LoopDesc,
+    ParamDesc,
+    PlantDesc,
+    SignalDesc,
+    StepDesc,
+    SwitchDesc,
+    SystemDesc,
+    validate,
+    with_hash,
+)
+from mbd.models.controllers import CONTROLLERS, TICK_S
+from mbd.models.parameters import default_values, load_nominal, load_vehicle
+from mbd.models.vehicle import PLANTS
+
 from mbd.core.compose import layout
 from mbd.core.integrators import rk4_tick
 from mbd.core.paramset import NOMINAL, TRUTH, section
 from mbd.core.schedule import schedule
-from mbd.models.controllers import CONTROLLERS, TICK_S
-from mbd.models.parameters import default_values, load_nominal, load_vehicle
-from mbd.models.vehicle import PLANTS
 
 DESIGN_SECTIONS = {
     "fpid_tde": "section 3 (FPID-TDE: surface Eq. 7, reaching law Eq. 8, TDE Eqs. 11/15/16), 4a (memory, lag model, "

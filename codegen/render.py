@@ -6,7 +6,6 @@ import math
 from pathlib import Path
 
 import jinja2
-
 from mbd.codegen.cmath import locals_per_function
 from mbd.codegen.description import ControllerDesc, LoopDesc, PlantDesc, SystemDesc
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 from dataclasses import replace
 
 import casadi as ca
+from mbd.models.math3d import lowpass_alpha
+from mbd.models.vehicle import ACTUATOR_INPUTS, VEHICLE
 
 from mbd.core.blocks import Signal, vec3
 from mbd.core.params import model_ref, switch
-from mbd.models.math3d import lowpass_alpha
-from mbd.models.vehicle import ACTUATOR_INPUTS, VEHICLE
 
 
 def _bounded(signals, lo, hi):

@@ -20,14 +20,20 @@ mixer, optionally through the motor-lag model, and the estimate
 from __future__ import annotations
 
 import casadi as ca
+from mbd.models.common import MEAS_ATT, MOTOR_COMMANDS, SETPOINT, counter_state, lag_model_switch, lag_response, nominal
+from mbd.models.math3d import (
+    euler_rate_matrix,
+    euler_rate_matrix_dot,
+    euler_rates_from_body,
+    lowpass_alpha,
+    sig,
+    wrap_pi,
+)
+from mbd.models.mixer import MIXERS, mix
+from mbd.models.vehicle import arm_moment, motor_torques
 
 from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
 from mbd.core.params import gain, limit, switch
-from mbd.models.common import MEAS_ATT, MOTOR_COMMANDS, SETPOINT, counter_state, lag_model_switch, lag_response, nominal
-from mbd.models.math3d import (euler_rate_matrix, euler_rate_matrix_dot, euler_rates_from_body, lowpass_alpha, sig,
-                               wrap_pi)
-from mbd.models.mixer import MIXERS, mix
-from mbd.models.vehicle import arm_moment, motor_torques
 
 PERIOD_S = 0.0025
 ATT_FORMS = ("euler_axis", "euler_vector", "body_rates")

@@ -13,13 +13,24 @@ low-passed. ``F_mem`` and ``a`` are chosen by switches (section 4a).
 from __future__ import annotations
 
 import casadi as ca
+from mbd.models.common import (
+    ACC_IMU,
+    MEAS_NAV,
+    REFERENCE,
+    SETPOINT,
+    acc_source_switch,
+    counter_state,
+    lag_model_switch,
+    lag_response,
+    nominal,
+    setpoint_rates,
+    sp_rate_switch,
+)
+from mbd.models.math3d import clamp, euler_to_rot, lowpass_alpha, sig
+from mbd.models.setpoint import ATTITUDE_MAPS, attitude_from_force, limit_force
 
 from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
 from mbd.core.params import gain, limit, switch
-from mbd.models.common import (ACC_IMU, MEAS_NAV, REFERENCE, SETPOINT, acc_source_switch, counter_state,
-                               lag_model_switch, lag_response, nominal, setpoint_rates, sp_rate_switch)
-from mbd.models.math3d import clamp, euler_to_rot, lowpass_alpha, sig
-from mbd.models.setpoint import ATTITUDE_MAPS, attitude_from_force, limit_force
 
 PERIOD_S = 0.004
 MEM_MODES = ("requested", "measured_axis")

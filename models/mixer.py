@@ -7,7 +7,6 @@ only the headroom that is left; a final clip keeps every motor in [0, F_max].
 from __future__ import annotations
 
 import casadi as ca
-
 from mbd.models.math3d import clamp
 from mbd.models.vehicle import MOTOR_SIGNS, motor_torques
 

@@ -9,16 +9,27 @@ scaled by the nominal inertia -> the same mixer.
 from __future__ import annotations
 
 import casadi as ca
-
-from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
-from mbd.core.params import gain, limit, switch
-from mbd.models.common import (ACC_IMU, MEAS_ATT, MEAS_NAV, MOTOR_COMMANDS, REFERENCE, SETPOINT, acc_source_switch,
-                               counter_state, nominal, setpoint_rates, sp_rate_switch)
+from mbd.models.common import (
+    ACC_IMU,
+    MEAS_ATT,
+    MEAS_NAV,
+    MOTOR_COMMANDS,
+    REFERENCE,
+    SETPOINT,
+    acc_source_switch,
+    counter_state,
+    nominal,
+    setpoint_rates,
+    sp_rate_switch,
+)
 from mbd.models.fntsm_tde import MOTOR_MEMORY, motor_memory_next  # same motor memory as FNTSM-TDE
 from mbd.models.math3d import clamp, euler_rate_matrix, euler_to_rot, lowpass_alpha, quat_mul
 from mbd.models.mixer import MIXERS, mix
 from mbd.models.setpoint import ATTITUDE_MAPS, attitude_from_force, limit_force
 from mbd.models.vehicle import arm_moment
+
+from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
+from mbd.core.params import gain, limit, switch
 
 POS_PERIOD_S = 0.004
 ATT_PERIOD_S = 0.0025

@@ -6,7 +6,6 @@ same mapping and the same limits.
 from __future__ import annotations
 
 import casadi as ca
-
 from mbd.models.math3d import clamp
 
 # exact: T = |F|, exact inversion of F = T R(Theta) e3 (default);

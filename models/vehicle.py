@@ -11,11 +11,10 @@ from __future__ import annotations
 import math
 
 import casadi as ca
+from mbd.models.math3d import clamp, euler_rate_matrix, euler_to_rot, quat_mul, quat_to_euler, quat_to_rot
 
 from mbd.core.blocks import ContinuousBlock, Signal, Symbols, pack, vec3
 from mbd.core.params import physical
-from mbd.models.math3d import (clamp, euler_rate_matrix, euler_to_rot, quat_mul,
-                               quat_to_euler, quat_to_rot)
 
 # Per-motor sign of its contribution to (tau_x roll, tau_y pitch, tau_z yaw).
 MOTOR_SIGNS = ((1, 1, 1), (-1, 1, -1), (-1, -1, 1), (1, -1, -1))

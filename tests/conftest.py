@@ -12,11 +12,11 @@ from types import SimpleNamespace
 import casadi as ca
 import numpy as np
 import pytest
-
-from mbd.core.integrators import rk4_tick
 from mbd.models.controllers import TICK_S
 from mbd.models.parameters import default_values, load_gains, load_vehicle, space
 from mbd.models.vehicle import arm_moment, euler_plant, truth_plant
+
+from mbd.core.integrators import rk4_tick
 from mbd.sim.scenario import parse_scenario, signals
 from mbd.sim.simulator import Simulator
 

@@ -11,12 +11,12 @@ from pathlib import Path
 
 import pytest
 from helpers import max_rel_diff, until_ground_contact
+from mbd.codegen import describe as describe_mod
+from mbd.codegen import generate as gen
+from mbd.codegen.cmath import MATH_FUNCTIONS
+from mbd.codegen.description import validate
 
 from mbd.app.sil import PAPER_EXPERIMENTS
-from mbd.codegen import describe as describe_mod
-from mbd.codegen.cmath import MATH_FUNCTIONS
-from mbd.codegen import generate as gen
-from mbd.codegen.description import validate
 from mbd.core.errors import ModelError
 from mbd.sim.flights import controller_values, fly
 from mbd.sim.metrics import flight_metrics

@@ -8,7 +8,6 @@ import math
 
 import numpy as np
 import pytest
-
 from mbd.models.fntsm_tde import fntsm_tde_attitude
 from mbd.models.fpid_tde import fpid_tde_position
 from mbd.models.math3d import sig as ca_sig

@@ -14,13 +14,13 @@ import subprocess
 
 import numpy as np
 import pytest
+from mbd.codegen import cross
+from mbd.codegen.generate import committed
+from mbd.codegen.target import toolchain as tools
 
 from mbd.app.pil import compare as cmp
 from mbd.app.pil import report as pilrep
 from mbd.app.pil import run as pil
-from mbd.codegen import cross
-from mbd.codegen.generate import committed
-from mbd.codegen.target import toolchain as tools
 
 IN_CI = os.environ.get("CI") == "true"
 CONTROLLERS = ("tde", "pid")

@@ -14,16 +14,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import max_rel_diff, until_ground_contact
 from fmpy import read_model_description
-from fmpy.validation import validate_fmu
-from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
-
+from fmpy.validation import validate_fmu
+from helpers import max_rel_diff, until_ground_contact
 from mbd.codegen.fmu.build import FMU_MODELS, SHELL_HEADERS, SHELL_SOURCES, build_fmus
 from mbd.codegen.generate import committed
 from mbd.models.vehicle import truth_plant
+
 from mbd.sim.flights import controller_values, scenario_values, simulator
 from mbd.sim.scenario import load_scenario, signals
 
@@ -89,8 +89,6 @@ def test_fmus_are_complete(fmus):
             assert "fpid_tde.mem_mode" not in units        # switches are folded at generation
         if key == "truth":
             assert units["p_z"] == "m" and units["gust_x"] == "N"
-        vrs = [v.valueReference for v in md.modelVariables]
-        assert vrs == list(range(len(vrs)))
 
 
 def test_fmu_sources_compile_strictly(fmus, tmp_path):
@@ -220,6 +218,23 @@ class _Instance:
     def close(self):
         self.fmu.freeInstance()
         shutil.rmtree(self.unzip, ignore_errors=True)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("key", ["tde", "truth"])
+def test_each_value_reference_reaches_its_own_variable(fmus, tmp_path, key, version):
+    """Every parameter and input starts at its declared start value, and a distinct value set through
+    each value reference comes back through that reference only (no two share a C field)."""
+    f = _Instance(fmus[(key, version)], version, tmp_path / "u")
+    starts = {v.name: float(v.start) for v in f.md.modelVariables if v.start is not None}
+    names = f.names("parameter") + f.names("input")
+    assert f.get(names) == [starts[n] for n in names]
+    lo_hi = {v.name: (float(v.min) if v.min is not None else -1e3, float(v.max) if v.max is not None else 1e3)
+             for v in f.md.modelVariables}
+    values = [lo + (hi - lo) * (i + 1) / (len(names) + 2) for i, (lo, hi) in enumerate(lo_hi[n] for n in names)]
+    f.set(names, values)
+    assert f.get(names) == values
+    f.close()
 
 
 @pytest.mark.parametrize("version", [2, 3])
@@ -495,8 +510,9 @@ def test_random_call_sequences_under_sanitizers(fmus, tmp_path, key, version):
 
 def test_ssp_runs_the_loop_with_one_step_of_delay(tmp_path):
     """fmpy.ssp's Jacobi master: same system, 0.5 ms delay each way; figures close, not equal."""
-    from mbd.app.cosim import run_ssp
     from mbd.codegen.fmu.ssp import parameters, write_ssp
+
+    from mbd.app.cosim import run_ssp
     sim, exo, p, x0 = _setup("tde", load_scenario("hover_gusts"))
     exo = exo[:4000]
     desc = committed().desc

@@ -16,8 +16,16 @@ from pathlib import Path
 
 from mbd.codegen import cross
 from mbd.codegen.generate import Tree
-from mbd.codegen.target.toolchain import (NEWLIB_SOURCE_PACKAGE, TARGET_FLAGS, ToolMissing, host_has_fma,
-                                          newlib_libm, newlib_tarball, require, run)
+from mbd.codegen.target.toolchain import (
+    NEWLIB_SOURCE_PACKAGE,
+    TARGET_FLAGS,
+    ToolMissing,
+    host_has_fma,
+    newlib_libm,
+    newlib_tarball,
+    require,
+    run,
+)
 
 TARGET_SRC = Path(__file__).resolve().parent
 STRICT = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion", "-Werror")

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from mbd.codegen.target.toolchain import QEMU, QEMU_ARGS, run
 
 IN_MAGIC, OUT_MAGIC = 0x31494C50, 0x314F4C50

@@ -41,7 +41,6 @@ def step_costs(repeats: int = 5, n_steps: int = 20000, echo=print) -> dict:
     from mbd.codegen.generate import build_host_library, committed
     lib = ctypes.CDLL(str(build_host_library().path))
     desc = committed().desc
-    values = controller_values(tuple(CONTROLLERS))
     out: dict = {}
     echo("")
     echo(f"  per-step cost, medians of {repeats}: generated C on the host ({n_steps} steps in a C loop) "

@@ -21,7 +21,8 @@ import casadi as ca
 from mbd.core.blocks import ContinuousBlock, DiscreteBlock, Signal
 from mbd.core.errors import ModelError
 from mbd.core.integrators import rk4_tick
-from mbd.core.schedule import Schedule, schedule as make_schedule
+from mbd.core.schedule import Schedule
+from mbd.core.schedule import schedule as make_schedule
 
 # Namespace of the simulated plant's parameters, whichever plant model flies: the truth plant,
 # as opposed to the controllers' nominal model.

@@ -103,7 +103,8 @@ class Param:
 
 
 def gain(name: str, unit: str, lo: float, hi: float, doc: str, tune: tuple[float, float, str]) -> Param:
-    return Param(name, unit, float(lo), float(hi), doc, "gain", tune=(float(tune[0]), float(tune[1]), tune[2]))
+    tune = None if tune is None else (float(tune[0]), float(tune[1]), tune[2])
+    return Param(name, unit, float(lo), float(hi), doc, "gain", tune=tune)
 
 
 def limit(name: str, unit: str, lo: float, hi: float, doc: str) -> Param:

@@ -29,8 +29,8 @@ import math
 
 import numpy as np
 
-from mbd.sim.scenario import Scenario, reference
 from mbd.sim.result import SimResult
+from mbd.sim.scenario import Scenario, reference
 
 
 def true_euler(res: SimResult) -> np.ndarray:

@@ -9,6 +9,7 @@ physics of its own: the initial trim comes from the plant model.
 """
 from __future__ import annotations
 
+import hashlib
 from typing import Callable, Mapping
 
 import numpy as np
@@ -51,7 +52,6 @@ class Simulator:
     @property
     def tag(self) -> str:
         """A name for this model: plant, controller and, when not refined, a switch-set tag."""
-        import hashlib
         defaults = {f"{b.name}.{p.name}": int(p.default) for b in CONTROLLERS[self.controller].blocks()
                     for p in b.switches}
         extra = "" if self.switches == defaults else "_s" + hashlib.sha256(

@@ -5,7 +5,7 @@
  * (newlib/libc/include/math.h). With s_lib_ver.c compiled as newlib builds it
  * (no _POSIX_MODE), _LIB_VERSION is _IEEE_, as in the arm-none-eabi libm.a
  * (its __fdlib_version byte is 0xff = -1 = __fdlibm_ieee).
- * Used by mbd/pil.py only. Hand-written, not generated.
+ * Used by codegen/target/program.py only. Hand-written, not generated.
  */
 #ifndef NEWLIB_HOST_NL_HOST_H
 #define NEWLIB_HOST_NL_HOST_H

@@ -3,7 +3,7 @@
  * on the host, x86-64 with glibc headers: little-endian IEEE 754, and the
  * classic fdlibm-derived code (__OBSOLETE_MATH), which is what the
  * arm-none-eabi multilib for a single-precision FPU (thumb/v7e-m+fp/hard)
- * is built from. Used by mbd/pil.py only. Hand-written, not generated.
+ * is built from. Used by codegen/target/program.py only. Hand-written, not generated.
  */
 #ifndef NEWLIB_HOST_IEEEFP_H
 #define NEWLIB_HOST_IEEEFP_H

@@ -1,0 +1,106 @@
+"""Typed parameters, qualified keys, and the controllers' nominal model kept apart from the truth plant."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from mbd.models.parameters import space
+
+from mbd.app.sil import run_sil
+from mbd.core.errors import ModelError
+from mbd.core.params import gain, limit, switch
+from mbd.core.paramset import parse_assignments
+from mbd.sim.flights import controller_values, fly, scenario_values, simulator
+from mbd.sim.scenario import parse_scenario
+
+
+def test_a_switch_takes_its_names_or_integers_and_nothing_else():
+    p = switch("att_form", ("euler_axis", "euler_vector", "body_rates"), "body_rates", "")
+    assert p.default == 2 and p.parse("euler_vector", "t") == 1 and p.parse(0, "t") == 0 and p.parse("2", "t") == 2
+    for bad in (1.5, "1.5", 3, -1, "quaternion", True, None):
+        with pytest.raises(ModelError, match=r"is not one of euler_axis \(0\) \| euler_vector \(1\) \| body_rates \(2\)"):
+            p.parse(bad, "t")
+
+
+def test_kinds_are_checked_where_they_are_declared():
+    with pytest.raises(ModelError, match="declares its tuning interval"):
+        gain("k", "1", 0, 1, "", None)
+    with pytest.raises(ModelError, match="is not inside"):
+        gain("k", "1", 0, 1, "", (0.5, 2.0, "lin"))
+    with pytest.raises(ModelError, match="log needs a positive low end"):
+        gain("k", "1", 0, 1, "", (0.0, 1.0, "log"))
+    assert limit("t", "rad", 0.1, 1.0, "").kind == "limit"
+
+
+def test_every_block_parameter_is_typed_and_model_values_come_from_the_nominal_model():
+    sp = space("tde")
+    kinds = {k: p.kind for k, p in sp.table.items()}
+    assert kinds["fpid_tde.m_bar"] == "gain" and kinds["fpid_tde.tilt_max"] == "limit"
+    assert kinds["fntsm_tde.att_form"] == "switch" and kinds["truth.m"] == "physical"
+    assert kinds["nominal.F_max"] == "physical"
+    assert set(sp.model_refs) == {"fpid_tde.g", "fpid_tde.m", "fpid_tde.F_max", "fpid_tde.tau_motor",
+                                  "fntsm_tde.l", "fntsm_tde.c_tau", "fntsm_tde.F_max", "fntsm_tde.tau_motor"}
+    with pytest.raises(ModelError, match="set nominal.F_max instead"):
+        sp.param("fntsm_tde.F_max", "--set")
+
+
+def test_assignments_need_a_key_and_a_value():
+    assert parse_assignments(["fpid_tde.m_bar = 0.5", "fntsm_tde.att_form=euler_vector"]) == {
+        "fpid_tde.m_bar": "0.5", "fntsm_tde.att_form": "euler_vector"}
+    for bad in ("m_bar", "=3", "fpid_tde.m_bar="):
+        with pytest.raises(ModelError, match="expected key=value"):
+            parse_assignments([bad])
+
+
+MISMATCHED = {"name": "mismatched_hover", "duration_s": 2.0, "start": {"position_m": [0.0, 0.0, 2.0]},
+              "reference": {"kind": "hold", "position_m": [0.0, 0.0, 2.0]},
+              "plant_overrides": {"m": 1.1, "F_max": 5.0, "tau_motor": 0.05}}
+
+
+def _vector(controller, values):
+    sim = simulator("truth", controller, "casadi", values)
+    return dict(zip(sim.loop.params.names, sim.param_vector(values)))
+
+
+@pytest.mark.parametrize("controller", ["tde", "pid"])
+def test_plant_overrides_change_the_truth_plant_only(controller):
+    base = controller_values((controller,))[controller]
+    sc = parse_scenario(MISMATCHED, "test")
+    vals = scenario_values(sc, base, controller)
+    vec = _vector(controller, vals)
+    assert (vec["truth.m"], vec["truth.F_max"], vec["truth.tau_motor"]) == (1.1, 5.0, 0.05)
+    model_keys = [k for k in vec if not k.startswith("truth.") and k.split(".")[1] in ("m", "F_max", "tau_motor")]
+    assert model_keys   # the controller has such model values, and they are the nominal ones
+    for k in model_keys:
+        assert vec[k] == base[f"nominal.{k.split('.')[1]}"], k
+    res = fly(sc, controller, base)
+    rec = res.meta["model"]
+    assert rec["truth"]["m"] == 1.1 and rec["nominal"]["m"] == base["nominal.m"] == 0.752
+    assert rec["mismatch"]["F_max"] == pytest.approx(5.0 / base["nominal.F_max"])
+
+
+def test_set_nominal_changes_what_the_controller_believes_only():
+    vals = controller_values(("tde",), overrides={"nominal.m": "0.9", "nominal.F_max": "7"})["tde"]
+    vec = _vector("tde", vals)
+    assert vec["fpid_tde.m"] == 0.9 and vec["fpid_tde.F_max"] == vec["fntsm_tde.F_max"] == 7.0
+    assert vec["truth.m"] == 0.752 and vec["truth.F_max"] == 6.45
+
+
+def test_summary_records_truth_nominal_and_mismatch(tmp_path):
+    path = tmp_path / "mismatched_hover.toml"
+    path.write_text('name = "mismatched_hover"\nduration_s = 2.0\n[start]\nposition_m = [0.0, 0.0, 2.0]\n'
+                    '[reference]\nkind = "hold"\nposition_m = [0.0, 0.0, 2.0]\n'
+                    '[plant_overrides]\nm = 1.1\nF_max = 5.0\ntau_motor = 0.05\n')
+    out = tmp_path / "out"
+    run_sil((str(path),), ("pid", "tde"), out=out, make_plots=False, echo=lambda *a: None,
+            overrides={"nominal.Jzz": "0.012"})
+    doc = json.loads((out / "summary.json").read_text())
+    for ctrl in ("pid", "tde"):
+        m = doc["models"]["mismatched_hover"][ctrl]
+        assert m["truth"]["m"] == 1.1 and m["nominal"]["m"] == 0.752
+        assert m["truth"]["Jzz"] == 0.0104 and m["nominal"]["Jzz"] == 0.012
+        assert m["mismatch"]["tau_motor"] == pytest.approx(0.05 / 0.03)
+        npz = np.load(out / f"mismatched_hover_{ctrl}.npz")
+        meta = json.loads(str(npz["meta"]))
+        assert meta["model"]["nominal"]["F_max"] == 6.45 and meta["model"]["truth"]["F_max"] == 5.0
