@@ -49,7 +49,8 @@ VEHICLE_PARAMS = (
     physical("c_ground", "N*s/m", 0.0, 1e4, "ground contact damping (vertical)"),
     physical("c_friction", "N*s/m", 0.0, 1e4, "ground contact friction (horizontal, viscous)"),
     physical("c_ground_rot", "N*m*s", 0.0, 100.0, "ground contact rotational damping"),
-)
+) + tuple(physical(f"thrust_scale_{i}", "1", 0.2, 1.5, f"thrust of motor {i} per newton commanded (1: as specified; "
+                   f"a weak motor or damaged propeller less)") for i in range(1, 5))
 
 VEHICLE = {p.name: p for p in VEHICLE_PARAMS}
 # What a controller may know of the vehicle: its nominal model. These values come from the
@@ -91,10 +92,10 @@ def motor_torques(F, a, c_tau):
 
 
 def _actuators(P, U, F_state):
-    """Motor lag toward the saturated, enabled command; returns dF/dt."""
+    """Motor lag toward the saturated, enabled command times the motor's thrust scale; returns dF/dt."""
     Fdot = []
     for i in range(N_MOTORS):
-        target = clamp(U[f"cmd_F_{i + 1}"], 0, P["F_max"]) * U[f"motor_on_{i + 1}"]
+        target = clamp(U[f"cmd_F_{i + 1}"], 0, P["F_max"]) * U[f"motor_on_{i + 1}"] * P[f"thrust_scale_{i + 1}"]
         Fdot.append((target - F_state[i]) / P["tau_motor"])
     return ca.vertcat(*Fdot)
 

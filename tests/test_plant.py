@@ -151,6 +151,16 @@ def test_motor_lag_is_first_order_with_saturation_and_shutdown(plant, vehicle):
     assert F.max() <= Fmax
 
 
+def test_thrust_scale_weakens_one_motor_including_its_limit(plant, vehicle):
+    """A motor with thrust scale k delivers k times its (saturated) command: a weak motor or propeller."""
+    Fmax = vehicle["F_max"]
+    u = plant.u(cmd_F_1=3.0, cmd_F_2=3.0, cmd_F_3=10.0, cmd_F_4=3.0)
+    X = plant.integrate(plant.x(p_z=50.0), u, plant.p(thrust_scale_2=0.5, thrust_scale_3=0.8), DT,
+                        round(20 * vehicle["tau_motor"] / DT))
+    F = X[-1, [plant.sidx(f"F_{i}") for i in range(1, 5)]]
+    np.testing.assert_allclose(F, [3.0, 1.5, 0.8 * Fmax, 3.0], rtol=1e-7)
+
+
 def test_ground_effect_thrust_ratio(plant, vehicle):
     """Cheeseman-Bennett: thrust gain 1 / (1 - (R / 4z)^2), height clamped at ge_z_min; off -> 1."""
     g, R = vehicle["g"], vehicle["R_rotor"]

@@ -85,10 +85,10 @@ CASADI_SYMBOL_EXPORT int euler_math__casadi_real_size(void) { return (int) sizeo
 
 static const casadi_int casadi_s0[3] = {16, 1, 1};
 static const casadi_int casadi_s1[3] = {27, 1, 1};
-static const casadi_int casadi_s2[3] = {26, 1, 1};
+static const casadi_int casadi_s2[3] = {30, 1, 1};
 static const casadi_int casadi_s3[3] = {15, 1, 1};
 
-/* euler_tick_rk4:(x[16],u[27],p[26])->(x_next[16]) */
+/* euler_tick_rk4:(x[16],u[27],p[30])->(x_next[16]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
@@ -179,6 +179,8 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a037=casadi_fmin(a037,a038);
   a039=arg[1]? arg[1][7] : 0;
   a037=(a037*a039);
+  a039=arg[2]? arg[2][26] : 0;
+  a037=(a037*a039);
   a039=(a037-a011);
   a040=arg[2]? arg[2][11] : 0;
   a039=(a039/a040);
@@ -188,6 +190,8 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a042=casadi_fmax(a042,a029);
   a042=casadi_fmin(a042,a038);
   a043=arg[1]? arg[1][8] : 0;
+  a042=(a042*a043);
+  a043=arg[2]? arg[2][27] : 0;
   a042=(a042*a043);
   a043=(a042-a012);
   a043=(a043/a040);
@@ -199,6 +203,8 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a046=casadi_fmin(a046,a038);
   a047=arg[1]? arg[1][9] : 0;
   a046=(a046*a047);
+  a047=arg[2]? arg[2][28] : 0;
+  a046=(a046*a047);
   a047=(a046-a014);
   a047=(a047/a040);
   a048=(a003*a047);
@@ -208,6 +214,8 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a050=casadi_fmax(a050,a029);
   a050=casadi_fmin(a050,a038);
   a038=arg[1]? arg[1][10] : 0;
+  a050=(a050*a038);
+  a038=arg[2]? arg[2][29] : 0;
   a050=(a050*a038);
   a038=(a050-a016);
   a038=(a038/a040);
@@ -808,7 +816,7 @@ CASADI_SYMBOL_EXPORT int euler_tick_rk4_work_bytes(casadi_int *sz_arg, casadi_in
   return 0;
 }
 
-/* euler_sensors:(x[16],u[27],p[26])->(y[15]) */
+/* euler_sensors:(x[16],u[27],p[30])->(y[15]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;

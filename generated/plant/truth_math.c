@@ -85,10 +85,10 @@ CASADI_SYMBOL_EXPORT int truth_math__casadi_real_size(void) { return (int) sizeo
 
 static const casadi_int casadi_s0[3] = {17, 1, 1};
 static const casadi_int casadi_s1[3] = {27, 1, 1};
-static const casadi_int casadi_s2[3] = {26, 1, 1};
+static const casadi_int casadi_s2[3] = {30, 1, 1};
 static const casadi_int casadi_s3[3] = {15, 1, 1};
 
-/* truth_tick_rk4:(x[17],u[27],p[26])->(x_next[17]) */
+/* truth_tick_rk4:(x[17],u[27],p[30])->(x_next[17]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
@@ -176,6 +176,8 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a033=casadi_fmin(a033,a034);
   a035=arg[1]? arg[1][7] : 0;
   a033=(a033*a035);
+  a035=arg[2]? arg[2][26] : 0;
+  a033=(a033*a035);
   a035=(a033-a011);
   a036=arg[2]? arg[2][11] : 0;
   a035=(a035/a036);
@@ -185,6 +187,8 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a038=casadi_fmax(a038,a025);
   a038=casadi_fmin(a038,a034);
   a039=arg[1]? arg[1][8] : 0;
+  a038=(a038*a039);
+  a039=arg[2]? arg[2][27] : 0;
   a038=(a038*a039);
   a039=(a038-a012);
   a039=(a039/a036);
@@ -196,6 +200,8 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a042=casadi_fmin(a042,a034);
   a043=arg[1]? arg[1][9] : 0;
   a042=(a042*a043);
+  a043=arg[2]? arg[2][28] : 0;
+  a042=(a042*a043);
   a043=(a042-a014);
   a043=(a043/a036);
   a044=(a003*a043);
@@ -205,6 +211,8 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a046=casadi_fmax(a046,a025);
   a046=casadi_fmin(a046,a034);
   a034=arg[1]? arg[1][10] : 0;
+  a046=(a046*a034);
+  a034=arg[2]? arg[2][29] : 0;
   a046=(a046*a034);
   a034=(a046-a016);
   a034=(a034/a036);
@@ -1005,7 +1013,7 @@ CASADI_SYMBOL_EXPORT int truth_tick_rk4_work_bytes(casadi_int *sz_arg, casadi_in
   return 0;
 }
 
-/* truth_sensors:(x[17],u[27],p[26])->(y[15]) */
+/* truth_sensors:(x[17],u[27],p[30])->(y[15]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
