@@ -30,7 +30,7 @@ from mbd.codegen.target.toolchain import TARGET_FLAGS, ToolMissing, compiler_ver
 
 BUILD = ROOT / "build" / "cross"
 # -O2 as the generated Makefile; sections per function so that firmware links only what it calls
-CFLAGS = ("-O2", "-ffunction-sections", "-fdata-sections", "-fstack-usage", "-fcallgraph-info=su")
+CFLAGS = ("-O2", "-fno-math-errno", "-ffunction-sections", "-fdata-sections", "-fstack-usage", "-fcallgraph-info=su")
 FORBIDDEN = re.compile(r"^(__aeabi_d\w*|__aeabi_[fi]2d|__aeabi_l2d|__aeabi_ul2d|__(add|sub|mul|div|neg|extendsf|"
                        r"truncdf|fixdf|fixunsdf|floatsidf|floatunsidf|eqdf|nedf|ltdf|ledf|gtdf|gedf|unorddf)\w*df\w*|"
                        r"malloc|free|calloc|realloc|_malloc_r|_free_r|_calloc_r|_realloc_r|_sbrk|_sbrk_r)$")

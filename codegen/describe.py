@@ -13,7 +13,8 @@ import json
 from dataclasses import dataclass
 
 import casadi as ca
-from mbd.codegen.cmath import emit_math, renamed
+
+from mbd.codegen.cmath import controller_math, plant_math
 from mbd.codegen.description import (
     PRECISIONS,
     ControllerDesc,
@@ -28,14 +29,14 @@ from mbd.codegen.description import (
     validate,
     with_hash,
 )
-from mbd.models.controllers import CONTROLLERS, TICK_S
-from mbd.models.parameters import default_values, load_nominal, load_vehicle
-from mbd.models.vehicle import PLANTS
-
 from mbd.core.compose import layout
+from mbd.core.hoist import split
 from mbd.core.integrators import rk4_tick
 from mbd.core.paramset import NOMINAL, TRUTH, section
 from mbd.core.schedule import schedule
+from mbd.models.controllers import CONTROLLERS, TICK_S
+from mbd.models.parameters import default_values, load_nominal, load_vehicle
+from mbd.models.vehicle import PLANTS
 
 DESIGN_SECTIONS = {
     "fpid_tde": "section 3 (FPID-TDE: surface Eq. 7, reaching law Eq. 8, TDE Eqs. 11/15/16), 4a (memory, lag model, "
@@ -71,9 +72,10 @@ class Variant:
 @dataclass
 class Model:
     desc: ControllerDesc | PlantDesc
-    functions: list[ca.Function]
-    math: str                 # the emitted C of ``functions`` (hashed into desc.model_hash)
-    blocks: list              # the (folded) blocks it was generated from
+    functions: list[ca.Function]   # the split functions emitted (derive and step of each block)
+    math: str                      # their C (hashed into desc.model_hash)
+    stats: dict                    # per emitted function: its body (locals, math calls)
+    blocks: list                   # the (folded) blocks it was generated from
 
     @property
     def folder(self) -> str:
@@ -105,7 +107,7 @@ def controller_model(key: str, variant: Variant, precision: str) -> Model:
     blocks = folded_blocks(key, variant.values)
     sched = schedule(blocks, TICK_S)
     prefix = controller_prefix(key, variant.name, precision)
-    fns = {b.name: renamed(b.step, f"{prefix}_{b.name}_step") for b in blocks}
+    splits = {b.name: split(b.step, (2,), f"{prefix}_{b.name}_compute", f"{prefix}_{b.name}_derive") for b in blocks}
     produced = {s.name: b.name for b in blocks for s in b.outputs}
     inputs, seen, steps = [], set(), []
     for b in blocks:
@@ -124,14 +126,19 @@ def controller_model(key: str, variant: Variant, precision: str) -> Model:
             params.append(ParamDesc(p.name, p.unit, p.doc, p.lo, p.hi, float(v), p.kind, p.kind != "model"))
         switches = tuple(SwitchDesc(n, raw[b.name].param(n).choice(i), i, raw[b.name].param(n).choices,
                                     raw[b.name].param(n).doc) for n, i in b.folded)
-        steps.append(StepDesc(b.name, b.doc, b.period_s, sched.every_of(b.name), FunctionDesc.of(fns[b.name]),
+        sp = splits[b.name]
+        steps.append(StepDesc(b.name, b.doc, b.period_s, sched.every_of(b.name),
+                              FunctionDesc.of(sp.step, sp.n_derived), FunctionDesc.of(sp.derive, sp.n_derived),
                               tuple(src), _signals(b.states), _signals(b.outputs), tuple(params), switches))
     att = blocks[-1]
     desc = ControllerDesc(prefix, key, variant.name, precision, CONTROLLERS[key].label, sched, _signals(inputs),
                           tuple(o for st in steps for o in st.outputs),
                           tuple(s.name for s in att.outputs if s.name.startswith("cmd_F_")), (att.name, "F_max"),
                           tuple(steps), tuple((b.name, DESIGN_SECTIONS.get(b.name, "")) for b in blocks))
-    return _finish(desc, list(fns.values()), blocks)
+    validate(desc)
+    math, stats = controller_math(desc, splits)
+    fns = [f for sp in splits.values() for f in (sp.derive, sp.step)]
+    return Model(with_hash(desc, [math]), fns, math, stats, blocks)
 
 
 def _feedthrough(plant) -> tuple:
@@ -148,20 +155,17 @@ def _feedthrough(plant) -> tuple:
 def plant_model(key: str, vehicle: dict, precision: str) -> Model:
     plant = PLANTS[key]()
     prefix = plant_prefix(key, precision)
-    tick = renamed(rk4_tick(plant, TICK_S), f"{prefix}_tick_rk4")
-    out = renamed(plant.out, f"{prefix}_sensors")
+    tick = split(rk4_tick(plant, TICK_S), (2,), f"{prefix}_tick_rk4", f"{prefix}_tick_derive")
+    out = split(plant.out, (2,), f"{prefix}_sensors", f"{prefix}_sensors_derive")
     params = tuple(ParamDesc(p.name, p.unit, p.doc, p.lo, p.hi, float(vehicle[p.name]), p.kind, False)
                    for p in plant.params)
     desc = PlantDesc(prefix, key, precision, plant.doc, TICK_S, _signals(plant.states), _signals(plant.inputs),
-                     _signals(plant.outputs), params, FunctionDesc.of(tick), FunctionDesc.of(out),
-                     _feedthrough(plant))
-    return _finish(desc, [tick, out], [plant])
-
-
-def _finish(desc, functions, blocks) -> Model:
+                     _signals(plant.outputs), params, FunctionDesc.of(tick.step, tick.n_derived),
+                     FunctionDesc.of(out.step, out.n_derived), _feedthrough(plant))
     validate(desc)
-    math = emit_math(functions, f"{desc.prefix}_math", desc.real)
-    return Model(with_hash(desc, [math]), functions, math, blocks)
+    math, stats = plant_math(desc, tick, out)
+    fns = [tick.derive, out.derive, tick.step, out.step]
+    return Model(with_hash(desc, [math]), fns, math, stats, [plant])
 
 
 def loop_desc(cm: Model, pm: Model) -> LoopDesc:

@@ -105,22 +105,20 @@ class SwitchDesc:
 
 @dataclass(frozen=True)
 class FunctionDesc:
-    """A CasADi function as the C sees it: name, work sizes, operation count."""
+    """A generated C function: its name, CasADi's operation count of it, and for a split step the
+    number of values derived from the parameters it reads."""
 
     name: str
     n_instructions: int
-    sz_arg: int
-    sz_res: int
-    sz_iw: int
-    sz_w: int
+    n_derived: int = 0
 
     @staticmethod
-    def of(fn: ca.Function) -> "FunctionDesc":
-        return FunctionDesc(fn.name(), fn.n_instructions(), fn.sz_arg(), fn.sz_res(), fn.sz_iw(), fn.sz_w())
+    def of(fn: ca.Function, n_derived: int = 0) -> "FunctionDesc":
+        return FunctionDesc(fn.name(), fn.n_instructions(), n_derived)
 
     @staticmethod
     def from_dict(d):
-        return FunctionDesc(d["name"], *(int(d[k]) for k in ("n_instructions", "sz_arg", "sz_res", "sz_iw", "sz_w")))
+        return FunctionDesc(d["name"], int(d["n_instructions"]), int(d["n_derived"]))
 
 
 @dataclass(frozen=True)
@@ -131,7 +129,8 @@ class StepDesc:
     doc: str
     period_s: float
     every_ticks: int
-    function: FunctionDesc
+    function: FunctionDesc                 # <prefix>_<block>_compute: one step
+    derive: FunctionDesc                   # <prefix>_<block>_derive: its parameter-only values
     inputs: tuple[tuple[str, str], ...]    # (input name, "in" | "held:<block>")
     states: tuple[SignalDesc, ...]
     outputs: tuple[SignalDesc, ...]
@@ -141,7 +140,8 @@ class StepDesc:
     @staticmethod
     def from_dict(d):
         return StepDesc(d["block"], d["doc"], float(d["period_s"]), int(d["every_ticks"]),
-                        FunctionDesc.from_dict(d["function"]), tuple(tuple(t) for t in d["inputs"]),
+                        FunctionDesc.from_dict(d["function"]), FunctionDesc.from_dict(d["derive"]),
+                        tuple(tuple(t) for t in d["inputs"]),
                         tuple(map(SignalDesc.from_dict, d["states"])), tuple(map(SignalDesc.from_dict, d["outputs"])),
                         tuple(map(ParamDesc.from_dict, d["params"])), tuple(map(SwitchDesc.from_dict, d["switches"])))
 
@@ -210,8 +210,8 @@ class PlantDesc:
     inputs: tuple[SignalDesc, ...]
     outputs: tuple[SignalDesc, ...]
     params: tuple[ParamDesc, ...]
-    tick: FunctionDesc
-    out: FunctionDesc
+    tick: FunctionDesc             # <prefix>_tick_rk4: one RK4 step of the ODE
+    out: FunctionDesc              # <prefix>_sensors: the outputs
     feedthrough: tuple[tuple[str, tuple[str, ...]], ...]  # (output, inputs it depends on directly)
     status: dict = field(default_factory=lambda: dict(STATUS))
     generator: str = GENERATOR_VERSION

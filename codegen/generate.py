@@ -19,7 +19,6 @@ from pathlib import Path
 from mbd.codegen.describe import Variant, describe
 from mbd.codegen.description import SystemDesc
 from mbd.codegen.render import ROOT, render_all
-
 from mbd.core import cbuild
 from mbd.core.fsutil import swap_in, temp_dir_beside
 

@@ -3,11 +3,13 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from pathlib import Path
 
 import jinja2
-from mbd.codegen.cmath import locals_per_function
+
 from mbd.codegen.description import ControllerDesc, LoopDesc, PlantDesc, SystemDesc
+from mbd.models.controllers import CONTROLLERS
 
 ROOT = Path(__file__).resolve().parent.parent
 TEMPLATES = ROOT / "templates"
@@ -30,6 +32,15 @@ def env(folder: Path = TEMPLATES) -> jinja2.Environment:
                               keep_trailing_newline=True, trim_blocks=False, lstrip_blocks=False)
 
 
+def _bits(f32: bool):
+    """The bit pattern of a finite value in the model's precision, as a C integer literal."""
+    def fmt(v: float) -> str:
+        if f32:
+            return f"0x{struct.unpack('<I', struct.pack('<f', v))[0]:08X}u"
+        return f"0x{struct.unpack('<Q', struct.pack('<d', v))[0]:016X}u"
+    return fmt
+
+
 def _ms(s: float) -> str:
     return f"{s * 1e3:g}"
 
@@ -46,21 +57,33 @@ def view(desc: ControllerDesc | PlantDesc) -> dict:
             d[key] = [fin(s) for s in d[key]]
     if isinstance(desc, ControllerDesc):
         d["tick_s"], d["frame_ticks"] = desc.tick_s, desc.frame_ticks
+        inputs = {s["name"]: s for s in d["inputs"]}
+        for st in d["steps"]:
+            st["external"] = [inputs[n] for n, src in st["inputs"] if src == "in"]
+            st["has_motors"] = any(o["name"] in desc.motor_outputs for o in st["outputs"])
+            held = sorted({src[5:] for _, src in st["inputs"] if src.startswith("held:")})
+            if len(held) > 1:
+                raise ValueError(f"{desc.prefix}: block {st['block']} reads the outputs of several blocks")
+            st["held_from"] = held[0] if held else ""
+            st["n_derived"] = st["function"]["n_derived"]
     for st in d.get("steps", []):
         st["period_ms"] = _ms(st["period_s"])
     return d
 
 
-def render_model(e: jinja2.Environment, desc, math_src: str, functions) -> dict[str, str]:
+def render_model(e: jinja2.Environment, desc, math_src: str) -> dict[str, str]:
     d = view(desc)
     p = desc.prefix
-    ctx = dict(d=d, p=p, P=p.upper(), real=desc.real, lit=lit(desc.real),
-               sz_arg=max(f.sz_arg() for f in functions), sz_res=max(f.sz_res() for f in functions),
-               sz_iw=max(1, max(f.sz_iw() for f in functions)), sz_w=max(1, max(f.sz_w() for f in functions)))
+    f32 = desc.real == "float"
+    ctx = dict(d=d, p=p, P=p.upper(), real=desc.real, lit=lit(desc.real), uint="uint32_t" if f32 else "uint64_t",
+               abs_mask="0x7FFFFFFFu" if f32 else "0x7FFFFFFFFFFFFFFFu", bits=_bits(f32))
     folder = desc.key if desc.kind == "controller" else "plant"
     files = {}
     if desc.kind == "controller":
         ctx["tick_ms"] = _ms(desc.tick_s)
+        sch = desc.schedule
+        ctx["due"] = [str(sum(1 << i for i, b in enumerate(sch.blocks) if b in sch.due(k)))
+                      for k in range(sch.frame_ticks)]
         files[f"{folder}/{p}.h"] = e.get_template("controller.h.j2").render(**ctx)
         files[f"{folder}/{p}.c"] = e.get_template("controller.c.j2").render(**ctx)
     else:
@@ -83,7 +106,7 @@ def rollout_context(lp: LoopDesc, cd: ControllerDesc, pd: PlantDesc) -> dict:
         if i < len(pd.states):
             continue
         blk, rest = name.split(".", 1)
-        ctrl_x0.append((blk, "y", rest[4:], i) if rest.startswith("out.") else (blk, "x", rest, i))
+        ctrl_x0.append((f"fc.out.{rest[4:]}" if rest.startswith("out.") else f"{cd.prefix.upper()}_STATE_{blk.upper()}(&fc)->{rest}", i))
     log_names = ([s.name for s in pd.states] + [s.name for s in pd.outputs] + [s.name for s in cd.outputs])
     if tuple(log_names) != lay.log.names or [q.name for q in pd.params] != [n.split(".", 1)[1] for n in
                                                                             lay.params.names[:n_pp]]:
@@ -104,9 +127,11 @@ def report_context(sysdesc: SystemDesc, models, files: dict[str, str]) -> dict:
     rows = []
     for m in models:
         real_bytes = 8 if m.desc.real == "double" else 4
-        for f, n_loc in zip(m.functions, locals_per_function(m.math)):
-            rows.append(dict(model=m.desc.prefix, function=f.name(), ops=f.n_instructions(), sz_arg=f.sz_arg(),
-                             sz_res=f.sz_res(), sz_iw=f.sz_iw(), sz_w=f.sz_w(), locals_bytes=n_loc * real_bytes))
+        for f in m.functions:
+            body = m.stats[f.name()]
+            rows.append(dict(model=m.desc.prefix, function=f.name(), ops=f.n_instructions(),
+                             locals_bytes=body.n_locals * real_bytes,
+                             calls=", ".join(f"{k} {v}" for k, v in sorted(body.math_calls.items())) or "-"))
     sizes = {path: (len(text.encode()), text.count("\n")) for path, text in sorted(files.items())}
     ctrl = [c for c in sysdesc.controllers.values() if c.precision == "f64"]
     plants = [p for p in sysdesc.plants.values() if p.precision == "f64"]
@@ -116,7 +141,6 @@ def report_context(sysdesc: SystemDesc, models, files: dict[str, str]) -> dict:
 
 def unfolded_counts(sysdesc: SystemDesc) -> dict[str, int]:
     """Operations per step of each block before its switches were folded (every branch computed)."""
-    from mbd.models.controllers import CONTROLLERS
     out = {}
     for key in sorted({c.key for c in sysdesc.controllers.values()}):
         for b in CONTROLLERS[key].blocks():
@@ -129,7 +153,7 @@ def render_all(sysdesc: SystemDesc, models) -> dict[str, str]:
     e = env()
     files: dict[str, str] = {}
     for m in models:
-        files.update(render_model(e, m.desc, m.math, m.functions))
+        files.update(render_model(e, m.desc, m.math))
     rollouts = [rollout_context(lp, sysdesc.controllers[lp.controller], sysdesc.plants[lp.plant])
                 for _, lp in sorted(sysdesc.loops.items())]
     benches = [dict(ctrl=c.prefix, real=c.real, steps=[st.block for st in c.steps])

@@ -4,11 +4,11 @@ from __future__ import annotations
 from dataclasses import replace
 
 import casadi as ca
-from mbd.models.math3d import lowpass_alpha
-from mbd.models.vehicle import ACTUATOR_INPUTS, VEHICLE
 
 from mbd.core.blocks import Signal, vec3
 from mbd.core.params import model_ref, switch
+from mbd.models.math3d import lowpass_alpha, wrap_angle
+from mbd.models.vehicle import ACTUATOR_INPUTS, VEHICLE
 
 
 def _bounded(signals, lo, hi):
@@ -27,18 +27,29 @@ REFERENCE = (_bounded(vec3("ref_pos", "m", "reference position"), -POS_RANGE_M, 
              + (Signal("ref_psi", "rad", "reference yaw", lo=-ANGLE_RANGE_RAD, hi=ANGLE_RANGE_RAD),))
 MEAS_EULER = _bounded((Signal("meas_phi", "rad", "measured roll"), Signal("meas_theta", "rad", "measured pitch"),
                        Signal("meas_psi", "rad", "measured yaw")), -ANGLE_RANGE_RAD, ANGLE_RANGE_RAD)
+# the estimator's attitude as a quaternion; a component outside +-QUAT_RANGE is a fault (a unit
+# quaternion has none above 1; the controllers normalise what they get)
+QUAT_RANGE = 1.5
+MEAS_QUAT = _bounded((Signal("meas_q_w", "1", "measured attitude quaternion, scalar"),)
+                     + vec3("meas_q", "1", "measured attitude quaternion, vector"), -QUAT_RANGE, QUAT_RANGE)
+GYRO = _bounded(vec3("meas_gyro", "rad/s", "gyro, body rates"), -RATE_RANGE_RAD_S, RATE_RANGE_RAD_S)
 MEAS_NAV = (_bounded(vec3("meas_pos", "m", "measured position"), -POS_RANGE_M, POS_RANGE_M)
             + _bounded(vec3("meas_vel", "m/s", "measured velocity"), -VEL_RANGE_M_S, VEL_RANGE_M_S)
-            + MEAS_EULER
+            + MEAS_QUAT
             + _bounded(vec3("meas_acc", "m/s^2", "accelerometer, specific force in body axes"),
                        -ACC_RANGE_M_S2, ACC_RANGE_M_S2))
-MEAS_ATT = MEAS_EULER + _bounded(vec3("meas_gyro", "rad/s", "gyro, body rates"), -RATE_RANGE_RAD_S, RATE_RANGE_RAD_S)
-# What every position loop hands to every attitude loop (held between updates).
+# the Euler attitude loop errs on the angles and takes their sines from the quaternion
+MEAS_ATT_EULER = MEAS_EULER + MEAS_QUAT + GYRO
+MEAS_ATT_QUAT = MEAS_QUAT + GYRO
+# What every position loop hands to every attitude loop (held between updates); SETPOINT_QUAT adds
+# the same attitude set-point as a quaternion for an attitude loop that errs on quaternions.
 SETPOINT = (Signal("sp_thrust", "N", "collective thrust set-point"),
             Signal("sp_phi", "rad", "roll set-point"), Signal("sp_theta", "rad", "pitch set-point"),
             Signal("sp_psi", "rad", "yaw set-point"),
             Signal("sp_phid", "rad/s", "roll-rate set-point"), Signal("sp_thetad", "rad/s", "pitch-rate set-point"),
             Signal("sp_psid", "rad/s", "yaw-rate set-point"))
+SETPOINT_QUAT = SETPOINT + ((Signal("sp_q_w", "1", "attitude set-point quaternion, scalar"),)
+                             + vec3("sp_q", "1", "attitude set-point quaternion, vector"))
 MOTOR_COMMANDS = ACTUATOR_INPUTS
 
 # Switch values shared by several blocks: the index of each name is its value in the law.
@@ -79,7 +90,7 @@ def setpoint_rates(prev, now, rate_prev, mode, L, tau_sp, first):
     selects zero / held difference / one-pole filtered difference.
     """
     d = now - prev
-    d[2] = ca.atan2(ca.sin(d[2]), ca.cos(d[2]))
+    d[2] = wrap_angle(d[2])
     raw = ca.if_else(first, ca.DM.zeros(3), d / L)
     alpha = lowpass_alpha(L, tau_sp)
     filt = rate_prev + alpha * (raw - rate_prev)
@@ -93,7 +104,7 @@ def lag_response(cmd_prev, lag_prev, L, tau):
     Returns (value at the end of the period, mean over the period): what the
     motors delivered while the last command acted, as the controller models it.
     """
-    decay = ca.exp(-L / tau)
+    decay = ca.exp(-L / tau)                     # parameters only: computed once, in the derived parameters
     end = cmd_prev + (lag_prev - cmd_prev) * decay
-    mean = cmd_prev + (lag_prev - cmd_prev) * (tau / L) * (1 - decay)
+    mean = cmd_prev + (lag_prev - cmd_prev) * ((tau / L) * (1 - decay))
     return end, mean

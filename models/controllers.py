@@ -10,11 +10,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+from mbd.core.blocks import DiscreteBlock
 from mbd.models.fntsm_tde import fntsm_tde_attitude
 from mbd.models.fpid_tde import fpid_tde_position
 from mbd.models.pid import pid_attitude, pid_position
-
-from mbd.core.blocks import DiscreteBlock
 
 TICK_S = 0.0005
 

@@ -20,20 +20,31 @@ mixer, optionally through the motor-lag model, and the estimate
 from __future__ import annotations
 
 import casadi as ca
-from mbd.models.common import MEAS_ATT, MOTOR_COMMANDS, SETPOINT, counter_state, lag_model_switch, lag_response, nominal
+
+from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
+from mbd.core.params import gain, limit, switch
+from mbd.models.common import (
+    MEAS_ATT_EULER,
+    MOTOR_COMMANDS,
+    SETPOINT,
+    counter_state,
+    lag_model_switch,
+    lag_response,
+    nominal,
+)
 from mbd.models.math3d import (
+    abs_pow_pair,
     euler_rate_matrix,
     euler_rate_matrix_dot,
     euler_rates_from_body,
     lowpass_alpha,
-    sig,
-    wrap_pi,
+    quat_euler_trig,
+    quat_normalised,
+    sig_pow,
+    wrap_angle,
 )
 from mbd.models.mixer import MIXERS, mix
 from mbd.models.vehicle import arm_moment, motor_torques
-
-from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
-from mbd.core.params import gain, limit, switch
 
 PERIOD_S = 0.0025
 ATT_FORMS = ("euler_axis", "euler_vector", "body_rates")
@@ -90,30 +101,34 @@ def motor_memory_next(X, P, L, first, F_now):
 
 
 def fntsm_tde_attitude() -> DiscreteBlock:
-    X, U, P = Symbols("x", STATES), Symbols("u", SETPOINT + MEAS_ATT), Symbols("p", PARAMS)
+    X, U, P = Symbols("x", STATES), Symbols("u", SETPOINT + MEAS_ATT_EULER), Symbols("p", PARAMS)
     L = PERIOD_S
     first = X["k"] == 0
     th = U.v("meas_phi", "meas_theta", "meas_psi")
+    # sines and cosines of roll and pitch from the measured quaternion: no trigonometric call
+    trig = quat_euler_trig(quat_normalised(U.v("meas_q_w", "meas_q_x", "meas_q_y", "meas_q_z")))
     w = U.v("meas_gyro_x", "meas_gyro_y", "meas_gyro_z")
-    thd = euler_rates_from_body(th, w)
+    thd = euler_rates_from_body(trig, w)
     e = U.v("sp_phi", "sp_theta", "sp_psi") - th
-    e[2] = wrap_pi(e[2])
+    e[2] = wrap_angle(e[2])
     ed = U.v("sp_phid", "sp_thetad", "sp_psid") - thd
     beta, gam = _axis(P["beta_a_rp"], P["beta_a_y"]), P["gamma_a"]
     k1, k2 = _axis(P["k1_rp"], P["k1_y"]), _axis(P["k2_rp"], P["k2_y"])
-    s = e + beta * sig(ed, gam)
-    w_cmd = sig(ed, 2 - gam) / (beta * gam) + k1 * s + k2 * sig(s, P["rho_a"])
+    # |ed|^gamma and |ed|^(2 - gamma) from one logarithm (sig(x)^r = sign(x) |x|^r)
+    ed_g, ed_2mg = abs_pow_pair(ed, gam)
+    s = e + beta * ca.copysign(ed_g, ed)
+    w_cmd = ca.copysign(ed_2mg, ed) / (beta * gam) + k1 * s + k2 * sig_pow(s, P["rho_a"])
     w_cmd = ca.fmin(ca.fmax(w_cmd, -P["wcmd_max"]), P["wcmd_max"])
     Jb = _axis(P["J_bar_rp"], P["J_bar_y"])
 
-    W = euler_rate_matrix(th)
+    W = euler_rate_matrix(trig)
     thdd_meas = (thd - X.v("thd_prev_phi", "thd_prev_theta", "thd_prev_psi")) / L
     wdot_meas = (w - X.v("w_prev_x", "w_prev_y", "w_prev_z")) / L
     form = P["att_form"]
     # command and measured acceleration, both mapped to torque axes
     cmd_body = ca.if_else(form == FORM_EULER_AXIS, w_cmd,
                           ca.if_else(form == FORM_EULER_VECTOR, W @ w_cmd,
-                                     W @ w_cmd + euler_rate_matrix_dot(th, thd) @ thd))
+                                     W @ w_cmd + euler_rate_matrix_dot(trig, thd) @ thd))
     acc_body = ca.if_else(form == FORM_EULER_AXIS, thdd_meas,
                           ca.if_else(form == FORM_EULER_VECTOR, W @ thdd_meas, wdot_meas))
 

@@ -13,6 +13,9 @@ low-passed. ``F_mem`` and ``a`` are chosen by switches (section 4a).
 from __future__ import annotations
 
 import casadi as ca
+
+from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
+from mbd.core.params import gain, limit, switch
 from mbd.models.common import (
     ACC_IMU,
     MEAS_NAV,
@@ -26,11 +29,8 @@ from mbd.models.common import (
     setpoint_rates,
     sp_rate_switch,
 )
-from mbd.models.math3d import clamp, euler_to_rot, lowpass_alpha, sig
+from mbd.models.math3d import clamp, lowpass_alpha, quat_normalised, quat_to_rot, quat_yaw, sig_pow
 from mbd.models.setpoint import ATTITUDE_MAPS, attitude_from_force, limit_force
-
-from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
-from mbd.core.params import gain, limit, switch
 
 PERIOD_S = 0.004
 MEM_MODES = ("requested", "measured_axis")
@@ -88,8 +88,8 @@ def fpid_tde_position() -> DiscreteBlock:
     first = X["k"] == 0
     g, mb = P["g"], P["m_bar"]
     p, v = U.v("meas_pos_x", "meas_pos_y", "meas_pos_z"), U.v("meas_vel_x", "meas_vel_y", "meas_vel_z")
-    euler = U.v("meas_phi", "meas_theta", "meas_psi")
-    R = euler_to_rot(euler)
+    q = quat_normalised(U.v("meas_q_w", "meas_q_x", "meas_q_y", "meas_q_z"))
+    R = quat_to_rot(q)   # no trigonometric call
     e = U.v("ref_pos_x", "ref_pos_y", "ref_pos_z") - p
     ed = U.v("ref_vel_x", "ref_vel_y", "ref_vel_z") - v
     a_d = U.v("ref_acc_x", "ref_acc_y", "ref_acc_z")
@@ -115,12 +115,12 @@ def fpid_tde_position() -> DiscreteBlock:
     ks, beta = _axis(P["ks_xy"], P["ks_z"]), _axis(P["beta_p_xy"], P["beta_p_z"])
     Ie = X.v("Ie_x", "Ie_y", "Ie_z")
     s = ed + KP * e + clamp(KI * Ie, -P["Ie_max"], P["Ie_max"])
-    reach = ks * s + beta * sig(s, P["rho_p"])
+    reach = ks * s + beta * sig_pow(s, P["rho_p"])
     F_raw = mb * (a_d + KP * ed + KI * e + reach) + Phat
 
     T_cap = 4 * P["F_max"]
     F_lim, limited = limit_force(F_raw, P["T_min_frac"] * T_cap, P["T_max_frac"] * T_cap, P["tilt_max"])
-    T, phi_d, theta_d = attitude_from_force(F_lim, U["ref_psi"], U["meas_psi"], P["m"], g, P["attitude_map"])
+    T, phi_d, theta_d = attitude_from_force(F_lim, U["ref_psi"], quat_yaw(q), P["m"], g, P["attitude_map"])
     T = clamp(T, 0, T_cap)
     # integrate only while no limit acts, and keep |KI I_e| inside its clamp
     Ie_new = Ie + L * e * (1 - limited)

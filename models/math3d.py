@@ -5,21 +5,13 @@ maps body to earth. Quaternions are Hamilton, scalar first ``(w, x, y, z)``.
 """
 from __future__ import annotations
 
+import math
+
 import casadi as ca
-
-
-def sig(a, r):
-    """``sig(a)^r = |a|^r sign(a)``; finite at a = 0 for r > 0."""
-    return ca.sign(a) * ca.power(ca.fabs(a), r)
 
 
 def clamp(a, lo, hi):
     return ca.fmin(ca.fmax(a, lo), hi)
-
-
-def wrap_pi(a):
-    """Wrap an angle to (-pi, pi] (atan2 of its sine and cosine)."""
-    return ca.atan2(ca.sin(a), ca.cos(a))
 
 
 def quat_to_rot(q):
@@ -41,6 +33,19 @@ def quat_to_euler(q):
     return ca.vertcat(phi, theta, psi)
 
 
+def quat_rotate(q, v):
+    """``R(q) v`` for a unit quaternion without forming R: ``v + w t + q_v x t`` with ``t = 2 q_v x v``."""
+    qv = ca.vertcat(q[1], q[2], q[3])
+    t = 2 * ca.cross(qv, v)
+    return v + q[0] * t + ca.cross(qv, t)
+
+
+def quat_yaw(q):
+    """ZYX yaw of a unit quaternion (the paper-literal mapping's measured yaw)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return ca.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
 def euler_to_rot(e):
     """``R = Rz(psi) Ry(theta) Rx(phi)`` for e = (phi, theta, psi)."""
     cf, sf = ca.cos(e[0]), ca.sin(e[0])
@@ -53,10 +58,15 @@ def euler_to_rot(e):
     )
 
 
-def euler_rate_matrix(e):
-    """W(Theta) with body rates ``w = W Thetad`` (design page section 4)."""
-    cf, sf = ca.cos(e[0]), ca.sin(e[0])
-    ct, st = ca.cos(e[1]), ca.sin(e[1])
+def euler_trig(e):
+    """``(sin phi, cos phi, sin theta, cos theta)`` of Euler angles e (the arguments of the W helpers)."""
+    return ca.sin(e[0]), ca.cos(e[0]), ca.sin(e[1]), ca.cos(e[1])
+
+
+def euler_rate_matrix(trig):
+    """W(Theta) with body rates ``w = W Thetad`` (design page section 4); ``trig`` from euler_trig or
+    quat_euler_trig."""
+    sf, cf, st, ct = trig
     return ca.vertcat(
         ca.horzcat(1, 0, -st),
         ca.horzcat(0, cf, sf * ct),
@@ -64,12 +74,11 @@ def euler_rate_matrix(e):
     )
 
 
-def euler_rates_from_body(e, w, cos_theta_min=1e-3):
+def euler_rates_from_body(trig, w, cos_theta_min=1e-3):
     """``Thetad = W^-1 w``; cos(theta) is kept away from 0 (gimbal lock)."""
-    cf, sf = ca.cos(e[0]), ca.sin(e[0])
-    ct = ca.cos(e[1])
+    sf, cf, st, ct = trig
     ct = ca.if_else(ca.fabs(ct) < cos_theta_min, ca.if_else(ct >= 0, cos_theta_min, -cos_theta_min), ct)
-    tt = ca.sin(e[1]) / ct
+    tt = st / ct
     return ca.vertcat(
         w[0] + sf * tt * w[1] + cf * tt * w[2],
         cf * w[1] - sf * w[2],
@@ -77,10 +86,9 @@ def euler_rates_from_body(e, w, cos_theta_min=1e-3):
     )
 
 
-def euler_rate_matrix_dot(e, ed):
+def euler_rate_matrix_dot(trig, ed):
     """Time derivative of W(Theta) along Thetad = ed."""
-    cf, sf = ca.cos(e[0]), ca.sin(e[0])
-    ct, st = ca.cos(e[1]), ca.sin(e[1])
+    sf, cf, st, ct = trig
     fd, td = ed[0], ed[1]
     return ca.vertcat(
         ca.horzcat(0, 0, -ct * td),
@@ -103,3 +111,59 @@ def quat_mul(a, b):
 def lowpass_alpha(period_s, tau_s):
     """One-pole discrete low-pass weight; tau = 0 means no filtering (alpha 1)."""
     return period_s / (tau_s + period_s)
+
+
+def sig_pow(a, r):
+    """``sig(a)^r`` as ``exp(r log|a|)`` with the sign of a: one log and one exp instead of a power.
+
+    newlib's float ``powf`` costs about 250 instructions on a Cortex-M4F, ``expf`` + ``logf``
+    about 170, and the sign is copied (a bit operation) rather than multiplied; ``exp(-inf) = 0``
+    makes it exactly 0 at ``a = 0`` (r > 0). Rounding differs from ``pow`` by a few ulp.
+    """
+    return ca.copysign(ca.exp(r * ca.log(ca.fabs(a))), a)
+
+
+def abs_pow_pair(a, r):
+    """``(|a|^r, |a|^(2 - r))`` for 1 < r < 2 from one log and one exp: the second is ``a^2 / |a|^r``.
+
+    Where ``|a|^r`` is 0 (a = 0, or ``|a|`` so small that the power underflows: below about 1e-19 in
+    float) the second is set to 0 instead of 0/0; the true value there is ``|a|^(2 - r)`` of a
+    vanishing error, and the law's term with it is discontinuous at 0 anyway."""
+    p = ca.exp(r * ca.log(ca.fabs(a)))
+    return p, ca.if_else(p > 0, (a * a) / p, 0)
+
+
+def wrap_angle(a):
+    """Wrap to (-pi, pi] by whole turns, with comparisons instead of ``atan2(sin a, cos a)`` (about
+    120 instructions less on the target): two steps cover |a| < 5 pi, more than the difference of two
+    angles inside the inputs' valid range of +-7 rad."""
+    two_pi = 2 * math.pi
+    for _ in range(2):
+        a = a - two_pi * (a > math.pi) + two_pi * (a <= -math.pi)
+    return a
+
+
+def quat_euler_trig(q, cos_min=1e-6):
+    """``(sin phi, cos phi, sin theta, cos theta)`` of the ZYX angles of a unit quaternion, without a
+    trigonometric call: ``sin theta = 2 (w y - z x)``, ``(sin phi, cos phi) cos theta`` are the last
+    row of R, normalised (``cos theta`` kept above ``cos_min`` at the gimbal lock)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    st = clamp(2 * (w * y - z * x), -1, 1)
+    a = 2 * (w * x + y * z)          # sin(phi) cos(theta)
+    b = 1 - 2 * (x * x + y * y)      # cos(phi) cos(theta)
+    ct = ca.fmax(ca.sqrt(a * a + b * b), cos_min)
+    return a / ct, b / ct, st, ct
+
+
+def quat_normalised(q, n_min=1e-6):
+    """``q / |q|`` (a measured quaternion may be off unit length; its norm kept above ``n_min``)."""
+    return q / ca.fmax(ca.norm_2(q), n_min)
+
+
+def quat_from_euler(e):
+    """Unit quaternion of ZYX Euler angles e = (phi, theta, psi): q = qz(psi) qy(theta) qx(phi)."""
+    cf, sf = ca.cos(e[0] / 2), ca.sin(e[0] / 2)
+    ct, st = ca.cos(e[1] / 2), ca.sin(e[1] / 2)
+    cp, sp = ca.cos(e[2] / 2), ca.sin(e[2] / 2)
+    return ca.vertcat(cf * ct * cp + sf * st * sp, sf * ct * cp - cf * st * sp,
+                      cf * st * cp + sf * ct * sp, cf * ct * sp - sf * st * cp)

@@ -7,23 +7,15 @@ only the headroom that is left; a final clip keeps every motor in [0, F_max].
 from __future__ import annotations
 
 import casadi as ca
+
 from mbd.models.math3d import clamp
 from mbd.models.vehicle import MOTOR_SIGNS, motor_torques
 
-
-def _scale_to_fit(base, add, lo, hi):
-    """Largest k in [0, 1] with lo <= base_i + k add_i <= hi for all motors."""
-    k = 1
-    for b, d in zip(base, add):
-        room_up = (hi - b) / ca.fmax(d, 1e-12)
-        room_dn = (b - lo) / ca.fmax(-d, 1e-12)
-        k_i = ca.if_else(d > 1e-12, room_up, ca.if_else(d < -1e-12, room_dn, 1))
-        k = ca.fmin(k, k_i)
-    return clamp(k, 0, 1)
-
-
 MIXERS = ("clip", "priorities")
 MIXER_CLIP, MIXER_PRIORITIES = range(2)
+# the X frame: motor i pushes roll and pitch with signs (sx, sy), and yaw with sx * sy
+assert all(sz == sx * sy for sx, sy, sz in MOTOR_SIGNS) and len({(sx, sy) for sx, sy, _ in MOTOR_SIGNS}) == 4
+TINY = 1e-12
 
 
 def mix(T, tau, F_max, a, c_tau, mode=MIXER_PRIORITIES):
@@ -32,27 +24,30 @@ def mix(T, tau, F_max, a, c_tau, mode=MIXER_PRIORITIES):
     T: collective thrust [N]; tau: body torques (roll, pitch, yaw) [N m];
     a: roll/pitch moment arm [m]; c_tau: yaw torque per thrust [m];
     mode: MIXER_PRIORITIES (PX4-like, default) or MIXER_CLIP (plain clipping).
+
+    Written for the X frame, where motor i gets ``c + sx X + sy Y + sx sy Z``: the roll/pitch
+    spread of the motors is ``|X| + |Y|`` either way, and the yaw headroom is the smallest room of
+    the two motors each yaw sign pushes up and down, so every priority comes from a few products and
+    comparisons instead of a search over the motors.
     """
-    rp = [sx * tau[0] / (4 * a) + sy * tau[1] / (4 * a) for sx, sy, _ in MOTOR_SIGNS]
-    yaw = [sz * tau[2] / (4 * c_tau) for _, _, sz in MOTOR_SIGNS]
-    rp0 = rp
-    c = clamp(T / 4, 0, F_max)
-    rp_hi = ca.fmax(ca.fmax(rp[0], rp[1]), ca.fmax(rp[2], rp[3]))
-    rp_lo = ca.fmin(ca.fmin(rp[0], rp[1]), ca.fmin(rp[2], rp[3]))
+    X, Y, Z = tau[0] / (4 * a), tau[1] / (4 * a), tau[2] / (4 * c_tau)
+    c0 = clamp(T / 4, 0, F_max)
+    S = ca.fabs(X) + ca.fabs(Y)                        # the largest roll/pitch part of a motor
     # roll/pitch wider than the motor range: shrink them (rare, huge torques)
-    k_range = ca.fmin(1, F_max / ca.fmax(rp_hi - rp_lo, 1e-12))
-    rp = [k_range * r for r in rp]
-    rp_hi, rp_lo = k_range * rp_hi, k_range * rp_lo
-    # lower the collective so that no motor exceeds F_max
-    c = ca.fmin(c, F_max - rp_hi)
-    # a motor below zero: scale roll/pitch down toward the collective
-    k_low = _scale_to_fit([c] * 4, rp, 0, F_max)
-    rp = [k_low * r for r in rp]
-    base = [c + r for r in rp]
-    k_yaw = _scale_to_fit(base, yaw, 0, F_max)
-    F_prio = ca.vertcat(*[clamp(b + k_yaw * y, 0, F_max) for b, y in zip(base, yaw)])
+    k_range = ca.fmin(1, F_max / ca.fmax(2 * S, TINY))
+    # lower the collective so that no motor exceeds F_max; a motor below zero: scale roll/pitch down
+    c = ca.fmin(c0, F_max - k_range * S)
+    k_low = clamp(c / ca.fmax(k_range * S, TINY), 0, 1)
+    kx, ky = k_range * k_low * X, k_range * k_low * Y
+    base = [c + sx * kx + sy * ky for sx, sy, _ in MOTOR_SIGNS]
+    # yaw in the headroom left: the motors it pushes up need room below F_max, the others above 0
+    room_pos = ca.fmin(ca.fmin(F_max - base[0], F_max - base[2]), ca.fmin(base[1], base[3]))   # Z > 0
+    room_neg = ca.fmin(ca.fmin(base[0], base[2]), ca.fmin(F_max - base[1], F_max - base[3]))   # Z < 0
+    room = ca.if_else(Z >= 0, room_pos, room_neg)
+    k_yaw = clamp(room / ca.fmax(ca.fabs(Z), TINY), 0, 1)
+    F_prio = ca.vertcat(*[clamp(b + sz * k_yaw * Z, 0, F_max) for b, (_, _, sz) in zip(base, MOTOR_SIGNS)])
     sat_prio = ca.logic_or(ca.logic_or(k_range < 1, k_low < 1), ca.logic_or(k_yaw < 1, T / 4 > c + 1e-9))
-    F_plain = ca.vertcat(*[T / 4 + r + y for r, y in zip(rp0, yaw)])
+    F_plain = ca.vertcat(*[T / 4 + sx * X + sy * Y + sz * Z for sx, sy, sz in MOTOR_SIGNS])
     F_clip = clamp(F_plain, 0, F_max)
     sat_clip = ca.sum1(F_clip != F_plain) > 0
     F = ca.if_else(mode == MIXER_CLIP, F_clip, F_prio)

@@ -12,14 +12,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mbd.models.controllers import CONTROLLERS
-from mbd.models.variants import VARIANTS
-from mbd.models.vehicle import NOMINAL_PARAMS, PLANTS, VEHICLE, VEHICLE_PARAMS
-
 from mbd.core.errors import ModelError
 from mbd.core.paramfile import load_params
 from mbd.core.params import Param
 from mbd.core.paramset import NOMINAL, TRUTH, ParamSpace
+from mbd.models.controllers import CONTROLLERS
+from mbd.models.variants import VARIANTS
+from mbd.models.vehicle import NOMINAL_PARAMS, PLANTS, VEHICLE, VEHICLE_PARAMS
 
 PARAMS_DIR = Path(__file__).resolve().parent / "params"
 VEHICLE_FILE = PARAMS_DIR / "vehicle.toml"

@@ -9,13 +9,16 @@ scaled by the nominal inertia -> the same mixer.
 from __future__ import annotations
 
 import casadi as ca
+
+from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
+from mbd.core.params import gain, limit, switch
 from mbd.models.common import (
     ACC_IMU,
-    MEAS_ATT,
+    MEAS_ATT_QUAT,
     MEAS_NAV,
     MOTOR_COMMANDS,
     REFERENCE,
-    SETPOINT,
+    SETPOINT_QUAT,
     acc_source_switch,
     counter_state,
     nominal,
@@ -23,13 +26,19 @@ from mbd.models.common import (
     sp_rate_switch,
 )
 from mbd.models.fntsm_tde import MOTOR_MEMORY, motor_memory_next  # same motor memory as FNTSM-TDE
-from mbd.models.math3d import clamp, euler_rate_matrix, euler_to_rot, lowpass_alpha, quat_mul
+from mbd.models.math3d import (
+    clamp,
+    euler_rate_matrix,
+    lowpass_alpha,
+    quat_euler_trig,
+    quat_mul,
+    quat_normalised,
+    quat_rotate,
+    quat_yaw,
+)
 from mbd.models.mixer import MIXERS, mix
 from mbd.models.setpoint import ATTITUDE_MAPS, attitude_from_force, limit_force
 from mbd.models.vehicle import arm_moment
-
-from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
-from mbd.core.params import gain, limit, switch
 
 POS_PERIOD_S = 0.004
 ATT_PERIOD_S = 0.0025
@@ -59,7 +68,7 @@ POS_STATES = ((counter_state(),) + vec3("vint", "m/s", "velocity-error integral"
               + vec3("a_f", "m/s^2", "filtered measured acceleration")
               + (Signal("sp_prev_phi", "rad", ""), Signal("sp_prev_theta", "rad", ""), Signal("sp_prev_psi", "rad", ""))
               + (Signal("spd_phi", "rad/s", ""), Signal("spd_theta", "rad/s", ""), Signal("spd_psi", "rad/s", "")))
-POS_OUTPUTS = SETPOINT + vec3("vel_sp", "m/s", "velocity set-point") + (
+POS_OUTPUTS = SETPOINT_QUAT + vec3("vel_sp", "m/s", "velocity set-point") + (
     Signal("pos_limited", "1", "1 when thrust or tilt limit acted"),)
 
 
@@ -73,14 +82,14 @@ def pid_position() -> DiscreteBlock:
     first = X["k"] == 0
     g = P["g"]
     p, v = U.v("meas_pos_x", "meas_pos_y", "meas_pos_z"), U.v("meas_vel_x", "meas_vel_y", "meas_vel_z")
-    euler = U.v("meas_phi", "meas_theta", "meas_psi")
+    q = quat_normalised(U.v("meas_q_w", "meas_q_x", "meas_q_y", "meas_q_z"))
     v_ref = U.v("ref_vel_x", "ref_vel_y", "ref_vel_z")
     vmax = _axis(P["vel_max_xy"], P["vel_max_z"])
     v_sp = v_ref + clamp(_axis(P["Kp_pos_xy"], P["Kp_pos_z"]) * (U.v("ref_pos_x", "ref_pos_y", "ref_pos_z") - p),
                          -vmax, vmax)
     ev = v_sp - v
     a_diff = ca.if_else(first, ca.DM.zeros(3), (v - X.v("v_prev_x", "v_prev_y", "v_prev_z")) / L)
-    a_imu = euler_to_rot(euler) @ U.v("meas_acc_x", "meas_acc_y", "meas_acc_z") - ca.vertcat(0, 0, g)
+    a_imu = quat_rotate(q, U.v("meas_acc_x", "meas_acc_y", "meas_acc_z")) - ca.vertcat(0, 0, g)
     a_meas = ca.if_else(P["acc_source"] == ACC_IMU, a_imu, a_diff)
     a_f_prev = X.v("a_f_x", "a_f_y", "a_f_z")
     a_f = ca.if_else(first, a_meas, a_f_prev + lowpass_alpha(L, P["tau_d"]) * (a_meas - a_f_prev))
@@ -91,8 +100,8 @@ def pid_position() -> DiscreteBlock:
     F_raw = P["m"] * (a_sp + ca.vertcat(0, 0, g))
     T_cap = 4 * P["F_max"]
     F_lim, limited = limit_force(F_raw, P["T_min_frac"] * T_cap, P["T_max_frac"] * T_cap, P["tilt_max"])
-    T, phi_d, theta_d = attitude_from_force(F_lim, U["ref_psi"], U["meas_psi"], P["m"], g, P["attitude_map"])
-    T = clamp(T, 0, T_cap)
+    T, phi_d, theta_d, q_sp = attitude_from_force(F_lim, U["ref_psi"], quat_yaw(q), P["m"], g, P["attitude_map"],
+                                                  quaternion=True)
     int_lim = P["int_max"] / ca.fmax(Ki, 1e-12)
     vint_new = clamp(vint + L * ev * (1 - limited), -int_lim, int_lim)
     sp_now = ca.vertcat(phi_d, theta_d, U["ref_psi"])
@@ -106,6 +115,7 @@ def pid_position() -> DiscreteBlock:
     y = pack(POS_OUTPUTS, {
         "sp_thrust": T, "sp_phi": phi_d, "sp_theta": theta_d, "sp_psi": U["ref_psi"],
         "sp_phid": spd[0], "sp_thetad": spd[1], "sp_psid": spd[2],
+        "sp_q_w": q_sp[0], "sp_q_x": q_sp[1], "sp_q_y": q_sp[2], "sp_q_z": q_sp[3],
         "vel_sp_x": v_sp[0], "vel_sp_y": v_sp[1], "vel_sp_z": v_sp[2], "pos_limited": limited}, "pid_pos outputs")
     step = ca.Function("pid_pos_step", [X.vec, U.vec, P.vec], [x_next, y], ["x", "u", "p"], ["x_next", "y"])
     return DiscreteBlock("pid_pos", U.table, POS_OUTPUTS, POS_STATES, POS_PARAMS,
@@ -139,27 +149,18 @@ ATT_OUTPUTS = MOTOR_COMMANDS + vec3("rate_sp", "rad/s", "body-rate set-point") +
     "tau", "N*m", "achievable torque after the mixer") + (Signal("mix_sat", "1", "mixer saturated"),)
 
 
-def _quat_from_euler(e):
-    cf, sf = ca.cos(e[0] / 2), ca.sin(e[0] / 2)
-    ct, st = ca.cos(e[1] / 2), ca.sin(e[1] / 2)
-    cp, sp = ca.cos(e[2] / 2), ca.sin(e[2] / 2)
-    return ca.vertcat(cf * ct * cp + sf * st * sp, sf * ct * cp - cf * st * sp,
-                      cf * st * cp + sf * ct * sp, cf * ct * sp - sf * st * cp)
-
-
 def pid_attitude() -> DiscreteBlock:
-    X, U, P = Symbols("x", ATT_STATES), Symbols("u", SETPOINT + MEAS_ATT), Symbols("p", ATT_PARAMS)
+    X, U, P = Symbols("x", ATT_STATES), Symbols("u", SETPOINT_QUAT + MEAS_ATT_QUAT), Symbols("p", ATT_PARAMS)
     L = ATT_PERIOD_S
     first = X["k"] == 0
-    th = U.v("meas_phi", "meas_theta", "meas_psi")
     w = U.v("meas_gyro_x", "meas_gyro_y", "meas_gyro_z")
-    q = _quat_from_euler(th)
-    q_sp = _quat_from_euler(U.v("sp_phi", "sp_theta", "sp_psi"))
+    q = quat_normalised(U.v("meas_q_w", "meas_q_x", "meas_q_y", "meas_q_z"))
+    q_sp = U.v("sp_q_w", "sp_q_x", "sp_q_y", "sp_q_z")   # from the position loop: no trigonometry here
     q_inv = ca.vertcat(q[0], -q[1], -q[2], -q[3])
     qe = quat_mul(q_inv, q_sp)
     sgn = ca.if_else(qe[0] >= 0, 1, -1)
     K_att = _axis(P["K_att_rp"], P["K_att_y"])
-    w_ff = euler_rate_matrix(th) @ U.v("sp_phid", "sp_thetad", "sp_psid")
+    w_ff = euler_rate_matrix(quat_euler_trig(q)) @ U.v("sp_phid", "sp_thetad", "sp_psid")
     rmax = _axis(P["rate_max_rp"], P["rate_max_y"])
     rate_sp = clamp(2 * K_att * sgn * qe[1:4] + w_ff, -rmax, rmax)
     er = rate_sp - w

@@ -6,7 +6,8 @@ same mapping and the same limits.
 from __future__ import annotations
 
 import casadi as ca
-from mbd.models.math3d import clamp
+
+from mbd.models.math3d import clamp, quat_from_euler
 
 # exact: T = |F|, exact inversion of F = T R(Theta) e3 (default);
 # literal: paper Eq. 19 (corrected): small angles, u1 = Fz
@@ -29,17 +30,41 @@ def limit_force(F, T_min, T_max, tilt_max):
     return ca.vertcat(F[0] * scale, F[1] * scale, Fz), limited
 
 
-def attitude_from_force(F, psi_d, psi_meas, m, g, mode):
-    """(T, phi_d, theta_d) for force F; ``mode`` selects exact or paper-literal."""
-    sp, cp = ca.sin(psi_d), ca.cos(psi_d)
+def attitude_from_force(F, psi_d, psi_meas, m, g, mode, quaternion: bool = False):
+    """(T, phi_d, theta_d) for force F (and the same attitude as a quaternion with ``quaternion``);
+    ``mode`` selects exact or paper-literal.
+
+    Exact: T = |F|, sin phi_d = (Fx sin psi_d - Fy cos psi_d) / T, theta_d the angle of
+    (Fx cos psi_d + Fy sin psi_d, Fz), taken as an arcsine of its sine (Fz >= 0 after the thrust
+    limits, so |theta_d| <= 90 deg; an arcsine costs half an arctangent on the target). The heading's
+    sine and cosine come from its half angle by the double-angle formulas, and the quaternion
+    qz(psi_d) qy(theta_d) qx(phi_d) from half angles got from the full ones with square roots: two
+    trigonometric calls in all.
+    """
+    sh, ch = ca.sin(psi_d / 2), ca.cos(psi_d / 2)
+    sp, cp = 2 * sh * ch, ch * ch - sh * sh
     T_exact = ca.norm_2(F)
-    phi_exact = ca.asin(clamp((F[0] * sp - F[1] * cp) / ca.fmax(T_exact, 1e-9), -1, 1))
-    theta_exact = ca.atan2(F[0] * cp + F[1] * sp, F[2])
+    s_phi = clamp((F[0] * sp - F[1] * cp) / ca.fmax(T_exact, 1e-9), -1, 1)
+    b = F[0] * cp + F[1] * sp
+    r = ca.fmax(ca.sqrt(b * b + F[2] * F[2]), 1e-9)
+    s_theta, c_theta = b / r, F[2] / r
+    phi_exact = ca.asin(s_phi)
+    theta_exact = ca.asin(s_theta)
     sm, cm = ca.sin(psi_meas), ca.cos(psi_meas)
     mg = m * g
     phi_lit = (F[0] * sm - F[1] * cm) / mg
     theta_lit = (F[0] * cm + F[1] * sm) / mg
     literal = mode == ATTITUDE_MAP_LITERAL
-    return (ca.if_else(literal, F[2], T_exact),
-            ca.if_else(literal, phi_lit, phi_exact),
-            ca.if_else(literal, theta_lit, theta_exact))
+    out = (ca.if_else(literal, F[2], T_exact), ca.if_else(literal, phi_lit, phi_exact),
+           ca.if_else(literal, theta_lit, theta_exact))
+    if not quaternion:
+        return out
+    # half angles: cos(x/2) = sqrt((1 + cos x) / 2) >= 0 for |x| <= 180 deg, sin(x/2) = sin x / (2 cos(x/2))
+    cph = ca.sqrt((1 + ca.sqrt(ca.fmax(1 - s_phi * s_phi, 0))) / 2)
+    sph = s_phi / (2 * cph)
+    cth = ca.fmax(ca.sqrt(ca.fmax((1 + c_theta) / 2, 0)), 1e-9)
+    sth = s_theta / (2 * cth)
+    q_exact = ca.vertcat(cph * cth * ch + sph * sth * sh, sph * cth * ch - cph * sth * sh,
+                         cph * sth * ch + sph * cth * sh, cph * cth * sh - sph * sth * ch)
+    q_literal = quat_from_euler(ca.vertcat(phi_lit, theta_lit, psi_d))
+    return out + (ca.if_else(literal, q_literal, q_exact),)

@@ -11,10 +11,20 @@ from __future__ import annotations
 import math
 
 import casadi as ca
-from mbd.models.math3d import clamp, euler_rate_matrix, euler_to_rot, quat_mul, quat_to_euler, quat_to_rot
 
 from mbd.core.blocks import ContinuousBlock, Signal, Symbols, pack, vec3
 from mbd.core.params import physical
+from mbd.models.math3d import (
+    clamp,
+    euler_rate_matrix,
+    euler_to_rot,
+    euler_trig,
+    quat_from_euler,
+    quat_mul,
+    quat_normalised,
+    quat_to_euler,
+    quat_to_rot,
+)
 
 # Per-motor sign of its contribution to (tau_x roll, tau_y pitch, tau_z yaw).
 MOTOR_SIGNS = ((1, 1, 1), (-1, 1, -1), (-1, -1, 1), (1, -1, -1))
@@ -68,12 +78,17 @@ SENSOR_OUTPUTS = (
     + vec3("meas_vel", "m/s", "measured velocity, earth")
     + (Signal("meas_phi", "rad", "measured roll"), Signal("meas_theta", "rad", "measured pitch"),
        Signal("meas_psi", "rad", "measured yaw"))
+    + (Signal("meas_q_w", "1", "measured attitude quaternion, scalar (the same attitude as the angles)"),)
+    + vec3("meas_q", "1", "measured attitude quaternion, vector")
     + vec3("meas_gyro", "rad/s", "gyro, body rates")
     + vec3("meas_acc", "m/s^2", "accelerometer, specific force in body axes")
 )
-# Additive sensor errors (noise plus offset), one per sensor output, as inputs.
-NOISE_INPUTS = tuple(Signal("noise_" + s.name[len("meas_"):], s.unit, "additive error on " + s.name)
-                     for s in SENSOR_OUTPUTS)
+# Additive sensor errors (noise plus offset), as inputs: one per position, velocity, gyro and
+# accelerometer output; the attitude estimate's error is a small rotation about the body axes.
+NOISE_INPUTS = (vec3("noise_pos", "m", "additive error on meas_pos") + vec3("noise_vel", "m/s", "additive error on meas_vel")
+                + vec3("noise_att", "rad", "attitude error, rotation vector in body axes")
+                + vec3("noise_gyro", "rad/s", "additive error on meas_gyro")
+                + vec3("noise_acc", "m/s^2", "additive error on meas_acc"))
 PLANT_INPUTS = ACTUATOR_INPUTS + DISTURBANCE_INPUTS + NOISE_INPUTS
 
 
@@ -101,9 +116,10 @@ def _actuators(P, U, F_state):
 
 
 def _ground_effect_gain(P, z):
+    """Cheeseman-Bennett ``1 / (1 - (R / 4z)^2)``, written ``1 + R^2 / (16 z^2 - R^2)`` (one division)."""
     zc = ca.fmax(z, P["ge_z_min"])
-    ratio = P["R_rotor"] / (4 * zc)
-    return 1 + P["ground_effect"] * (1 / (1 - ratio * ratio) - 1)
+    R2 = P["R_rotor"] * P["R_rotor"]
+    return 1 + P["ground_effect"] * (R2 / (16 * zc * zc - R2))
 
 
 def _contact_force(P, p, v, m, g):
@@ -126,15 +142,22 @@ def _translational_accel(P, U, p, v, body_z, F_state):
     return acc, f_nongrav, on
 
 
-def _sensors(U, pos, vel, euler, gyro, f_body):
+def _sensors(U, pos, vel, q, gyro, f_body):
+    """What an autopilot's estimator and IMU give: the attitude as a quaternion (the true one turned by
+    the error rotation, first order) and the same attitude as ZYX angles."""
     vals = {}
     for i, a in enumerate("xyz"):
         vals[f"meas_pos_{a}"] = pos[i] + U[f"noise_pos_{a}"]
         vals[f"meas_vel_{a}"] = vel[i] + U[f"noise_vel_{a}"]
         vals[f"meas_gyro_{a}"] = gyro[i] + U[f"noise_gyro_{a}"]
         vals[f"meas_acc_{a}"] = f_body[i] + U[f"noise_acc_{a}"]
+    dq = ca.vertcat(1, 0.5 * U.v("noise_att_x", "noise_att_y", "noise_att_z"))
+    qm = quat_normalised(quat_mul(q, dq))
+    euler = quat_to_euler(qm)
     for i, a in enumerate(("phi", "theta", "psi")):
-        vals[f"meas_{a}"] = euler[i] + U[f"noise_{a}"]
+        vals[f"meas_{a}"] = euler[i]
+    for i, a in enumerate("wxyz"):
+        vals[f"meas_q_{a}"] = qm[i]
     return pack(SENSOR_OUTPUTS, vals, "sensor outputs")
 
 
@@ -172,12 +195,12 @@ def truth_plant() -> ContinuousBlock:
     acc, f_nongrav, on_ground = _translational_accel(P, U, p, v, R[:, 2], F)
     J = ca.vertcat(P["Jxx"], P["Jyy"], P["Jzz"])
     tau = motor_torques(F, arm_moment(P["l"]), P["c_tau"])
-    rot_drag = P["l"] * ca.vertcat(P["c4"], P["c5"], P["c6"]) * w + P["c_ground_rot"] * on_ground * w
+    rot_drag = (P["l"] * ca.vertcat(P["c4"], P["c5"], P["c6"])) * w + P["c_ground_rot"] * on_ground * w
     wdot = (tau - ca.cross(w, J * w) - rot_drag) / J
     qdot = 0.5 * quat_mul(q, ca.vertcat(0, w))
     xdot = ca.vertcat(v, acc, qdot, wdot, _actuators(P, U, F))
     ode = ca.Function("truth_ode", [X.vec, U.vec, P.vec], [xdot], ["x", "u", "p"], ["xdot"])
-    y = _sensors(U, p, v, quat_to_euler(q), w, R.T @ f_nongrav)
+    y = _sensors(U, p, v, q, w, R.T @ f_nongrav)
     out = ca.Function("truth_out", [X.vec, U.vec, P.vec], [y], ["x", "u", "p"], ["y"])
     # RK4 does not preserve |q| = 1: renormalise after every step.
     xs = ca.SX.sym("x", len(TRUTH_STATES))
@@ -211,8 +234,8 @@ def euler_plant() -> ContinuousBlock:
     edd = (tau - P["l"] * ca.vertcat(P["c4"], P["c5"], P["c6"]) * ed) / J
     xdot = ca.vertcat(v, acc, ed, edd, _actuators(P, U, F))
     ode = ca.Function("euler_ode", [X.vec, U.vec, P.vec], [xdot], ["x", "u", "p"], ["xdot"])
-    gyro = euler_rate_matrix(e) @ ed
-    y = _sensors(U, p, v, e, gyro, R.T @ f_nongrav)
+    gyro = euler_rate_matrix(euler_trig(e)) @ ed
+    y = _sensors(U, p, v, quat_from_euler(e), gyro, R.T @ f_nongrav)
     out = ca.Function("euler_out", [X.vec, U.vec, P.vec], [y], ["x", "u", "p"], ["y"])
     return ContinuousBlock("euler", PLANT_INPUTS, SENSOR_OUTPUTS, EULER_STATES, VEHICLE_PARAMS,
                            "the paper's simplified Euler design model (Eq. 4)", ode=ode, out=out,

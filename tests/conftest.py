@@ -12,11 +12,11 @@ from types import SimpleNamespace
 import casadi as ca
 import numpy as np
 import pytest
+
+from mbd.core.integrators import rk4_tick
 from mbd.models.controllers import TICK_S
 from mbd.models.parameters import default_values, load_gains, load_vehicle, space
 from mbd.models.vehicle import arm_moment, euler_plant, truth_plant
-
-from mbd.core.integrators import rk4_tick
 from mbd.sim.scenario import parse_scenario, signals
 from mbd.sim.simulator import Simulator
 
@@ -257,9 +257,20 @@ class BlockKit:
         return x
 
     def u(self, **kw):
+        """Inputs by name. An attitude given as ZYX angles (meas_phi/theta/psi, sp_phi/theta/psi) also sets
+        the block's quaternion inputs of the same attitude (meas_q_*, sp_q_*), and only the inputs the
+        block has are set."""
         u = np.array([s.start for s in self.block.inputs], float)
+        for pre in ("meas", "sp"):
+            ang = [kw.get(f"{pre}_{a}", 0.0) for a in ("phi", "theta", "psi")]
+            if any(f"{pre}_{a}" in kw for a in ("phi", "theta", "psi")) and f"{pre}_q_w" in self.input_names:
+                for c, v in zip("wxyz", quat_zyx(*ang)):
+                    kw.setdefault(f"{pre}_q_{c}", v)
         for k, v in kw.items():
-            u[self.input_names.index(k)] = v
+            if k in self.input_names:
+                u[self.input_names.index(k)] = v
+            elif not k.startswith(("meas_phi", "meas_theta", "meas_psi", "sp_phi", "sp_theta", "sp_psi")):
+                raise KeyError(f"block {self.block.name} has no input {k}")
         return u
 
     def step(self, x, u, p):

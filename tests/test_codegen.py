@@ -11,12 +11,12 @@ from pathlib import Path
 
 import pytest
 from helpers import max_rel_diff, until_ground_contact
+
+from mbd.app.sil import PAPER_EXPERIMENTS
 from mbd.codegen import describe as describe_mod
 from mbd.codegen import generate as gen
 from mbd.codegen.cmath import MATH_FUNCTIONS
 from mbd.codegen.description import validate
-
-from mbd.app.sil import PAPER_EXPERIMENTS
 from mbd.core.errors import ModelError
 from mbd.sim.flights import controller_values, fly
 from mbd.sim.metrics import flight_metrics
@@ -57,7 +57,7 @@ def test_headers_carry_hash_version_and_units(generated):
     h = files["tde/tde.h"]
     assert re.search(r'#define TDE_MODEL_HASH "[0-9a-f]{64}"', h)
     assert '#define TDE_GENERATOR "mbd-codegen' in h
-    assert "double KP_xy; /* [1/s] surface gain on position error, x and y; 0.0 .. 100.0 */" in h.replace(
+    assert "double KP_xy; /* [1/s] surface gain on position error, x and y; 0.0 .. 100.0 (gain) */" in h.replace(
         "tde_real", "double")
     assert "tde_real meas_gyro_x; /* [rad/s] gyro, body rates (x); valid -60.0 .. 60.0 */" in h
     assert "tde_real cmd_F_1; /* [N] thrust command, motor 1 */" in h
@@ -187,14 +187,12 @@ def test_float_backend_metrics_stay_within_tolerances(controller):
     (lambda d: dataclasses.replace(d, prefix="int"), "prefix name 'int' is not a valid C identifier"),
 ])
 def test_bad_model_input_is_refused_before_anything_is_written(tmp_path, monkeypatch, edit, message):
-    real_finish = describe_mod._finish
-
-    def edited(desc, functions, blocks):   # a bad description of the double TDE controller
-        return real_finish(edit(desc) if desc.prefix == "tde" else desc, functions, blocks)
+    def edited(desc):   # the double TDE controller's description, made bad
+        return validate(edit(desc) if desc.prefix == "tde" else desc)
     tde = describe_mod.controller_model("tde", describe_mod.Variant.named("tde", "refined"), "f64").desc
     with pytest.raises(ModelError, match=re.escape(message)):
         validate(edit(tde))
-    monkeypatch.setattr(describe_mod, "_finish", edited)
+    monkeypatch.setattr(describe_mod, "validate", edited)
     out = tmp_path / "generated"
     with pytest.raises(ModelError, match=re.escape(message)):
         gen.run_codegen(out, build=False, echo=lambda *a: None)

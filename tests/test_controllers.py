@@ -8,10 +8,10 @@ import math
 
 import numpy as np
 import pytest
+
 from mbd.models.fntsm_tde import fntsm_tde_attitude
 from mbd.models.fpid_tde import fpid_tde_position
-from mbd.models.math3d import sig as ca_sig
-from mbd.models.math3d import wrap_pi
+from mbd.models.math3d import abs_pow_pair, sig_pow, wrap_angle
 from mbd.models.mixer import mix
 from mbd.models.pid import pid_attitude, pid_position
 from mbd.models.setpoint import attitude_from_force, limit_force
@@ -41,16 +41,32 @@ def unsaturated_mix_np(T, tau, a, c):
 
 # --- math3d ------------------------------------------------------------------------
 def test_sig_is_signed_power(evalsx):
-    """sig(a)^r = |a|^r sign(a): odd, finite at 0."""
-    for a, r, want in ((-8.0, 1 / 3, -2.0), (4.0, 0.5, 2.0), (0.0, 0.7, 0.0), (-0.25, 1.5, -0.125), (2.0, 1.0, 2.0)):
-        assert evalsx(lambda x: ca_sig(x, r), a)[0] == pytest.approx(want, rel=1e-14, abs=1e-300)
+    """sig(a)^r = |a|^r sign(a) (as sign(a) exp(r log|a|)): odd, exactly 0 at 0."""
+    for a, r, want in ((-8.0, 1 / 3, -2.0), (4.0, 0.5, 2.0), (0.0, 0.7, 0.0), (-0.25, 1.5, -0.125), (2.0, 1.0, 2.0),
+                       (1e-30, 0.5, 1e-15)):
+        got = evalsx(lambda x: sig_pow(x, r), a)[0]
+        assert got == pytest.approx(want, rel=1e-14, abs=1e-300)
+        assert got == 0.0 if a == 0 else got != 0.0
 
 
-def test_wrap_pi_maps_into_half_open_interval(evalsx):
-    """wrap(a) in (-pi, pi], equal to a modulo 2 pi."""
-    for a, want in ((6.2, 6.2 - 2 * math.pi), (-6.2, 2 * math.pi - 6.2), (math.pi, math.pi), (0.3, 0.3),
-                    (7 * math.pi / 2, -math.pi / 2)):
-        assert evalsx(wrap_pi, a)[0] == pytest.approx(want, abs=1e-12)
+def test_power_pair_shares_one_logarithm(evalsx):
+    """(|a|^r, |a|^(2-r)) with the second as a^2 / |a|^r: both right, both 0 at a = 0 (no 0/0)."""
+    for a, r in ((0.3, 1.37), (-2.5, 1.1), (1e-20, 1.9), (0.0, 1.5)):
+        p, q = evalsx(lambda x: abs_pow_pair(x, r), a)
+        assert p == pytest.approx(abs(a) ** r, rel=1e-14, abs=1e-300)
+        assert q == pytest.approx(abs(a) ** (2 - r), rel=1e-14, abs=1e-300)
+
+
+def test_wrap_maps_into_half_open_interval(evalsx):
+    """wrap(a) in (-pi, pi], equal to a modulo 2 pi, over the whole range of a difference of two valid angles."""
+    for a, want in ((6.2, 6.2 - 2 * math.pi), (-6.2, 2 * math.pi - 6.2), (math.pi, math.pi), (-math.pi, math.pi),
+                    (0.3, 0.3), (7 * math.pi / 2, -math.pi / 2), (14.0, 14.0 - 4 * math.pi),
+                    (-14.0, 4 * math.pi - 14.0)):
+        got = evalsx(wrap_angle, a)[0]
+        assert -math.pi < got <= math.pi and got == pytest.approx(want, abs=1e-12)
+    for a in np.linspace(-14, 14, 2001):
+        got = evalsx(wrap_angle, a)[0]
+        assert -math.pi < got <= math.pi and math.cos(got - a) == pytest.approx(1.0, abs=1e-12)
 
 
 # --- set-point mapping ---------------------------------------------------------------

@@ -14,13 +14,13 @@ import subprocess
 
 import numpy as np
 import pytest
-from mbd.codegen import cross
-from mbd.codegen.generate import committed
-from mbd.codegen.target import toolchain as tools
 
 from mbd.app.pil import compare as cmp
 from mbd.app.pil import report as pilrep
 from mbd.app.pil import run as pil
+from mbd.codegen import cross
+from mbd.codegen.generate import committed
+from mbd.codegen.target import toolchain as tools
 
 IN_CI = os.environ.get("CI") == "true"
 CONTROLLERS = ("tde", "pid")
@@ -210,7 +210,7 @@ def test_corrupted_record_gives_same_safe_outputs_and_status_on_target_and_host(
         assert safe["refused_exactly_there"] and safe["outputs_held"], safe
         assert safe["all_finite"] and safe["motors_in_range"], safe
         refused = (t.status & ctrl.input_invalid) != 0
-        assert refused.sum() == safe["invalid_ticks"] > 100
+        assert refused.sum() == safe["invalid_ticks"] > 30   # only ticks that run a loop read inputs
         for variant in ("newlib", "glibc"):
             if variant in d["host"]:
                 assert np.array_equal(t.status, d["host"][variant].status), variant

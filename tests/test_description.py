@@ -9,11 +9,11 @@ import zipfile
 from pathlib import Path
 
 import pytest
+
+from mbd.app.pil.records import Controller
 from mbd.codegen.description import SystemDesc
 from mbd.codegen.fmu.build import build_fmus
 from mbd.codegen.generate import GENERATED, committed
-
-from mbd.app.pil.records import Controller
 from mbd.core.errors import ModelError
 from mbd.sim.flights import simulator
 

@@ -2,12 +2,12 @@
 import shutil
 
 import pytest
-from mbd.models.parameters import VEHICLE_FILE, gain_table, gains_file, load_gains, load_vehicle
-from mbd.models.vehicle import VEHICLE_PARAMS
 
 from mbd.core.errors import ModelError
 from mbd.core.paramfile import load_params, write_params
 from mbd.core.params import Param, switch
+from mbd.models.parameters import VEHICLE_FILE, gain_table, gains_file, load_gains, load_vehicle
+from mbd.models.vehicle import VEHICLE_PARAMS
 from mbd.sim.scenario import list_scenarios, load_scenario, parse_scenario
 
 

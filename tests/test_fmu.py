@@ -20,10 +20,10 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 from helpers import max_rel_diff, until_ground_contact
+
 from mbd.codegen.fmu.build import FMU_MODELS, SHELL_HEADERS, SHELL_SOURCES, build_fmus
 from mbd.codegen.generate import committed
 from mbd.models.vehicle import truth_plant
-
 from mbd.sim.flights import controller_values, scenario_values, simulator
 from mbd.sim.scenario import load_scenario, signals
 
@@ -456,7 +456,10 @@ def test_model_structure_declares_the_dependencies(fmus):
                 assert deps["meas_pos_x"] == {"noise_pos_x"}
                 assert all(deps[s] == set() for s in states)
                 for s in plant.outputs:   # every sensor sees its own noise; commands only through the state
-                    assert f"noise_{s.name[len('meas_'):]}" in deps[s.name]
+                    attitude = s.name in ("meas_phi", "meas_theta", "meas_psi") or s.name.startswith("meas_q_")
+                    own = ({"noise_att_x", "noise_att_y", "noise_att_z"} if attitude
+                           else {f"noise_{s.name[len('meas_'):]}"})
+                    assert own <= deps[s.name], (s.name, deps[s.name])
                     assert not any(d.startswith(("cmd_F_", "motor_on_")) for d in deps[s.name])
 
 
@@ -510,9 +513,8 @@ def test_random_call_sequences_under_sanitizers(fmus, tmp_path, key, version):
 
 def test_ssp_runs_the_loop_with_one_step_of_delay(tmp_path):
     """fmpy.ssp's Jacobi master: same system, 0.5 ms delay each way; figures close, not equal."""
-    from mbd.codegen.fmu.ssp import parameters, write_ssp
-
     from mbd.app.cosim import run_ssp
+    from mbd.codegen.fmu.ssp import parameters, write_ssp
     sim, exo, p, x0 = _setup("tde", load_scenario("hover_gusts"))
     exo = exo[:4000]
     desc = committed().desc

@@ -5,12 +5,12 @@ import json
 
 import numpy as np
 import pytest
-from mbd.models.parameters import space
 
 from mbd.app.sil import run_sil
 from mbd.core.errors import ModelError
 from mbd.core.params import gain, limit, switch
 from mbd.core.paramset import parse_assignments
+from mbd.models.parameters import space
 from mbd.sim.flights import controller_values, fly, scenario_values, simulator
 from mbd.sim.scenario import parse_scenario
 

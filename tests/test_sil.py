@@ -5,10 +5,10 @@ import sys
 
 import numpy as np
 import pytest
-from mbd.models.paper_results import HIGHER_IS_BETTER, NOT_RANKED, ROWS
 
 from mbd.app.report import compare
 from mbd.app.sil import PAPER_EXPERIMENTS, run_sil
+from mbd.models.paper_results import HIGHER_IS_BETTER, NOT_RANKED, ROWS
 
 
 @pytest.fixture(scope="module")

@@ -1,9 +1,9 @@
 """`make tune`: one procedure and budget for both controllers, on flights that are not reported."""
 import pytest
-from mbd.models.tuning import BUDGET_EVALS, TUNING_FLIGHTS
 
 from mbd.app.sil import PAPER_EXPERIMENTS
 from mbd.app.tune import Objective, flight_cost, optimise, search_space
+from mbd.models.tuning import BUDGET_EVALS, TUNING_FLIGHTS
 
 
 def test_tuning_flights_are_not_the_reported_experiments():

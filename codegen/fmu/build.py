@@ -20,10 +20,10 @@ from pathlib import Path
 
 import fmpy
 import jinja2
+
 from mbd.codegen.description import ControllerDesc, PlantDesc
 from mbd.codegen.generate import Tree, committed
 from mbd.codegen.render import ROOT, TEMPLATES
-
 from mbd.core import cbuild
 
 FMU_TEMPLATES = TEMPLATES / "fmu"

@@ -19,9 +19,13 @@
  *   n_ticks rows of: n_out float32 (<FC>_outputs_t, rounded to float32 for
  *                    the double controller), int32 tick status, uint32
  *                    counter difference across the <FC>_tick() call
+ *                    and, in a profiling build (-DPIL_PROF_N=n, see pil_profile.c,
+ *                    made by codegen/target/program.py), n uint32 instructions and
+ *                    n uint32 calls of each profiled function within the tick
  *   trailer of 8 uint32: PIL_OUT_MAGIC, n_ticks, n_out, init status,
  *                    counter overhead, counter over 100 NOPs, stack bytes used,
- *                    0 (reserved)
+ *                    profiled functions n | (instructions a profiling wrapper adds
+ *                    to a call) << 16 (0 without profiling)
  * The counter difference includes the call itself; the overhead of the two
  * reads around it is subtracted here.
  */
@@ -46,7 +50,15 @@ typedef F(t) fc_t;
 #define PIL_OUT_MAGIC 0x314F4C50u /* "PLO1" */
 #define N_IN (sizeof(inputs_t) / sizeof(real_t))
 #define N_OUT (sizeof(outputs_t) / sizeof(real_t))
-#define ROW (N_OUT + 2u) /* words per output row */
+#ifdef PIL_PROF_N
+extern uint32_t pil_prof[PIL_PROF_N];       /* pil_profile.c: instructions inside each function this tick */
+extern uint32_t pil_prof_calls[PIL_PROF_N]; /* ... and its calls */
+uint32_t pil_prof_extra(void);              /* what a profiling wrapper adds to one call */
+#define PROF_WORDS (2u * PIL_PROF_N)
+#else
+#define PROF_WORDS 0u
+#endif
+#define ROW (N_OUT + 2u + PROF_WORDS) /* words per output row */
 #define CHUNK 128u       /* ticks per file transfer (about 13 KB each way) */
 
 static fc_t fc;
@@ -73,6 +85,10 @@ static void store_row(uint32_t* row, const outputs_t* out, int status, uint32_t 
     }
     memcpy(&row[N_OUT], &st, sizeof st);
     row[N_OUT + 1u] = count;
+#ifdef PIL_PROF_N
+    memcpy(&row[N_OUT + 2u], pil_prof, sizeof pil_prof);
+    memcpy(&row[N_OUT + 2u + PIL_PROF_N], pil_prof_calls, sizeof pil_prof_calls);
+#endif
 }
 
 int pil_replay(const char* in_name, const char* out_name)
@@ -118,6 +134,10 @@ int pil_replay(const char* in_name, const char* out_name)
             uint32_t c0, c1;
             int st;
             load_inputs(&in, in_raw[k]);
+#ifdef PIL_PROF_N
+            memset(pil_prof, 0, sizeof pil_prof);
+            memset(pil_prof_calls, 0, sizeof pil_prof_calls);
+#endif
             /* measured: one controller tick, as firmware would call it */
             c0 = pil_counter();
             st = F(tick)(&fc, &in, &out);
@@ -140,7 +160,11 @@ int pil_replay(const char* in_name, const char* out_name)
     trailer[4] = overhead;
     trailer[5] = pil_counter_nop100();
     trailer[6] = pil_stack_used();
+#ifdef PIL_PROF_N
+    trailer[7] = (uint32_t)PIL_PROF_N | (pil_prof_extra() << 16);
+#else
     trailer[7] = 0u;
+#endif
     if (pil_write(hout, trailer, sizeof trailer) != sizeof trailer) {
         pil_log("PIL: writing the trailer failed\n");
         pil_close(hin);

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from mbd.codegen.target.toolchain import QEMU, QEMU_ARGS, run
 
 IN_MAGIC, OUT_MAGIC = 0x31494C50, 0x314F4C50
@@ -26,6 +27,16 @@ def write_input(path: Path, inputs: np.ndarray) -> None:
 
 
 @dataclass
+class Profile:
+    """Per tick, the instructions spent inside each profiled function and its calls (a profiling build)."""
+
+    names: list[str]
+    inside: np.ndarray    # (n, n_functions) uint32, counter reads included
+    calls: np.ndarray     # (n, n_functions) uint32
+    wrapper_extra: int    # instructions a profiling wrapper adds to one call (as its caller sees it)
+
+
+@dataclass
 class Output:
     y: np.ndarray         # (n, n_out) float32
     status: np.ndarray    # (n,) int32
@@ -35,22 +46,30 @@ class Output:
     nop100: int
     stack_bytes: int
     wall_s: float = 0.0
+    profile: Profile | None = None
 
 
-def read_output(path: Path, n_out: int) -> Output:
+def read_output(path: Path, n_out: int, prof_names: list[str] | None = None) -> Output:
     raw = np.fromfile(path, dtype="<u4")
     if raw.size < 8 or raw[-8] != OUT_MAGIC:
         raise RuntimeError(f"{path}: no PIL trailer (the run did not finish)")
     tr = raw[-8:]
-    n, no = int(tr[1]), int(tr[2])
-    if no != n_out or raw.size != 8 + n * (no + 2):
-        raise RuntimeError(f"{path}: {n} rows of {no} outputs do not match the file size or the header")
-    rows = raw[:-8].reshape(n, no + 2)
+    n, no, n_prof = int(tr[1]), int(tr[2]), int(tr[7]) & 0xFFFF
+    width = no + 2 + 2 * n_prof
+    if no != n_out or raw.size != 8 + n * width or n_prof != len(prof_names or []):
+        raise RuntimeError(f"{path}: {n} rows of {no} outputs and {n_prof} profiled functions do not match the "
+                           f"file size or the program")
+    rows = raw[:-8].reshape(n, width)
+    prof = None
+    if n_prof:
+        prof = Profile(list(prof_names), rows[:, no + 2:no + 2 + n_prof].copy(), rows[:, no + 2 + n_prof:].copy(),
+                       int(tr[7]) >> 16)
     return Output(rows[:, :no].copy().view("<f4"), rows[:, no].copy().view("<i4"), rows[:, no + 1].copy(),
-                  int(tr[3]), int(tr[4]), int(tr[5]), int(tr[6]))
+                  int(tr[3]), int(tr[4]), int(tr[5]), int(tr[6]), profile=prof)
 
 
-def run_target(elf: Path, inputs: np.ndarray, workdir: Path, n_out: int, timeout: float = 900) -> Output:
+def run_target(elf: Path, inputs: np.ndarray, workdir: Path, n_out: int, timeout: float = 900,
+               prof_names: list[str] | None = None) -> Output:
     workdir.mkdir(parents=True, exist_ok=True)
     write_input(workdir / "pil_in.bin", inputs)
     (workdir / "pil_out.bin").unlink(missing_ok=True)
@@ -59,7 +78,7 @@ def run_target(elf: Path, inputs: np.ndarray, workdir: Path, n_out: int, timeout
     wall = time.perf_counter() - t0
     if res.returncode != 0 or "PIL: done" not in res.stdout + res.stderr:
         raise RuntimeError(f"QEMU run failed (exit {res.returncode}):\n{res.stdout[-2000:]}{res.stderr[-2000:]}")
-    o = read_output(workdir / "pil_out.bin", n_out)
+    o = read_output(workdir / "pil_out.bin", n_out, prof_names)
     o.wall_s = wall
     return o
 

@@ -20,6 +20,7 @@ import casadi as ca
 
 from mbd.core.blocks import ContinuousBlock, DiscreteBlock, Signal
 from mbd.core.errors import ModelError
+from mbd.core.hoist import split
 from mbd.core.integrators import rk4_tick
 from mbd.core.schedule import Schedule
 from mbd.core.schedule import schedule as make_schedule
@@ -90,7 +91,8 @@ class ClosedLoop:
     plant: ContinuousBlock
     blocks: tuple[DiscreteBlock, ...]
     layout: LoopLayout
-    frame: ca.Function     # (x, exo[n_exo*frame_ticks], p) -> (x_next, log[n_log*(frame_ticks/log_every)])
+    frame: ca.Function     # (x, exo[n_exo*frame_ticks], p, d) -> (x_next, log[n_log*(frame_ticks/log_every)])
+    derive: ca.Function    # (p) -> d: the parameter-only values of every function of the frame (mbd.core.hoist)
 
     @property
     def schedule(self) -> Schedule:
@@ -193,11 +195,20 @@ def compose(plant: ContinuousBlock, blocks: list[DiscreteBlock], tick_s: float,
         for i, s in enumerate(b.outputs):
             driven[s.name] = (f"block{bi}", i)
 
-    tick = rk4_tick(plant, tick_s)
+    # every function split into its parameter-only part (computed once per call of the rollout) and
+    # the rest (mbd.core.hoist), exactly as the generated C splits them
+    tick = split(rk4_tick(plant, tick_s), (2,))
+    out = split(plant.out, (2,))
+    steps = [split(b.step, (2,)) for b in blocks]
     n_exo = len(lay.exo)
     X = ca.MX.sym("x", len(lay.state))
     E = ca.MX.sym("exo", n_exo * sched.frame_ticks)
     Pm = ca.MX.sym("p", len(lay.params))
+    sizes = [tick.n_derived, out.n_derived] + [s.n_derived for s in steps]
+    D = ca.MX.sym("d", sum(sizes))
+    d_parts, off = [], 0
+    for n in sizes:
+        d_parts.append(D[off:off + n]); off += n
     # split the frame state and parameters
     off = 0
     xp = X[off:off + plant.nx]; off += plant.nx
@@ -230,27 +241,38 @@ def compose(plant: ContinuousBlock, blocks: list[DiscreteBlock], tick_s: float,
     for t in range(sched.frame_ticks):
         e_parts = ca.vertsplit(E[t * n_exo:(t + 1) * n_exo])
         u_plant = gather(plant.inputs, e_parts, None)
-        yplant = plant.out(xp, u_plant, pp)
+        yplant = out.step(xp, u_plant, pp, d_parts[1])
         yplant_parts = ca.vertsplit(yplant)
         due = sched.due(t)
         for bi, b in enumerate(blocks):
             if b.name in due:
-                xb[bi], yb[bi] = b.step(xb[bi], gather(b.inputs, e_parts, yplant_parts), pb[bi])
+                xb[bi], yb[bi] = steps[bi].step(xb[bi], gather(b.inputs, e_parts, yplant_parts), pb[bi],
+                                                d_parts[2 + bi])
                 yb_parts[bi] = ca.vertsplit(yb[bi])
                 u_plant = gather(plant.inputs, e_parts, None)
         if t % lay.log_every == 0:
             logs.append(ca.vertcat(xp, yplant, *yb))
-        xp = tick(xp, u_plant, pp)
+        xp = tick.step(xp, u_plant, pp, d_parts[0])
     x_next = ca.vertcat(xp, *[ca.vertcat(xb[i], yb[i]) for i in range(len(blocks))])
-    frame = ca.Function("frame", [X, E, Pm], [x_next, ca.vertcat(*logs)], ["x", "exo", "p"], ["x_next", "log"])
-    return ClosedLoop(plant, tuple(blocks), lay, frame)
+    frame = ca.Function("frame", [X, E, Pm, D], [x_next, ca.vertcat(*logs)], ["x", "exo", "p", "d"],
+                        ["x_next", "log"])
+    P2 = ca.MX.sym("p", len(lay.params))
+    poff, p_parts = plant.np, [P2[:plant.np]]
+    for b in blocks:
+        p_parts.append(P2[poff:poff + b.np]); poff += b.np
+    d_all = ca.vertcat(tick.derive(p_parts[0]), out.derive(p_parts[0]),
+                       *[s.derive(p_parts[1 + i]) for i, s in enumerate(steps)])
+    derive = ca.Function("derive", [P2], [d_all], ["p"], ["d"])
+    return ClosedLoop(plant, tuple(blocks), lay, frame, derive)
 
 
 def rollout_function(loop: ClosedLoop, n_frames: int, name: str = "rollout") -> ca.Function:
-    """``n_frames`` frames in one function: (x0, EXO, p) -> (X[:, frames], LOG[:, frames])."""
+    """``n_frames`` frames in one function: (x0, EXO, p) -> (X[:, frames], LOG[:, frames]); the
+    parameter-only values are derived once per call."""
     acc = loop.frame.mapaccum("acc", n_frames, [0], [0])
     x0 = ca.MX.sym("x0", len(loop.state))
     E = ca.MX.sym("exo", loop.frame.size1_in(1), n_frames)
     p = ca.MX.sym("p", len(loop.params))
-    xs, logs = acc(x0, E, ca.repmat(p, 1, n_frames))
+    d = loop.derive(p)
+    xs, logs = acc(x0, E, ca.repmat(p, 1, n_frames), ca.repmat(d, 1, n_frames))
     return ca.Function(name, [x0, E, p], [xs, logs], ["x0", "exo", "p"], ["x", "log"])

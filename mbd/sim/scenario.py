@@ -68,7 +68,7 @@ GPS_PRESET = {
 }
 NOISE_GROUPS = {"position": ("noise_pos_x", "noise_pos_y", "noise_pos_z"),
                 "velocity": ("noise_vel_x", "noise_vel_y", "noise_vel_z"),
-                "attitude": ("noise_phi", "noise_theta", "noise_psi"),
+                "attitude": ("noise_att_x", "noise_att_y", "noise_att_z"),
                 "gyro": ("noise_gyro_x", "noise_gyro_y", "noise_gyro_z"),
                 "accel": ("noise_acc_x", "noise_acc_y", "noise_acc_z")}
 

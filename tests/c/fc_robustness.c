@@ -4,9 +4,11 @@
  * UndefinedBehaviorSanitizer by tests/test_codegen.py.
  *
  * Checks: valid hover inputs give OK and motor commands in [0, F_max]; every
- * input set to NaN, +-Inf or +-1e30 is refused (INPUT_INVALID) with the last
- * valid outputs held; random input sequences never yield a non-finite or
- * out-of-range command; NULL arguments and out-of-range parameters are refused.
+ * input set to NaN, +-Inf or +-1e30 for a whole frame is refused
+ * (INPUT_INVALID) on the ticks that run a loop reading it, with the last valid
+ * outputs held there, and never lets a command leave its range; random input
+ * sequences never yield a non-finite or out-of-range command; NULL arguments
+ * and out-of-range parameters are refused.
  * Prints "<N> passed, <M> failed" and exits non-zero on any failure.
  */
 #include <math.h>
@@ -37,6 +39,7 @@ static void hover_inputs(inputs_t* in)
     in->ref_pos_z = (real_t)5;
     in->meas_pos_z = (real_t)5;
     in->meas_acc_z = (real_t)9.8;
+    in->meas_q_w = (real_t)1;
 }
 
 static int motors_ok(const outputs_t* o, real_t fmax)
@@ -87,20 +90,31 @@ int main(void)
         CHECK(st == 0, "hover tick %ld status %d", k, st);
         CHECK(motors_ok(&out, fmax) && all_finite(&out), "hover tick %ld outputs", k);
     }
-    /* every input corrupted in turn, at every phase of the schedule */
+    /* every input corrupted in turn for a whole frame (every phase of the schedule) */
     for (i = 0; i < n_in; ++i) {
         for (j = 0; j < 5; ++j) {
             real_t* v = (real_t*)(void*)&in;
+            int refused = 0;
             hover_inputs(&in);
-            prev = out;
             v[i] = (real_t)bad[j];
-            st = F(tick)(&fc, &in, &out);
-            CHECK(st & CAT(FC_UPPER, _INPUT_INVALID), "input %zu = %g not refused (status %d)", i, bad[j], st);
-            CHECK(memcmp(&out, &prev, sizeof out) == 0, "input %zu = %g: outputs not held", i, bad[j]);
+            for (k = 0; k < CAT(FC_UPPER, _FRAME_TICKS); ++k) {
+                prev = out;
+                st = F(tick)(&fc, &in, &out);
+                if (st & CAT(FC_UPPER, _INPUT_INVALID)) {
+                    refused++;
+                    CHECK(memcmp(&out, &prev, sizeof out) == 0, "input %zu = %g: outputs not held", i, bad[j]);
+                } else {
+                    CHECK(st == 0, "input %zu = %g: status %d", i, bad[j], st);
+                }
+                CHECK(motors_ok(&out, fmax) && all_finite(&out), "input %zu = %g: outputs", i, bad[j]);
+            }
+            CHECK(refused > 0, "input %zu = %g never refused in a frame", i, bad[j]);
             hover_inputs(&in);
-            st = F(tick)(&fc, &in, &out);
-            CHECK(st == 0, "valid tick after bad input %zu: status %d", i, st);
-            CHECK(motors_ok(&out, fmax), "valid tick after bad input %zu", i);
+            for (k = 0; k < CAT(FC_UPPER, _FRAME_TICKS); ++k) {
+                st = F(tick)(&fc, &in, &out);
+                CHECK(st == 0, "valid tick after bad input %zu: status %d", i, st);
+                CHECK(motors_ok(&out, fmax), "valid tick after bad input %zu", i);
+            }
         }
     }
     /* random sequences: plausible values, wild values and non-finite ones */
@@ -120,7 +134,14 @@ int main(void)
     /* misuse */
     CHECK(F(tick)(NULL, &in, &out) == CAT(FC_UPPER, _NULL_ARGUMENT), "tick(NULL fc)");
     CHECK(F(tick)(&fc, &in, NULL) == CAT(FC_UPPER, _NULL_ARGUMENT), "tick(NULL out)");
-    CHECK(F(tick)(&fc, NULL, &out) & CAT(FC_UPPER, _INPUT_INVALID), "tick(NULL in)");
+    {   /* no inputs: refused on every tick that would read them, never a crash */
+        int refused = 0;
+        for (k = 0; k < CAT(FC_UPPER, _FRAME_TICKS); ++k) {
+            st = F(tick)(&fc, NULL, &out);
+            refused += (st & CAT(FC_UPPER, _INPUT_INVALID)) != 0;
+        }
+        CHECK(refused > 0, "tick(NULL in) never refused");
+    }
     CHECK(F(init)(NULL, &prm) == CAT(FC_UPPER, _NULL_ARGUMENT), "init(NULL)");
     prm.FMAX_BLOCK.F_max = (real_t)-1;
     CHECK(F(init)(&fc, &prm) == CAT(FC_UPPER, _PARAM_INVALID), "init with F_max = -1");

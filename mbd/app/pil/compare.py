@@ -92,15 +92,62 @@ def count_stats(count: np.ndarray, ctrl: Controller) -> dict:
     }
 
 
-def safety(o: Output, rec: Record, ctrl: Controller) -> dict:
-    """Refused where an input is not valid, outputs held there; everything finite, motors in range."""
-    u = rec.inputs
+def must_refuse(u: np.ndarray, ctrl: Controller) -> np.ndarray:
+    """Ticks the controller must refuse: a loop due on the tick reads an input that is non-finite or
+    outside its valid range (a tick reads only the inputs of the loops it runs; from the description)."""
     lo_hi = ctrl.ranges
-    valid = np.all([(u[:, j] >= lo) & (u[:, j] <= hi) for j, (lo, hi) in enumerate(lo_hi)], axis=0)
+    ok = np.column_stack([(u[:, j] >= lo) & (u[:, j] <= hi) for j, (lo, hi) in enumerate(lo_hi)])
+    k = np.arange(len(u)) % ctrl.frame
+    bad = np.zeros(len(u), dtype=bool)
+    for st in ctrl.desc.steps:
+        cols = [ctrl.inputs.index(n) for n, src in st.inputs if src == "in"]
+        bad |= (k % st.every_ticks == 0) & ~ok[:, cols].all(axis=1)
+    return bad
+
+
+def safety(o: Output, rec: Record, ctrl: Controller) -> dict:
+    """Refused exactly where a loop that runs reads an invalid input, outputs held there; everything
+    finite, motors in range."""
+    bad = must_refuse(rec.inputs, ctrl)
     refused = (o.status & ctrl.input_invalid) != 0
-    held = np.all(o.y[1:][~valid[1:]].view("<u4") == o.y[:-1][~valid[1:]].view("<u4"))
+    held = np.all(o.y[1:][bad[1:]].view("<u4") == o.y[:-1][bad[1:]].view("<u4"))
     motors = o.y[:, [ctrl.outputs.index(f"cmd_F_{i}") for i in range(1, 5)]]
-    return {"invalid_ticks": int((~valid).sum()), "refused_exactly_there": bool(np.array_equal(refused, ~valid)),
+    return {"invalid_ticks": int(bad.sum()), "refused_exactly_there": bool(np.array_equal(refused, bad)),
             "outputs_held": bool(held), "all_finite": bool(np.isfinite(o.y).all()),
             "motors_in_range": bool(((motors >= 0) & (motors <= ctrl.f_max)).all()),
             "status_counts": {str(k): int(v) for k, v in zip(*np.unique(o.status, return_counts=True))}}
+
+
+def categories(normal: Output, profiled: Output, ctrl: Controller) -> dict:
+    """Where the instructions of the worst tick of each kind go: float math calls by function, the
+    loops' own arithmetic, and the tick wrapper (validation, commit, copies).
+
+    The totals are the normal build's; the split comes from the profiling build of the same code
+    (ld --wrap around every math function and every loop's compute function), whose inner counts
+    exclude the wrappers: a math call costs what is counted inside it minus the counter read, a
+    compute function what is counted inside it minus its math calls and what their wrappers add."""
+    pr = profiled.profile
+    ovh = normal.overhead
+    kinds = tick_kinds(len(normal.count), ctrl)
+    out = {}
+    for kind, m in kinds.items():
+        if not m.any():
+            continue
+        t = int(np.flatnonzero(m)[np.argmax(normal.count[m])])
+        math, compute, n_math = {}, 0, 0
+        for j, name in enumerate(pr.names):
+            calls = int(pr.calls[t, j])
+            if not calls:
+                continue
+            inside = int(pr.inside[t, j]) - calls * ovh
+            if name.endswith("_compute"):
+                compute += inside
+            else:
+                math[name] = {"calls": calls, "instructions": inside}
+                n_math += calls
+        math_total = sum(v["instructions"] for v in math.values())
+        step = compute - math_total - n_math * pr.wrapper_extra
+        total = int(normal.count[t])
+        out[kind] = {"tick": t, "total": total, "math": math, "math_total": math_total, "step": step,
+                     "wrapper": total - math_total - step}
+    return out

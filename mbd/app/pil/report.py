@@ -19,7 +19,13 @@ def render(rep: dict) -> str:
          "every run). Budgets at 168 MHz: attitude loop (400 Hz) "
          f"{rep['budget_cycles']['attitude']} cycles, position loop (250 Hz) {rep['budget_cycles']['position']} "
          f"cycles, one 0.5 ms tick {rep['tick_budget_cycles']} cycles. QEMU counts instructions, not cycles "
-         "(on the Cortex-M4F most take one cycle; loads, branches, VDIV/VSQRT more)."), ""]
+         "(on the Cortex-M4F most take one cycle; loads, branches, VDIV/VSQRT more)."), "",
+         ("Categories: a profiling build of the same program wraps every float math function and every loop's "
+          "compute function (`ld --wrap`) and counts the instructions inside each call per tick; its outputs "
+          "are checked to equal the normal build's. Float math calls are counted inside the library function, "
+          "loop arithmetic is the compute function without its math calls, and the tick wrapper is the rest of "
+          "the normal build's tick: the due table, input checks, the outputs' check and commit, the state "
+          "buffer switch and the copy to the caller."), ""]
     nh = rep["newlib_host"]
     if nh:
         same = [f for f in nh["fused_ops"] if f["host"] == f["arm"]]
@@ -55,6 +61,19 @@ def render(rep: dict) -> str:
                      f"{'yes' if rep_id and all(rep_id.values()) else 'NO' if rep_id else '-'} | {r['stack_bytes']} |")
         r0 = next(iter(c["records"].values()))
         k = r0["counts"]["per_kind"]
+        for rn, r in c["records"].items():
+            if r.get("corrupted"):
+                continue
+            L += ["", f"Where the instructions of the worst tick of each kind go ({rn}; from the profiling build, "
+                  "see below):", "", "| tick kind | tick | instructions | float math calls | loop arithmetic | "
+                  "tick wrapper | share of its loop's budget |", "|---|---:|---:|---|---:|---:|---:|"]
+            for kind, v in r["categories"].items():
+                math = ", ".join(f"{f} {m['calls']}x = {m['instructions']}" for f, m in sorted(v["math"].items()))
+                budget = {"attitude": rep["budget_cycles"]["attitude"], "position": rep["budget_cycles"]["position"],
+                          "both": rep["budget_cycles"]["attitude"], "idle": rep["tick_budget_cycles"]}[kind]
+                L.append(f"| {kind} | {v['tick']} | {v['total']} | {math or '-'} (total {v['math_total']}) | "
+                         f"{v['step']} | {v['wrapper']} | {_pct(v['total'] / budget)} |")
+            break
         L += ["", ("Stack B: high-water mark of the whole program on the target (startup, replay loop, controller, "
               "libm, semihosting), from the paint pattern of startup.c."), "",
               f"Per tick kind ({next(iter(c['records']))}): " + "; ".join(
@@ -110,6 +129,8 @@ def failures(rep: dict) -> list[str]:
             if r["vs_double"]["max_setpoint_angle_deg"] > rep["tolerances"]["double_setpoint_angle_deg"]:
                 bad.append(f"{tag}: set-point angles {r['vs_double']['max_setpoint_angle_deg']:.3g} deg "
                            "from the double controller")
+            if r.get("profile_outputs_identical") is False:
+                bad.append(f"{tag}: the profiling build computes other outputs than the normal one")
             if r.get("host_replays_sim_record") is False:
                 bad.append(f"{tag}: the host replay does not reproduce the simulator's record")
             if "safe" in r and not all(v for k, v in r["safe"].items() if isinstance(v, bool)):

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mbd.app.pil.compare import CPU_HZ, TOL_ULP, budgets, compare, count_stats, safety
+from mbd.app.pil.compare import CPU_HZ, TOL_ULP, budgets, categories, compare, count_stats, safety
 from mbd.app.pil.records import Controller, Record, corrupt, record
 from mbd.app.pil.report import failures, render
 from mbd.codegen.generate import committed
@@ -93,7 +93,8 @@ def session(out: Path | str = BUILD, controllers=("tde", "pid"), records=RECORDS
     for name in controllers:
         ctrl = ctrls[name]
         t0 = time.perf_counter()
-        elf = build_target(tree, ctrl.prefix, out)
+        elf = build_target(tree, ctrl.prefix, out).elf
+        prof = build_target(tree, ctrl.prefix, out, profile=True)
         hosts = {"glibc": build_host(tree, ctrl.prefix, "glibc", out),
                  "double": build_host(tree, ctrl.prefix, "double", out)}
         if newlib is not None:
@@ -113,6 +114,8 @@ def session(out: Path | str = BUILD, controllers=("tde", "pid"), records=RECORDS
             wd = out / name / rec.name
             tgt = run_target(elf, rec.inputs, wd, len(ctrl.outputs))
             again = run_target(elf, rec.inputs, wd / "again", len(ctrl.outputs)) if repeat else None
+            profiled = run_target(prof.elf, rec.inputs, wd / "profile", len(ctrl.outputs),
+                                  prof_names=list(prof.profiled))
             host = {v: run_host(exe, rec.inputs, wd / f"host-{v}", len(ctrl.outputs)) for v, exe in hosts.items()}
             n = len(rec.inputs)
             r = {"ticks": n, "seconds": n * ctrl.desc.tick_s, "qemu_wall_s": round(tgt.wall_s, 3),
@@ -120,7 +123,9 @@ def session(out: Path | str = BUILD, controllers=("tde", "pid"), records=RECORDS
                  "init_status": tgt.init_status, "counter_overhead": tgt.overhead, "nop100": tgt.nop100,
                  "stack_bytes": tgt.stack_bytes, "status_counts": {str(k): int(v) for k, v in
                                                                    zip(*np.unique(tgt.status, return_counts=True))},
-                 "counts": count_stats(tgt.count, ctrl)}
+                 "counts": count_stats(tgt.count, ctrl), "categories": categories(tgt, profiled, ctrl),
+                 "profile_outputs_identical": bool(np.array_equal(tgt.y.view("<u4"), profiled.y.view("<u4"))
+                                                   and np.array_equal(tgt.status, profiled.status))}
             if again is not None:
                 r["repeat_identical"] = {"counts": bool(np.array_equal(tgt.count, again.count)),
                                          "outputs": bool(np.array_equal(tgt.y.view("<u4"), again.y.view("<u4"))),
