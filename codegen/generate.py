@@ -11,7 +11,6 @@ laws, a study's switch set) generated into the build cache once.
 """
 from __future__ import annotations
 
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,7 +20,7 @@ from mbd.codegen.description import SystemDesc
 from mbd.codegen.render import ROOT, render_all
 
 from mbd.core import cbuild
-from mbd.core.fsutil import swap_in, temp_dir_beside
+from mbd.core.fsutil import check_out, output_dir
 
 GENERATED = ROOT / "generated"
 
@@ -33,17 +32,12 @@ def generate(variants: dict[str, Variant] | None = None) -> tuple[SystemDesc, li
 
 
 def write_tree(files: dict[str, str], out: Path) -> None:
-    """Write all files to a temporary sibling folder, then swap it in whole."""
-    tmp = temp_dir_beside(out)
-    try:
+    """Write all files to a temporary sibling folder, then swap it in whole (mbd.core.fsutil)."""
+    with output_dir(out, "codegen") as tmp:
         for rel, text in files.items():
             path = tmp / rel
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(text)
-        swap_in(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
 
 
 def host_sources(root: Path = GENERATED) -> list[Path]:
@@ -81,6 +75,7 @@ def tree(controller: str, variant: Variant) -> Tree:
 
 
 def run_codegen(out: Path = GENERATED, build: bool = True, echo=print) -> dict:
+    check_out(out, "codegen")       # refuse a folder that is not ours before any work
     t0 = time.perf_counter()
     sysdesc, models, files = generate()
     write_tree(files, out)

@@ -18,6 +18,7 @@ from mbd.codegen.description import validate
 
 from mbd.app.sil import PAPER_EXPERIMENTS
 from mbd.core.errors import ModelError
+from mbd.core.fsutil import MARKER
 from mbd.sim.flights import controller_values, fly
 from mbd.sim.metrics import flight_metrics
 from mbd.sim.scenario import load_scenario
@@ -41,7 +42,8 @@ def generated():
 
 def test_committed_generated_is_up_to_date(generated):
     _, files = generated
-    committed = {str(p.relative_to(GENERATED)): p.read_text() for p in GENERATED.rglob("*") if p.is_file()}
+    committed = {str(p.relative_to(GENERATED)): p.read_text() for p in GENERATED.rglob("*")
+                 if p.is_file() and p.name != MARKER}   # the output marker (mbd.core.fsutil) is no generated file
     assert sorted(committed) == sorted(files), "run `make codegen`: generated/ lists other files"
     stale = [k for k in files if committed[k] != files[k]]
     assert not stale, f"run `make codegen`: generated/ differs from the generator in {stale}"

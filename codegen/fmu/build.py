@@ -10,8 +10,8 @@ signal and parameter tables; nothing is re-derived from the models.
 """
 from __future__ import annotations
 
+import io
 import math
-import os
 import shutil
 import tempfile
 import zipfile
@@ -25,6 +25,7 @@ from mbd.codegen.generate import Tree, committed
 from mbd.codegen.render import ROOT, TEMPLATES
 
 from mbd.core import cbuild
+from mbd.core.fsutil import atomic_write_bytes, output_dir
 
 FMU_TEMPLATES = TEMPLATES / "fmu"
 FMI_HEADERS = Path(fmpy.__file__).parent / "c-code"
@@ -169,29 +170,23 @@ def render_fmu(spec: FmuSpec, tree: Tree, root: Path) -> None:
 
 
 def zip_dir(root: Path, target: Path, include_binaries: bool = True) -> None:
-    """Deterministic zip (sorted entries, fixed timestamps), written atomically."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=".tmp")
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-            for p in sorted(root.rglob("*")):
-                rel = p.relative_to(root).as_posix()
-                if p.is_dir() or (not include_binaries and rel.startswith("binaries/")):
-                    continue
-                zi = zipfile.ZipInfo(rel, date_time=(2024, 1, 1, 0, 0, 0))
-                zi.compress_type = zipfile.ZIP_DEFLATED
-                zi.external_attr = 0o644 << 16
-                z.writestr(zi, p.read_bytes())
-        os.replace(tmp, target)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    """Deterministic zip (sorted entries, fixed timestamps), written atomically (mode after the umask)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for p in sorted(root.rglob("*")):
+            rel = p.relative_to(root).as_posix()
+            if p.is_dir() or (not include_binaries and rel.startswith("binaries/")):
+                continue
+            zi = zipfile.ZipInfo(rel, date_time=(2024, 1, 1, 0, 0, 0))
+            zi.compress_type = zipfile.ZIP_DEFLATED
+            zi.external_attr = 0o644 << 16
+            z.writestr(zi, p.read_bytes())
+    atomic_write_bytes(target, buf.getvalue())
 
 
-def build_fmus(out: Path = OUT_DIR, versions=(2, 3), prefixes=FMU_MODELS, tree: Tree | None = None,
+def write_fmus(folder: Path, versions=(2, 3), prefixes=FMU_MODELS, tree: Tree | None = None,
                echo=print) -> dict[tuple[str, int], Path]:
-    """FMUs of the models ``prefixes`` of a generated tree (default: the committed ``generated/``)."""
+    """FMUs of the models ``prefixes`` of a generated tree written into the existing ``folder``."""
     tree = tree or committed()
     paths = {}
     for prefix in prefixes:
@@ -199,7 +194,15 @@ def build_fmus(out: Path = OUT_DIR, versions=(2, 3), prefixes=FMU_MODELS, tree: 
             spec = FmuSpec(prefix, v)
             with tempfile.TemporaryDirectory() as tmp:
                 render_fmu(spec, tree, Path(tmp))
-                zip_dir(Path(tmp), out / spec.filename)
-            paths[(prefix, v)] = out / spec.filename
+                zip_dir(Path(tmp), Path(folder) / spec.filename)
+            paths[(prefix, v)] = Path(folder) / spec.filename
             echo(f"  {spec.filename}")
     return paths
+
+
+def build_fmus(out: Path = OUT_DIR, versions=(2, 3), prefixes=FMU_MODELS, tree: Tree | None = None,
+               echo=print) -> dict[tuple[str, int], Path]:
+    """`make fmu`: the FMUs into ``out``, swapped in as a whole (mbd.core.fsutil)."""
+    with output_dir(out, "fmu") as tmp:
+        written = write_fmus(tmp, versions, prefixes, tree, echo)
+    return {k: Path(out) / p.name for k, p in written.items()}

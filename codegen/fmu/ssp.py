@@ -7,13 +7,14 @@ the controller's outputs; the parameter values are bound per component.
 """
 from __future__ import annotations
 
-import os
-import tempfile
+import io
 import zipfile
 from pathlib import Path
 from xml.sax.saxutils import escape
 
 from mbd.codegen.description import LoopDesc, PlantDesc
+
+from mbd.core.fsutil import atomic_write_bytes
 
 
 def ssd_xml(lp: LoopDesc, plant: PlantDesc, controller_fmu: str, plant_fmu: str,
@@ -82,14 +83,9 @@ def write_ssp(path: Path, lp: LoopDesc, plant: PlantDesc, controller_fmu: Path, 
     """The SSP file (zip), written atomically."""
     path.parent.mkdir(parents=True, exist_ok=True)
     xml = ssd_xml(lp, plant, Path(controller_fmu).name, Path(plant_fmu).name, params)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-            z.writestr("SystemStructure.ssd", xml)
-            z.write(controller_fmu, f"resources/{Path(controller_fmu).name}")
-            z.write(plant_fmu, f"resources/{Path(plant_fmu).name}")
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", xml)
+        z.write(controller_fmu, f"resources/{Path(controller_fmu).name}")
+        z.write(plant_fmu, f"resources/{Path(plant_fmu).name}")
+    atomic_write_bytes(path, buf.getvalue())   # mode after the umask (mkstemp would give 0600)

@@ -12,8 +12,10 @@ import tempfile
 import time
 
 from mbd.models.controllers import CONTROLLERS
+
+from mbd.core.errors import ModelError
 from mbd.sim.flights import controller_values, scenario_values
-from mbd.sim.scenario import load_scenario, signals
+from mbd.sim.scenario import load_scenario, load_scenarios, signals
 from mbd.sim.simulator import Simulator
 
 
@@ -79,6 +81,9 @@ def step_costs(repeats: int = 5, n_steps: int = 20000, echo=print) -> dict:
 
 
 def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print) -> dict:
+    if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
+        raise ModelError(f"--repeats {repeats!r}: allowed an integer >= 1")
+    flights_of = {sc.name: sc for sc in load_scenarios(scenarios)}     # every input checked before any work
     values = controller_values(tuple(CONTROLLERS))
     out: dict = {"repeats": repeats, "experiments": {}, "compile": {}}
     echo(f"benchmark: {plant} plant, 2 kHz RK4, medians over {repeats} runs (one core, compiled rollout)")
@@ -90,8 +95,7 @@ def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print) -> 
         echo(f"  compile {ctrl}: CasADi emit {emit_s:.2f} s + C compiler {cc_s:.2f} s (once; cached afterwards)")
     echo("")
     echo(f"  {'experiment':18s} {'controller':10s} {'simulated':>10s} {'wall (median)':>14s} {'real-time factor':>17s}")
-    for name in scenarios:
-        sc = load_scenario(name)
+    for name, sc in flights_of.items():
         flights = [sc.with_fault_duration(v) for v in sc.sweep_values] if sc.sweep_values else [sc]
         for ctrl, sim in sims.items():
             prepared = []

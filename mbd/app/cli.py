@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -22,10 +23,49 @@ def _controllers(s):
     return tuple(sorted(names, key=lambda n: list(CONTROLLERS).index(n) * -1))  # pid first
 
 
+def _int_in(lo: int, hi: int, what: str):
+    """An argparse type: an integer in lo .. hi (argparse turns the ValueError into its usage error, exit 2)."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer (allowed: {what})") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{v} is outside {lo} .. {hi} (allowed: {what})")
+        return v
+    return parse
+
+
+SEED = _int_in(0, 2**32 - 1, "a seed 0 .. 4294967295")
+
+
+def _incomplete(doc: dict, out) -> int:
+    """Exit code 1 with one line when a requested flight did not complete (went non-finite)."""
+    bad = doc["meta"].get("non_finite") or []
+    if not bad:
+        return 0
+    print(f"error: {len(bad)} flight(s) went non-finite: {', '.join(bad)} (results, flagged finite=false, "
+          f"in {out})", file=sys.stderr)
+    return 1
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line on stderr, exit code 2, like every other bad input."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _terminate(signum, frame):
+    # SIGTERM (what CI timeouts and `kill` send) unwinds like Ctrl-C, so that the temporary output is
+    # removed at once (a SIGKILL's leftovers are removed by the next run)
+    raise SystemExit(128 + signum)
+
+
 def main(argv=None) -> int:
     from mbd.app.sil import PAPER_EXPERIMENTS
     from mbd.sim.scenario import list_scenarios
-    ap = argparse.ArgumentParser(prog="mbd", description="Model-based design toolchain for multirotor control")
+    ap = _Parser(prog="mbd", description="Model-based design toolchain for multirotor control")
     sub = ap.add_subparsers(dest="cmd", required=True)
     sil = sub.add_parser("sil", help="fly scenarios in the compiled SIL simulator",
                          description="Fly scenarios with one or both controllers; print our figures beside the "
@@ -38,7 +78,7 @@ def main(argv=None) -> int:
                      help="truth: full rigid body (default); euler: the paper's design model")
     sil.add_argument("--variant", default="refined", choices=list(VARIANTS),
                      help="; ".join(f"{k}: {v}" for k, v in VARIANT_DOCS.items()))
-    sil.add_argument("--seed", type=int, default=None, help="override every scenario's seed")
+    sil.add_argument("--seed", type=SEED, default=None, help="override every scenario's seed (0 .. 2^32-1)")
     sil.add_argument("--backend", default="casadi", choices=list(backends.names()),
                      help="casadi: rollout generated from the blocks (default); c: the generated C controller "
                           "and plant (generated/, run `make codegen` after changing a model); c-float: the "
@@ -57,12 +97,13 @@ def main(argv=None) -> int:
 
     tune = sub.add_parser("tune", help="tune both controllers with the same optimiser and budget")
     tune.add_argument("--controller", default="both")
-    tune.add_argument("--evals", type=int, default=None, help="evaluations per controller (default: the committed budget)")
-    tune.add_argument("--seed", type=int, default=0)
+    tune.add_argument("--evals", type=_int_in(2, 10**6, "2 .. 1000000: the start and at least one candidate"),
+                      default=None, help="evaluations per controller (default: the committed budget)")
+    tune.add_argument("--seed", type=SEED, default=0)
     tune.add_argument("--dry-run", action="store_true", help="do not write the gains files")
 
     bench = sub.add_parser("bench", help="benchmark the simulator (medians over repeats)")
-    bench.add_argument("--repeats", type=int, default=5)
+    bench.add_argument("--repeats", type=_int_in(1, 1000, "1 .. 1000"), default=5)
     bench.add_argument("--scenario", default="paper")
 
     cg = sub.add_parser("codegen", help="generate the C controllers and plants into generated/ and build the "
@@ -83,13 +124,16 @@ def main(argv=None) -> int:
 
     sub.add_parser("scenarios", help="list the scenario files")
     args = ap.parse_args(argv)
+    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _terminate)
     try:
         if args.cmd == "sil":
             from mbd.app.sil import run_sil
             names = PAPER_EXPERIMENTS if args.scenario == "paper" else tuple(args.scenario.split(","))
-            run_sil(names, _controllers(args.controller), args.plant, args.variant, args.seed, Path(args.out),
-                    parse_assignments(args.set), not args.no_plots, backend=args.backend,
-                    nominal_file=Path(args.nominal) if args.nominal else None)
+            doc = run_sil(names, _controllers(args.controller), args.plant, args.variant, args.seed,
+                          Path(args.out), parse_assignments(args.set), not args.no_plots, backend=args.backend,
+                          nominal_file=Path(args.nominal) if args.nominal else None)
+            return _incomplete(doc, args.out)
         elif args.cmd == "tune":
             from mbd.app.tune import run_tune
             run_tune(_controllers(args.controller), args.evals, args.seed, write=not args.dry_run)
@@ -107,7 +151,7 @@ def main(argv=None) -> int:
             build_fmus(out)
         elif args.cmd == "cosim":
             from mbd.app.cosim import run_cosim
-            run_cosim(Path(args.out), args.fmi)
+            return _incomplete(run_cosim(Path(args.out), args.fmi)["sil"], args.out)
         elif args.cmd == "cross":
             from mbd.codegen import cross
             return cross.main()
@@ -120,5 +164,10 @@ def main(argv=None) -> int:
                 print(f"{n:18s} {load_scenario(n).title}")
     except ModelError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        # the file system refused (full, read-only, unwritable --out ...): one line, the old output is kept
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     return 0

@@ -8,6 +8,7 @@ of the system inputs (see run_ssp).
 """
 from __future__ import annotations
 
+import tempfile
 import time
 from pathlib import Path
 
@@ -15,9 +16,10 @@ import numpy as np
 
 from mbd.app.jsonio import write_json
 from mbd.app.sil import run_sil
-from mbd.codegen.fmu.build import build_fmus
+from mbd.codegen.fmu.build import write_fmus
 from mbd.codegen.fmu.ssp import parameters, write_ssp
 from mbd.codegen.generate import committed
+from mbd.core.fsutil import output_dir
 from mbd.sim.flights import controller_values, scenario_values, simulator
 from mbd.sim.metrics import flight_metrics
 from mbd.sim.result import SimResult
@@ -59,33 +61,37 @@ def run_ssp(ssp: Path, lp, plant, exo: np.ndarray, params: np.ndarray, x0: np.nd
 
 def run_cosim(out: Path = Path("results/cosim"), fmi_version: int = 2, ssp_scenario: str = "hover_gusts",
               echo=print) -> dict:
-    """`make cosim`: every experiment with controller and plant FMUs, plus the SSP run of one."""
+    """`make cosim`: every experiment with controller and plant FMUs, plus the SSP run of one. Summary,
+    NPZ, plots, SSP files and ssp.json are written into one temporary folder swapped in whole."""
     echo(f"co-simulation: controller FMU + plant FMU (FMI {fmi_version}.0), our master, 0.5 ms steps")
-    doc = run_sil(out=out, backend=f"fmi{fmi_version}", echo=echo)
-    echo(f"\nSSP ({ssp_scenario}, fmpy.ssp, FMI 2.0): Jacobi master")
-    desc = committed().desc
     sc = load_scenario(ssp_scenario)
-    values = controller_values(("pid", "tde"))
-    rows = {}
-    for ctrl in ("pid", "tde"):
-        plant = desc.plant("truth")
-        lp = desc.loop(plant.prefix, desc.controller(ctrl).prefix)
-        paths = build_fmus(versions=(2,), prefixes=(lp.controller, plant.prefix), echo=lambda *a: None)
-        vals = scenario_values(sc, values[ctrl], ctrl)
-        sim = simulator("truth", ctrl, "casadi", vals)
-        exo = signals(sc, sim.loop.exo.names, sim.loop.dt)
-        params = sim.param_vector(vals)
-        x0 = sim.initial_state(vals, sc.start_position, sc.start_yaw)
-        ssp = out / f"{ssp_scenario}_{ctrl}.ssp"
-        write_ssp(ssp, lp, plant, paths[(lp.controller, 2)], paths[(plant.prefix, 2)],
-                  parameters(lp, plant, params, x0))
-        t, log, wall = run_ssp(ssp, lp, plant, exo, params, x0)
-        m_ssp = flight_metrics(SimResult(t, log, lp.layout.log.names, lp.layout.log.units, np.zeros(0), wall), sc)
-        m_sil = doc["experiments"][ssp_scenario][ctrl]
-        rows[ctrl] = {"ssp": m_ssp, "master": m_sil, "ssp_wall_s": wall}
-        echo(f"  {ctrl}: RMSE x/y/z master {m_sil['rmse_x']:.4f}/{m_sil['rmse_y']:.4f}/{m_sil['rmse_z']:.4f} m, "
-             f"SSP {m_ssp['rmse_x']:.4f}/{m_ssp['rmse_y']:.4f}/{m_ssp['rmse_z']:.4f} m; roll RMSE "
-             f"{m_sil['rmse_roll']:.3f} vs {m_ssp['rmse_roll']:.3f} deg ({sc.duration_s:g} s in {wall:.1f} s)")
-    write_json(out / "ssp.json", rows)
+    with output_dir(out, "cosim") as tmp, tempfile.TemporaryDirectory(prefix="mbd-cosim-fmu-") as fmu_dir:
+        doc = run_sil(out=out, backend=f"fmi{fmi_version}", echo=echo, into=tmp)
+        echo(f"\nSSP ({ssp_scenario}, fmpy.ssp, FMI 2.0): Jacobi master")
+        desc = committed().desc
+        values = controller_values(("pid", "tde"))
+        rows = {}
+        for ctrl in ("pid", "tde"):
+            plant = desc.plant("truth")
+            lp = desc.loop(plant.prefix, desc.controller(ctrl).prefix)
+            paths = write_fmus(Path(fmu_dir), versions=(2,), prefixes=(lp.controller, plant.prefix),
+                               echo=lambda *a: None)
+            vals = scenario_values(sc, values[ctrl], ctrl)
+            sim = simulator("truth", ctrl, "casadi", vals)
+            exo = signals(sc, sim.loop.exo.names, sim.loop.dt)
+            params = sim.param_vector(vals)
+            x0 = sim.initial_state(vals, sc.start_position, sc.start_yaw)
+            ssp = tmp / f"{ssp_scenario}_{ctrl}.ssp"
+            write_ssp(ssp, lp, plant, paths[(lp.controller, 2)], paths[(plant.prefix, 2)],
+                      parameters(lp, plant, params, x0))
+            t, log, wall = run_ssp(ssp, lp, plant, exo, params, x0)
+            m_ssp = flight_metrics(SimResult(t, log, lp.layout.log.names, lp.layout.log.units, np.zeros(0), wall),
+                                   sc)
+            m_sil = doc["experiments"][ssp_scenario][ctrl]
+            rows[ctrl] = {"ssp": m_ssp, "master": m_sil, "ssp_wall_s": wall}
+            echo(f"  {ctrl}: RMSE x/y/z master {m_sil['rmse_x']:.4f}/{m_sil['rmse_y']:.4f}/{m_sil['rmse_z']:.4f} m, "
+                 f"SSP {m_ssp['rmse_x']:.4f}/{m_ssp['rmse_y']:.4f}/{m_ssp['rmse_z']:.4f} m; roll RMSE "
+                 f"{m_sil['rmse_roll']:.3f} vs {m_ssp['rmse_roll']:.3f} deg ({sc.duration_s:g} s in {wall:.1f} s)")
+        write_json(tmp / "ssp.json", rows)
     echo(f"wrote {out}/ssp.json and {out}/*.ssp")
     return {"sil": doc, "ssp": rows}

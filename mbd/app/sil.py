@@ -1,7 +1,6 @@
 """`make sil`: the paper's experiments flown by both controllers, table beside the paper's."""
 from __future__ import annotations
 
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -10,11 +9,11 @@ import numpy as np
 
 from mbd.app import plots, report
 from mbd.app.jsonio import dumps
-from mbd.core.fsutil import swap_in, temp_dir_beside
+from mbd.core.fsutil import discard, swap_in, temp_dir_beside
 from mbd.models.controllers import CONTROLLERS
-from mbd.sim.flights import controller_values, fly
+from mbd.sim.flights import check_setups, controller_values, fly
 from mbd.sim.metrics import flight_metrics
-from mbd.sim.scenario import load_scenario
+from mbd.sim.scenario import load_scenarios
 
 PAPER_EXPERIMENTS = ("hover_gusts", "crash_recovery", "spiral", "motor_off_sweep")
 
@@ -54,12 +53,18 @@ def sweep_summary(runs: dict[float, dict]) -> dict:
 
 def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="truth", variant="refined",
             seed=None, out: Path = Path("results/sil"), overrides=None, make_plots=True,
-            echo=print, backend: str = "casadi", nominal_file: Path | None = None) -> dict:
-    """Fly ``scenarios`` with ``controllers``; ``overrides``: ``key=value`` text by qualified key."""
+            echo=print, backend: str = "casadi", nominal_file: Path | None = None, into: Path | None = None) -> dict:
+    """Fly ``scenarios`` with ``controllers``; ``overrides``: ``key=value`` text by qualified key.
+
+    Every input is checked before the first flight; the output folder is swapped in whole (or, with
+    ``into``, written into that folder, which the caller swaps). ``meta.complete`` is false when a
+    flight went non-finite (listed in ``meta.non_finite``): the command then exits non-zero."""
     out = Path(out)
     values = controller_values(controllers, variant, nominal_file, overrides)
-    flights = [load_scenario(name) for name in scenarios]
-    tmp = temp_dir_beside(out)
+    flights = load_scenarios(scenarios)
+    check_setups(flights, values)
+    tmp = into if into is not None else temp_dir_beside(out, "sil")
+    non_finite: list[str] = []
     t_start = time.perf_counter()
     summary: dict = {}
     models: dict = {}
@@ -77,6 +82,8 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
                         res = fly(sc_off, ctrl, values[ctrl], plant, backend, seed)
                         res.meta["variant"] = variant
                         runs[off] = flight_metrics(res, sc_off)
+                        if not runs[off]["finite"]:
+                            non_finite.append(f"{sc_off.name}/{ctrl}")
                         results[off] = res
                         save_npz(tmp / f"{name}_{ctrl}_off{off:g}.npz", res)
                         timing.setdefault(name, {}).setdefault(ctrl, 0.0)
@@ -89,6 +96,8 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
                     res = fly(sc, ctrl, values[ctrl], plant, backend, seed, _progress(f"{name}/{ctrl}"))
                     res.meta["variant"] = variant
                     m = flight_metrics(res, sc)
+                    if not m["finite"]:
+                        non_finite.append(f"{name}/{ctrl}")
                     summary[name][ctrl] = m
                     runs_for_plot[ctrl] = res
                     timing.setdefault(name, {})[ctrl] = res.run_s
@@ -111,16 +120,19 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
         meta = {"plant": plant, "variant": variant, "seed": seed, "backend": backend, "controllers": list(controllers),
                 "labels": {c: CONTROLLERS[c].label for c in controllers}, "overrides": dict(overrides or {}),
                 "nominal_file": str(nominal_file) if nominal_file else None,
-                "wall_s": time.perf_counter() - t_start, "rollout_s": timing}
+                "wall_s": time.perf_counter() - t_start, "rollout_s": timing,
+                "complete": not non_finite, "non_finite": non_finite}
         doc = {"meta": meta, "experiments": summary, "models": models, "table": rows}
         (tmp / "summary.json").write_text(dumps(doc))
         md = [f"# SIL results ({plant} plant, {variant} laws, {backend} backend)", "", table, ""]
         if sweep:
             md += ["## Motor-off sweep from 5 m (paper 4.2.2)", "", sweep, ""]
         (tmp / "table.md").write_text("\n".join(md))
-        swap_in(tmp, out)
+        if into is None:
+            swap_in(tmp, out)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if into is None:
+            discard(tmp)
         raise
     echo("")
     echo(table)

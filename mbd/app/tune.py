@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 
+from mbd.core.errors import ModelError
 from mbd.core.paramfile import read_toml, write_params
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.parameters import gain_table, gains_file, load_gains
@@ -121,6 +122,8 @@ def optimise(controller: str, evals: int = BUDGET_EVALS, seed: int = 0, echo=pri
 
 def run_tune(controllers=("pid", "tde"), evals=None, seed=0, write=True, echo=print) -> dict:
     evals = BUDGET_EVALS if evals is None else evals
+    if isinstance(evals, bool) or not isinstance(evals, int) or evals < 2:
+        raise ModelError(f"--evals {evals!r}: allowed an integer >= 2 (the start and at least one candidate)")
     out = {}
     for ctrl in controllers:
         t0 = time.perf_counter()

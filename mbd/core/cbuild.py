@@ -3,13 +3,25 @@
 The only place where CasADi C is emitted and compiled: the simulator's rollout
 and the code generator (mbd.codegen) both use it. Builds are cached by a hash
 of the C source and the compiler command, so a second run compiles nothing.
+
+The cache verifies what it loads: each library has a stamp (size and sha256) written after it, checked
+before it is handed out for dlopen (a truncated library maps fine and dies with SIGBUS on first use);
+cached sources are checked against the hash in their name. A damaged entry is rebuilt with a one-line
+warning. A killed compile leaves a ``.build-<pid>-*`` folder whose lock is gone: the next compile
+removes it.
 """
 from __future__ import annotations
 
 import ctypes
+import fcntl
 import hashlib
+import json
 import os
+import re
+import secrets
+import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -17,6 +29,9 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+
+from mbd.core.errors import ModelError
+from mbd.core.fsutil import atomic_write_text, pid_alive
 
 DEFAULT_CFLAGS = ("-O2", "-fPIC", "-shared", "-fno-fast-math")
 
@@ -45,39 +60,115 @@ class BuildInfo:
     seconds: float      # time spent compiling (0 when cached)
 
 
+def _warn(msg: str) -> None:
+    sys.stderr.write(f"warning: {msg}\n")
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
 def compile_shared(source: str, name: str, cflags: tuple[str, ...] = DEFAULT_CFLAGS) -> BuildInfo:
-    """Compile one C source text to a shared library in the cache (atomic; reused)."""
+    """Compile one C source text to a shared library in the cache (atomic; reused).
+
+    The cached source is named by the hash of its text; a file whose content no longer has that
+    hash (truncated, edited, disk error) is rewritten with a warning."""
     src_dir = cache_dir() / "src"
     src_dir.mkdir(parents=True, exist_ok=True)
-    path = src_dir / f"{name}-{hashlib.sha256(source.encode()).hexdigest()[:20]}.c"
+    digest = hashlib.sha256(source.encode()).hexdigest()
+    path = src_dir / f"{name}-{digest[:20]}.c"
+    if path.exists() and _sha256(path) != digest:
+        _warn(f"build cache: {path} does not match the hash in its name (damaged); rewriting it")
+        path.unlink()
     if not path.exists():
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(source)
-        os.replace(tmp, path)
+        atomic_write_text(path, source)
     return compile_files([path], name, cflags=cflags)
+
+
+def _stamp(lib: Path) -> Path:
+    return lib.with_name(lib.name + ".sha256")
+
+
+def _verified(lib: Path) -> bool:
+    """True when ``lib`` is what its compile wrote: the stamp (size and sha256, written after the library)
+    matches. Checked before every dlopen: a truncated library maps and then dies with SIGBUS."""
+    if not lib.exists():
+        return False
+    problem = None
+    try:
+        stamp = json.loads(_stamp(lib).read_text())
+        size = lib.stat().st_size
+        if size != stamp["size"]:
+            problem = f"size {size} B, expected {stamp['size']} B"
+        elif _sha256(lib) != stamp["sha256"]:
+            problem = "content does not match its hash"
+    except (OSError, ValueError, KeyError, TypeError):
+        problem = "no valid stamp: built by an older version, interrupted, or the stamp is damaged"
+    if problem:
+        _warn(f"build cache: {lib.name} is damaged ({problem}); rebuilding it")
+        return False
+    return True
+
+
+def _remove_dead_builds(out_dir: Path) -> None:
+    """Temporary build folders ``.build-<pid>-<random>`` whose compile was killed (lock no longer held)."""
+    for p in out_dir.glob(".build-*"):
+        lock = p / ".lock"
+        try:
+            with open(lock, "rb") as fh:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except FileNotFoundError:
+            pid = p.name.split("-")[1] if p.name.count("-") >= 2 else ""
+            if pid.isdigit() and pid_alive(int(pid)):
+                continue
+        except OSError:
+            continue          # a live compile holds it
+        shutil.rmtree(p, ignore_errors=True)
+    # folders of the former tempfile-based build (``tmpXXXXXXXX``, never removed when killed)
+    for p in out_dir.glob("tmp*"):
+        if re.fullmatch(r"tmp[a-z0-9_]{8}", p.name) and p.is_dir() and time.time() - p.stat().st_mtime > 600:
+            shutil.rmtree(p, ignore_errors=True)
 
 
 def compile_files(sources: list[Path], name: str, include_dirs=(), cflags: tuple[str, ...] = DEFAULT_CFLAGS,
                   extra: tuple[str, ...] = ()) -> BuildInfo:
-    """Compile several C files into one shared library in the cache (reused)."""
+    """Compile several C files into one shared library in the cache (reused once verified)."""
     cc = os.environ.get("CC", "cc")
     texts = [(Path(s).name.split("-")[0], Path(s).read_text()) for s in sources]
     key_src = "\0".join(n + "\0" + t for n, t in texts) + "\0" + cc + " " + " ".join(cflags + tuple(extra))
     key = hashlib.sha256(key_src.encode()).hexdigest()[:20]
     out_dir = cache_dir()
     lib = out_dir / f"{name}-{key}.so"
-    if lib.exists():
+    if _verified(lib):
         return BuildInfo(lib, False, 0.0)
+    if shutil.which(cc) is None:
+        raise ModelError(f"CC={cc!r}: C compiler not found (set CC to a C compiler on PATH, e.g. cc or gcc)")
     out_dir.mkdir(parents=True, exist_ok=True)
+    _remove_dead_builds(out_dir)
     t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
-        tmp_lib = Path(tmp) / "lib.so"
-        cmd = [cc, *cflags, *extra, *[f"-I{d}" for d in include_dirs], "-o", str(tmp_lib),
-               *[str(s) for s in sources], "-lm"]
-        res = subprocess.run(cmd, capture_output=True, text=True)
-        if res.returncode != 0:
-            raise RuntimeError(f"compiling {name} failed ({' '.join(cmd)}):\n{res.stderr[-4000:]}")
-        os.replace(tmp_lib, lib)
+    tmp = out_dir / f".build-{os.getpid()}-{secrets.token_hex(4)}"
+    tmp.mkdir()
+    try:
+        with open(tmp / ".lock", "w") as lock:
+            fcntl.flock(lock.fileno(), fcntl.LOCK_EX)   # held while compiling: the next run keeps this folder
+            tmp_lib = tmp / "lib.so"
+            cmd = [cc, *cflags, *extra, *[f"-I{d}" for d in include_dirs], "-o", str(tmp_lib),
+                   *[str(s) for s in sources], "-lm"]
+            try:
+                res = subprocess.run(cmd, capture_output=True, text=True)
+            except OSError as exc:
+                raise ModelError(f"CC={cc!r}: cannot run the C compiler ({exc.strerror})") from None
+            if res.returncode != 0:
+                raise RuntimeError(f"compiling {name} failed ({' '.join(cmd)}):\n{res.stderr[-4000:]}")
+            stamp = {"size": tmp_lib.stat().st_size, "sha256": _sha256(tmp_lib)}
+            os.replace(tmp_lib, lib)
+            atomic_write_text(_stamp(lib), json.dumps(stamp) + "\n")   # last: a library without it is redone
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     return BuildInfo(lib, True, time.perf_counter() - t0)
 
 

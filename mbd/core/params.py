@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 from mbd.core.errors import ModelError
@@ -89,8 +90,8 @@ class Param:
             text = value.strip()
             if text in self.choices:
                 return self.choices.index(text)
-            if text.lstrip("-").isdigit():
-                value = int(text)
+            if re.fullmatch(r"-?[0-9]{1,9}", text):   # ASCII digits only: int() also takes '١' and would
+                value = int(text)                    # choke on '²' or 5000 digits
         if isinstance(value, int) and not isinstance(value, bool) and 0 <= value < len(self.choices):
             return value
         if isinstance(value, float) and value.is_integer() and 0 <= value < len(self.choices):

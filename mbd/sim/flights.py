@@ -15,7 +15,7 @@ from mbd.core.paramset import NOMINAL, TRUTH, mismatch, section
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.parameters import default_values, load_nominal, load_vehicle, space
 from mbd.sim.result import SimResult
-from mbd.sim.scenario import Scenario, signals
+from mbd.sim.scenario import Scenario, check_mass, signals
 from mbd.sim.simulator import Simulator
 
 
@@ -40,6 +40,16 @@ def scenario_values(sc: Scenario, values: Mapping[str, float], controller: str) 
     for k, v in sc.data.get("plant_overrides", {}).items():
         out[f"{TRUTH}.{k}"] = sp.parse(f"{TRUTH}.{k}", v, f"scenario '{sc.name}' plant_overrides")
     return out
+
+
+def check_setups(flights: Iterable[Scenario], values: Mapping[str, Mapping[str, float]]) -> None:
+    """Every flight of a run against every controller's values, before the first one flies: a scenario
+    that is valid with the vehicle file can still be impossible with ``--set truth.m`` (total mass)."""
+    for sc in flights:
+        where = str(sc.path) if sc.path else f"scenario '{sc.name}'"
+        for c, vals in values.items():
+            m = scenario_values(sc, vals, c)[f"{TRUTH}.m"]
+            check_mass(sc, m, f"{where} (with truth.m = {m:g} kg)")
 
 
 def apply_overrides(values: dict[str, dict[str, float]], assignments: Mapping[str, str],

@@ -15,6 +15,8 @@ Definitions (also in the README):
   ``settle_pos_m`` (default 0.3 m) and the speed below ``settle_vel_m_s``
   (0.5 m/s) for the rest of the flight [s]; recovered = no ground contact
   and a recovery time exists.
+- Outcome, on every flight: ``finite`` (every logged value finite), ``crashed`` (touched the ground
+  after being airborne, or went non-finite) and ``crash_s`` (when).
 - Maneuver: peak speed |v| [m/s], peak per-axis speed and acceleration
   (acceleration from the true velocity, differenced at 400 Hz), peak |roll|
   and tilt [deg]; track loss = first time the horizontal error exceeds
@@ -90,10 +92,28 @@ def flight_metrics(res: SimResult, sc: Scenario) -> dict:
     m["cmd_increment_N"] = float(np.mean(np.abs(np.diff(cmds, axis=0)))) if len(cmds) > 1 else 0.0
     m["mixer_saturated_share"] = float(np.mean(res["mix_sat"] > 0.5)) if res.has("mix_sat") else 0.0
     m["min_z"] = float(np.min(pos[:, 2]))
-    m["finite"] = bool(np.all(np.isfinite(res.log)))
+    m.update(outcome(t, res.log, pos[:, 2]))
     if sc.get("metrics", "fault_metrics", False) and sc.faults:
         m.update(_fault_metrics(sc, t, pos, vel, err, ref))
     return m
+
+
+def outcome(t: np.ndarray, log: np.ndarray, z: np.ndarray) -> dict:
+    """Whatever the scenario's metrics: did the flight stay finite, and did it touch the ground?
+
+    ``crashed``: the vehicle touched the ground (z <= 0) after it had been in the air, or the flight
+    went non-finite (nothing after that is known); ``crash_s``: when (first non-finite sample or first
+    contact); ``finite``: every logged value is finite."""
+    bad = ~np.all(np.isfinite(log), axis=1)
+    n_ok = int(np.argmax(bad)) if bad.any() else len(t)
+    zz = z[:n_ok]
+    airborne = np.maximum.accumulate(zz > 0.0) if zz.size else zz.astype(bool)
+    # contact after having been airborne (a flight that starts on the ground has not crashed yet)
+    hit = np.nonzero((zz <= 0.0) & np.concatenate([[False], airborne[:-1]]))[0] if zz.size else np.zeros(0, int)
+    first = [float(t[hit[0]])] if hit.size else []
+    if n_ok < len(t):
+        first.append(float(t[n_ok]))
+    return {"finite": n_ok == len(t), "crashed": bool(first), "crash_s": min(first) if first else None}
 
 
 def _fault_metrics(sc, t, pos, vel, err, ref) -> dict:

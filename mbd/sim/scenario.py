@@ -9,50 +9,84 @@ scenario and seed. Unknown keys and bad values are rejected naming the key.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import mbd.models
+from mbd.models.common import ACC_RANGE_M_S2, POS_RANGE_M, VEL_RANGE_M_S
+from mbd.models.parameters import load_vehicle
+from mbd.models.vehicle import VEHICLE, VEHICLE_PARAMS
+
 from mbd.core.errors import ModelError
 from mbd.core.paramfile import read_toml
+from mbd.core.paramset import TRUTH, ParamSpace
 
 SCENARIO_DIR = Path(mbd.models.__file__).resolve().parent / "scenarios"
 
 # Schema: key -> (type, validator description, check)
 _NUM = (int, float)
 
+# Bounds that keep a scenario physical and its signals inside what the models accept: positions
+# within the controllers' input range and above the ground (z up, the ground at z = 0); forces far
+# beyond any gust on a 0.75 kg vehicle (4 F_max = 26 N) but finite; sensor errors far beyond any real
+# sensor yet inside the controllers' input ranges (models/common.py).
+POS_XY_M, POS_Z_M = 10000.0, 10000.0
+FORCE_N = 100.0
+NOISE_MAX = {"position": 100.0, "velocity": 10.0, "attitude": 1.0, "gyro": 10.0, "accel": 50.0}
+NOISE_UNITS = {"position": "m", "velocity": "m/s", "attitude": "rad", "gyro": "rad/s", "accel": "m/s^2"}
+REF_LIMITS = {"pos": POS_RANGE_M, "vel": VEL_RANGE_M_S, "acc": ACC_RANGE_M_S2}
+_TRUTH_SPACE = ParamSpace.of(VEHICLE_PARAMS, (), ())
+MIN_WINDOW_S = 0.01        # at least a few logged samples (the log runs at 400 Hz)
+NAME_RE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_@.-]{0,63}")
+NAME_ALLOWED = ("1-64 letters, digits and _ @ . -, not starting with . or - "
+                "(it names the output files: no path)")
 
-def _vec(n):
-    return ("list", n)
+
+def _vec(n, lo=-math.inf, hi=math.inf, unit=""):
+    return ("list", n, lo, hi, unit)
+
+
+POSITION = ("position",)
 
 
 SCHEMA: dict[str, Any] = {
-    "name": str, "title": str, "paper_section": str, "duration_s": ("num", 0.02, 3600.0),
+    "name": "name", "title": str, "paper_section": str, "duration_s": ("num", 0.02, 3600.0),
     "seed": ("int", 0, 2**32 - 1), "description": str, "plant_overrides": dict,
-    "start": {"position_m": _vec(3), "yaw_rad": ("num", -math.pi, math.pi)},
+    "start": {"position_m": POSITION, "yaw_rad": ("num", -math.pi, math.pi)},
     "reference": {"kind": ("enum", ("hold", "spiral", "steps", "circle")),
-                  "position_m": _vec(3), "yaw_rad": ("num", -math.pi, math.pi),
+                  "position_m": POSITION, "yaw_rad": ("num", -math.pi, math.pi),
                   "amplitude_m_per_s": ("num", 0.0, 10.0), "omega_rad_s": ("num", 0.0, 50.0),
-                  "radius_m": ("num", 0.0, 1000.0), "height_m": ("num", -100.0, 10000.0),
+                  "radius_m": ("num", 0.0, 1000.0), "height_m": ("num", 0.0, POS_Z_M),
                   "start_s": ("num", 0.0, 3600.0), "ramp_s": ("num", 0.0, 3600.0),
                   "steps": "steps"},
-    "gust": {"enabled": bool, "mean_N": _vec(3), "amplitude_N": _vec(3), "omega_rad_s": ("num", 0.0, 100.0),
-             "random_N": ("num", 0.0, 100.0), "hold_s": ("num", 0.0005, 100.0)},
+    "gust": {"enabled": bool, "mean_N": _vec(3, -FORCE_N, FORCE_N, "N"),
+             "amplitude_N": _vec(3, -FORCE_N, FORCE_N, "N"), "omega_rad_s": ("num", 0.0, 100.0),
+             "random_N": ("num", 0.0, FORCE_N), "hold_s": ("num", 0.0005, 100.0)},
     "motor_fault": "faults",
     "payload": "payloads",
-    "sensors": {"preset": ("enum", ("none", "gps")), "position": "noise", "velocity": "noise",
-                "attitude": "noise", "gyro": "noise", "accel": "noise"},
-    "metrics": {"window_s": _vec(2), "fault_metrics": bool, "track_loss_m": ("num", 0.01, 1000.0),
+    "sensors": {"preset": ("enum", ("none", "gps")), **{g: ("noise", g) for g in NOISE_MAX}},
+    "metrics": {"window_s": _vec(2, 0.0, 3600.0, "s"), "fault_metrics": bool, "track_loss_m": ("num", 0.01, 1000.0),
                 "settle_pos_m": ("num", 0.001, 100.0), "settle_vel_m_s": ("num", 0.001, 100.0)},
     "sweep": {"motor_off_s": "numlist"},
 }
-NOISE_KEYS = {"std": _vec(3), "offset": _vec(3), "hold_s": ("num", 0.0005, 10.0), "tau_s": ("num", 0.0, 100.0)}
+
+
+def noise_keys(group: str) -> dict:
+    top, unit = NOISE_MAX[group], NOISE_UNITS[group]
+    return {"std": _vec(3, 0.0, top, unit), "offset": _vec(3, -top, top, unit), "hold_s": ("num", 0.0005, 10.0),
+            "tau_s": ("num", 0.0, 100.0)}
+
+
 FAULT_KEYS = {"start_s": ("num", 0.0, 3600.0), "duration_s": ("num", 0.0, 3600.0), "motors": "motors"}
-PAYLOAD_KEYS = {"time_s": ("num", 0.0, 3600.0), "mass_kg": ("num", -100.0, 100.0)}
-STEP_KEYS = {"time_s": ("num", 0.0, 3600.0), "position_m": _vec(3), "yaw_rad": ("num", -math.pi, math.pi)}
+PAYLOAD_KEYS = {"time_s": ("num", 0.0, 3600.0), "mass_kg": ("num", -50.0, 50.0)}
+STEP_KEYS = {"time_s": ("num", 0.0, 3600.0), "position_m": POSITION, "yaw_rad": ("num", -math.pi, math.pi)}
+# keys every entry of an array of tables must have
+REQUIRED = {"faults": ("start_s", "duration_s", "motors"), "payloads": ("time_s", "mass_kg"), "steps": ("time_s",)}
 
 # GPS-like errors of the paper's HIL (its Sec. 4.1: "noise and offsets ... GPS"):
 # std, constant offset, sample-and-hold interval (the sensor's rate) and the
@@ -77,10 +111,23 @@ def _bad(where, msg):
     raise ModelError(f"{where}: {msg}")
 
 
+def _finite(v) -> bool:
+    """A real number (no bool) that is finite; a TOML integer too large for a float is not."""
+    if isinstance(v, bool) or not isinstance(v, _NUM):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
 def _check_value(where: str, spec, val):
     if spec is str:
         if not isinstance(val, str):
             _bad(where, f"must be a string, got {val!r}")
+    elif spec == "name":
+        if not isinstance(val, str) or not NAME_RE.fullmatch(val):
+            _bad(where, f"= {val!r}; allowed: {NAME_ALLOWED}")
     elif spec is bool:
         if not isinstance(val, bool):
             _bad(where, f"must be true or false, got {val!r}")
@@ -88,11 +135,11 @@ def _check_value(where: str, spec, val):
         if not isinstance(val, dict):
             _bad(where, "must be a table")
         for k, v in val.items():
-            if isinstance(v, bool) or not isinstance(v, _NUM) or not math.isfinite(v):
+            if not _finite(v):
                 _bad(f"{where}.{k}", f"must be a finite number, got {v!r}")
     elif isinstance(spec, dict):
         if not isinstance(val, dict):
-            _bad(where, f"must be a table with keys {sorted(spec)}")
+            _bad(where, f"must be a table with keys {', '.join(sorted(spec))}")
         for k, v in val.items():
             if k not in spec:
                 _bad(f"{where}.{k}", f"unknown key (allowed: {', '.join(sorted(spec))})")
@@ -103,26 +150,37 @@ def _check_value(where: str, spec, val):
             _bad(where, "must be an array of tables ([[...]])")
         for i, e in enumerate(val):
             _check_value(f"{where}[{i}]", keys, e)
-    elif spec == "noise":
-        _check_value(where, NOISE_KEYS, val)
+            for req in REQUIRED[spec]:
+                if req not in e:
+                    _bad(f"{where}[{i}]", f"missing key '{req}' (needed: {', '.join(REQUIRED[spec])})")
+    elif isinstance(spec, tuple) and spec[0] == "noise":
+        _check_value(where, noise_keys(spec[1]), val)
     elif spec == "motors":
-        if not isinstance(val, list) or not val or not all(isinstance(m, int) and 1 <= m <= 4 for m in val):
+        if not isinstance(val, list) or not val or not all(
+                isinstance(m, int) and not isinstance(m, bool) and 1 <= m <= 4 for m in val):
             _bad(where, f"must be a non-empty list of motor numbers 1..4, got {val!r}")
     elif spec == "numlist":
-        if not isinstance(val, list) or not val or not all(
-                isinstance(v, _NUM) and not isinstance(v, bool) and 0 <= v <= 100 for v in val):
+        if not isinstance(val, list) or not val or not all(_finite(v) and 0 <= v <= 100 for v in val):
             _bad(where, f"must be a non-empty list of numbers in 0 .. 100, got {val!r}")
+    elif spec == POSITION:
+        if not isinstance(val, list) or len(val) != 3 or not all(_finite(v) for v in val):
+            _bad(where, f"must be a list of 3 finite numbers [x, y, z] in m, got {val!r}")
+        if not (abs(val[0]) <= POS_XY_M and abs(val[1]) <= POS_XY_M and 0.0 <= val[2] <= POS_Z_M):
+            below = " (below the ground: z is up, the ground is at z = 0)" if val[2] < 0 else ""
+            _bad(where, f"= {val!r}{below}; allowed: |x|, |y| <= {POS_XY_M:g} m and 0 <= z <= {POS_Z_M:g} m")
     elif isinstance(spec, tuple) and spec[0] == "list":
-        if (not isinstance(val, list) or len(val) != spec[1]
-                or not all(isinstance(v, _NUM) and not isinstance(v, bool) and math.isfinite(v) for v in val)):
-            _bad(where, f"must be a list of {spec[1]} finite numbers, got {val!r}")
+        n, lo, hi, unit = spec[1:]
+        if not isinstance(val, list) or len(val) != n or not all(_finite(v) for v in val):
+            _bad(where, f"must be a list of {n} finite numbers, got {val!r}")
+        if not all(lo <= v <= hi for v in val):
+            _bad(where, f"= {val!r}; allowed: each in {lo:g} .. {hi:g} {unit}".rstrip())
     elif isinstance(spec, tuple) and spec[0] in ("num", "int"):
         lo, hi = spec[1], spec[2]
-        ok_type = isinstance(val, int) if spec[0] == "int" else isinstance(val, _NUM)
-        if isinstance(val, bool) or not ok_type or not math.isfinite(val) or not lo <= val <= hi:
+        ok_type = (isinstance(val, int) if spec[0] == "int" else isinstance(val, _NUM)) and not isinstance(val, bool)
+        if not ok_type or not (isinstance(val, int) or _finite(val)) or not lo <= val <= hi:
             _bad(where, f"= {val!r}; allowed: {'an integer' if spec[0] == 'int' else 'a number'} in {lo} .. {hi}")
     elif isinstance(spec, tuple) and spec[0] == "enum":
-        if val not in spec[1]:
+        if not isinstance(val, str) or val not in spec[1]:
             _bad(where, f"= {val!r}; allowed: {', '.join(spec[1])}")
     else:  # pragma: no cover - schema error
         raise AssertionError(spec)
@@ -166,6 +224,9 @@ class Scenario:
 
 
 def parse_scenario(data: dict, where: str) -> Scenario:
+    """A checked scenario, or ModelError naming ``where``, the key and what is allowed."""
+    if not isinstance(data, dict):
+        _bad(where, "must be a table of scenario keys")
     for k in data:
         if k not in SCHEMA:
             _bad(f"{where}: '{k}'", f"unknown key (allowed: {', '.join(sorted(SCHEMA))})")
@@ -174,27 +235,111 @@ def parse_scenario(data: dict, where: str) -> Scenario:
             _bad(where, f"missing key '{req}'")
     for k, v in data.items():
         _check_value(f"{where}: {k}", SCHEMA[k], v)
-    for i, f in enumerate(data.get("motor_fault", [])):
-        for req in FAULT_KEYS:
-            if req not in f:
-                _bad(f"{where}: motor_fault[{i}]", f"missing key '{req}'")
+    sc = Scenario(data["name"], data.get("title", data["name"]), data, None,
+                  float(data["duration_s"]), int(data.get("seed", 0)))
+    _check_setup(sc, where)
+    return sc
+
+
+def _check_setup(sc: Scenario, where: str) -> None:
+    """What the schema cannot see: events inside the flight, a metrics window that holds samples, a
+    sweep with a fault to vary, a reference the controllers accept, a truth plant that exists, a
+    positive total mass at every instant."""
+    data, T = sc.data, sc.duration_s
     ref = data.get("reference", {})
     if ref.get("kind") == "steps" and not ref.get("steps"):
         _bad(f"{where}: reference", "kind 'steps' needs [[reference.steps]]")
-    return Scenario(data["name"], data.get("title", data["name"]), data, None,
-                    float(data["duration_s"]), int(data.get("seed", 0)))
+    events = [(f"motor_fault[{i}].start_s", f["start_s"]) for i, f in enumerate(data.get("motor_fault", []))]
+    events += [(f"payload[{i}].time_s", e["time_s"]) for i, e in enumerate(data.get("payload", []))]
+    events += [(f"reference.steps[{i}].time_s", e["time_s"]) for i, e in enumerate(ref.get("steps", []))]
+    if ref.get("kind") in ("spiral", "circle") and "start_s" in ref:
+        events.append(("reference.start_s", ref["start_s"]))
+    for key, t in events:
+        if t >= T:
+            _bad(f"{where}: {key}", f"= {t!r} is not inside the flight (allowed: 0 <= t < duration_s = {T:g} s)")
+    if "window_s" in data.get("metrics", {}):
+        lo, hi = data["metrics"]["window_s"]
+        if not (0.0 <= lo and lo + MIN_WINDOW_S <= hi <= T):
+            _bad(f"{where}: metrics.window_s", f"= {[lo, hi]!r} is not a window of the flight (allowed: "
+                                               f"0 <= start, start + {MIN_WINDOW_S:g} s <= end <= duration_s = {T:g} s)")
+    if "sweep" in data and not sc.faults:
+        _bad(f"{where}: sweep", "a sweep varies the first [[motor_fault]]'s duration_s: add a [[motor_fault]]")
+    _check_reference(sc, where)
+    truth = truth_values(sc, where)
+    check_mass(sc, truth["m"], where)
+
+
+def _check_reference(sc: Scenario, where: str) -> None:
+    """The reference stays inside the controllers' input ranges over the whole flight (sampled at 100 Hz,
+    with the flight's last instant)."""
+    if sc.data.get("reference", {}).get("kind", "hold") not in ("spiral", "circle"):
+        return
+    t = np.append(np.arange(0.0, sc.duration_s, 0.01), sc.duration_s)
+    r = reference(sc, t)
+    kind = sc.data["reference"]["kind"]
+    for key, lim, unit, what in (("pos", REF_LIMITS["pos"], "m", "position"), ("vel", REF_LIMITS["vel"], "m/s", "speed"),
+                                 ("acc", REF_LIMITS["acc"], "m/s^2", "acceleration")):
+        peak = float(np.max(np.abs(r[key])))
+        if not peak <= lim:
+            _bad(f"{where}: reference", f"the {kind} reaches a {what} of {peak:.3g} {unit} within the flight "
+                                        f"(allowed: at most {lim:g} {unit}, the controllers' input range)")
+
+
+@lru_cache(maxsize=1)
+def _vehicle() -> tuple:
+    return tuple(sorted(load_vehicle().items()))
+
+
+def truth_values(sc: Scenario, where: str | None = None) -> dict[str, float]:
+    """The truth plant of ``sc`` by plain name: the vehicle file with the scenario's ``plant_overrides``
+    (each checked against the truth-plant table: known key, unit range)."""
+    where = where or (str(sc.path) if sc.path else f"scenario '{sc.name}'")
+    out = dict(_vehicle())
+    for k, v in sc.data.get("plant_overrides", {}).items():
+        out[k] = _TRUTH_SPACE.parse(f"{TRUTH}.{k}", v, f"{where}: plant_overrides")
+    return out
+
+
+def check_mass(sc: Scenario, m_kg: float, where: str) -> None:
+    """The vehicle's mass plus every payload change so far stays within the mass the plant allows."""
+    prm = VEHICLE["m"]
+    total = m_kg
+    for i, e in sorted(enumerate(sc.data.get("payload", [])), key=lambda ie: ie[1]["time_s"]):
+        total += e["mass_kg"]
+        if not prm.lo <= total <= prm.hi:
+            _bad(f"{where}: payload[{i}].mass_kg", f"= {e['mass_kg']!r} makes the total mass {total:g} kg at "
+                                                   f"t = {e['time_s']:g} s (vehicle {m_kg:g} kg; allowed: a total "
+                                                   f"of {prm.lo:g} .. {prm.hi:g} kg)")
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = SCENARIO_DIR / f"{name_or_path}.toml"
+    """A scenario by name (models/scenarios/<name>.toml) or by the path of a .toml file."""
+    text = str(name_or_path)
+    known = list_scenarios()
+    if text in known:
+        path = SCENARIO_DIR / f"{text}.toml"
+    elif Path(text).suffix:
+        path = Path(text)
+    else:
+        raise ModelError(f"scenario '{text}' not found (known: {', '.join(known)}; or the path of a .toml file)")
     if not path.exists():
-        known = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")))
-        raise ModelError(f"scenario '{name_or_path}' not found (known: {known})")
+        raise ModelError(f"scenario '{text}' not found (known: {', '.join(known)}; or the path of a .toml file)")
     sc = parse_scenario(read_toml(path), str(path))
     sc.path = path
     return sc
+
+
+def load_scenarios(names) -> list[Scenario]:
+    """Every scenario of a run, checked up front; two with one ``name`` would write the same outputs."""
+    out, seen = [], {}
+    for n in names:
+        sc = load_scenario(n)
+        if sc.name in seen:
+            raise ModelError(f"{n}: scenario name '{sc.name}' is also the name of {seen[sc.name]} "
+                             f"(each scenario of a run needs its own name: it names the output files)")
+        seen[sc.name] = n
+        out.append(sc)
+    return out
 
 
 def list_scenarios() -> list[str]:

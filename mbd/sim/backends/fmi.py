@@ -29,7 +29,7 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
 from mbd.codegen.describe import Variant, controller_prefix, plant_prefix
-from mbd.codegen.fmu.build import build_fmus
+from mbd.codegen.fmu.build import write_fmus
 from mbd.codegen.generate import tree
 from mbd.core.compose import LoopLayout
 from mbd.core.errors import ModelError
@@ -173,7 +173,7 @@ class FmiCosim:
             raise ModelError(f"{t.root}/description.json: loop {lp.name} is not the simulator's: run `make codegen`")
         t0 = time.perf_counter()
         self._dir = tempfile.TemporaryDirectory(prefix="mbd-fmu-")   # removed with the backend
-        paths = build_fmus(Path(self._dir.name), versions=(self.version,), prefixes=(self.ctrl_prefix, self.plant_desc.prefix),
+        paths = write_fmus(Path(self._dir.name), versions=(self.version,), prefixes=(self.ctrl_prefix, self.plant_desc.prefix),
                            tree=t, echo=lambda *a: None)
         self.compile_s = time.perf_counter() - t0
         self.fmus = (paths[(self.ctrl_prefix, self.version)], paths[(self.plant_desc.prefix, self.version)])
