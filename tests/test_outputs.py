@@ -205,9 +205,10 @@ def test_fallback_swap_killed_between_its_renames_is_restored_by_the_next_run(tm
 
 
 def test_the_loser_of_a_race_on_the_swap_succeeds_too(tmp_path):
-    """Two runs into one new folder: the one that swaps second finds the folder made meanwhile."""
+    """Two runs into one new folder: the one that swaps second finds the folder made meanwhile (it died
+    with `OSError: Directory not empty`)."""
     out = tmp_path / "o"
-    slow = write(out, "slow", wait_for="before-swap", pause_s=4)
+    slow = write(out, "slow", wait_for="before-create", pause_s=4)     # it has seen no folder there
     write(out, "fast")
     assert version_of(out) == "fast"
     slow.wait(timeout=60)

@@ -26,7 +26,7 @@ build cache):
   0700 folders and 0600 files, which other users of a shared machine could not read.
 
 Test hooks (environment): ``MBD_TEST_SWAP_PAUSE=<step>:<seconds>`` prints ``mbd-test: paused at
-<step>`` on stderr and sleeps at that step (``before-swap``, ``after-exchange``, ``between-renames``)
+<step>`` on stderr and sleeps at that step (``before-swap``, ``before-create``, ``after-exchange``, ``between-renames``)
 so that a test can SIGKILL the process there; ``MBD_TEST_SWAP_FALLBACK=1`` forces the fallback.
 """
 from __future__ import annotations
@@ -291,6 +291,7 @@ def swap_in(tmp: Path, out: Path, kind: str | None = None) -> None:
         for _ in range(20):            # each retry follows a concurrent run that created or swapped ``out``
             target = check_out(out, kind)
             if not os.path.lexists(target):
+                _pause("before-create")
                 try:
                     if not _rename2(tmp, target, _RENAME_NOREPLACE):
                         os.rename(tmp, target)     # onto nothing (or, racing, an empty folder)
