@@ -28,6 +28,8 @@ from mbd.codegen.generate import Tree, committed
 from mbd.codegen.render import ROOT
 from mbd.codegen.target.toolchain import TARGET_FLAGS, ToolMissing, compiler_version, require_cross, run  # noqa: F401
 
+from mbd.core.fsutil import output_dir
+
 BUILD = ROOT / "build" / "cross"
 # -O2 as the generated Makefile; sections per function so that firmware links only what it calls
 CFLAGS = ("-O2", "-ffunction-sections", "-fdata-sections", "-fstack-usage", "-fcallgraph-info=su")
@@ -212,15 +214,20 @@ def render(rep: dict) -> str:
 
 
 def run_cross(out: Path | str = BUILD, controllers=None, quiet: bool = False) -> dict:
-    """Build every float controller for the target; write and print the size and stack report."""
+    """Build every float controller for the target; write and print the size and stack report. The
+    libraries, headers, objects and reports are built in a temporary folder and swapped in whole."""
     out = Path(out)
     tree = committed()
-    libs = [report_lib(build_lib(p, out, tree)) for p in (controllers or float_controllers(tree))]
-    rep = {"compiler": compiler_version(), "flags": list(TARGET_FLAGS) + list(CFLAGS), "libraries": libs}
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "report.json").write_text(json.dumps(rep, indent=1) + "\n")
-    text = render(rep)
-    (out / "REPORT.md").write_text(text)
+    with output_dir(out, "cross") as tmp:
+        libs = [report_lib(build_lib(p, tmp, tree)) for p in (controllers or float_controllers(tree))]
+        final = out.resolve()
+        for lib in libs:       # name the library where it will be, not where it was built
+            name = Path(lib["library"]).name
+            lib["library"] = str((final / name).relative_to(ROOT)) if final.is_relative_to(ROOT) else str(final / name)
+        rep = {"compiler": compiler_version(), "flags": list(TARGET_FLAGS) + list(CFLAGS), "libraries": libs}
+        (tmp / "report.json").write_text(json.dumps(rep, indent=1) + "\n")
+        text = render(rep)
+        (tmp / "REPORT.md").write_text(text)
     if not quiet:
         print(text)
         print(f"wrote {out / 'REPORT.md'} and {out / 'report.json'}")

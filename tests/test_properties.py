@@ -93,7 +93,8 @@ SHAPED_DOCS = st.fixed_dictionaries(
     optional={k: from_spec(v, junk=False) for k, v in SCHEMA.items() if k not in ("name", "duration_s", "seed")})
 # now and then a required key dropped or an unknown key added
 SCENARIO_DOCS = st.tuples(_DOCS, st.integers(0, 15), JUNK).map(
-    lambda d: {k: v for k, v in d[0].items() if not (d[1] == 7 and k == "name")} | ({"bogus": d[2]} if d[1] == 9 else {}))
+    lambda d: ({k: v for k, v in d[0].items() if not (d[1] == 7 and k == "name")}
+               | ({"bogus": d[2]} if d[1] == 9 else {})))
 
 
 @settings(max_examples=300, **SETTINGS)
@@ -186,9 +187,10 @@ def _all_keys():
 
 
 SWITCH_KEYS = sorted({k for c in ("pid", "tde") for k, p in space(c).table.items() if p.kind == "switch"})
-SET_KEYS = st.one_of(st.sampled_from(_all_keys()), st.sampled_from(SWITCH_KEYS), st.sampled_from(["m_bar", "truth", "nominal.", "=", " ", ""]),
-                     st.text(max_size=10))
-SET_VALUES = st.one_of(st.sampled_from(LITERALS + ["", " ", "=", "euler_vector", "body_rates", "1.0", "-0", "1" * 5000]),
+SET_KEYS = st.one_of(st.sampled_from(_all_keys()), st.sampled_from(SWITCH_KEYS),
+                     st.sampled_from(["m_bar", "truth", "nominal.", "=", " ", ""]), st.text(max_size=10))
+SET_VALUES = st.one_of(st.sampled_from(LITERALS + ["", " ", "=", "euler_vector", "body_rates", "1.0", "-0",
+                                                   "1" * 5000]),
                        st.floats().map(repr), st.integers(-3, 3).map(str), st.text(max_size=8),
                        st.from_regex(r"\A[-+ ]{0,2}[0-9\u00b2\u0663\uff11]{1,3}\Z"))   # digits of other scripts
 GOOD_KEYS = st.one_of(st.sampled_from(_all_keys()), st.sampled_from(SWITCH_KEYS))

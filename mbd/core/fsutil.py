@@ -26,8 +26,9 @@ build cache):
   0700 folders and 0600 files, which other users of a shared machine could not read.
 
 Test hooks (environment): ``MBD_TEST_SWAP_PAUSE=<step>:<seconds>`` prints ``mbd-test: paused at
-<step>`` on stderr and sleeps at that step (``before-swap``, ``before-create``, ``after-exchange``, ``between-renames``)
-so that a test can SIGKILL the process there; ``MBD_TEST_SWAP_FALLBACK=1`` forces the fallback.
+<step>`` on stderr and sleeps at that step (``before-swap``, ``before-create``, ``after-exchange``,
+``between-renames``) so that a test can SIGKILL the process there; ``MBD_TEST_SWAP_FALLBACK=1`` forces
+the fallback.
 """
 from __future__ import annotations
 

@@ -260,8 +260,9 @@ def _check_setup(sc: Scenario, where: str) -> None:
     if "window_s" in data.get("metrics", {}):
         lo, hi = data["metrics"]["window_s"]
         if not (0.0 <= lo and lo + MIN_WINDOW_S <= hi <= T):
-            _bad(f"{where}: metrics.window_s", f"= {[lo, hi]!r} is not a window of the flight (allowed: "
-                                               f"0 <= start, start + {MIN_WINDOW_S:g} s <= end <= duration_s = {T:g} s)")
+            _bad(f"{where}: metrics.window_s",
+                 f"= {[lo, hi]!r} is not a window of the flight (allowed: 0 <= start, "
+                 f"start + {MIN_WINDOW_S:g} s <= end <= duration_s = {T:g} s)")
     if "sweep" in data and not sc.faults:
         _bad(f"{where}: sweep", "a sweep varies the first [[motor_fault]]'s duration_s: add a [[motor_fault]]")
     _check_reference(sc, where)
@@ -277,9 +278,8 @@ def _check_reference(sc: Scenario, where: str) -> None:
     t = np.append(np.arange(0.0, sc.duration_s, 0.01), sc.duration_s)
     r = reference(sc, t)
     kind = sc.data["reference"]["kind"]
-    for key, lim, unit, what in (("pos", REF_LIMITS["pos"], "m", "position"), ("vel", REF_LIMITS["vel"], "m/s", "speed"),
-                                 ("acc", REF_LIMITS["acc"], "m/s^2", "acceleration")):
-        peak = float(np.max(np.abs(r[key])))
+    for key, unit, what in (("pos", "m", "position"), ("vel", "m/s", "speed"), ("acc", "m/s^2", "acceleration")):
+        peak, lim = float(np.max(np.abs(r[key]))), REF_LIMITS[key]
         if not peak <= lim:
             _bad(f"{where}: reference", f"the {kind} reaches a {what} of {peak:.3g} {unit} within the flight "
                                         f"(allowed: at most {lim:g} {unit}, the controllers' input range)")

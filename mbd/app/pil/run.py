@@ -50,6 +50,7 @@ from mbd.codegen.render import ROOT
 from mbd.codegen.target.program import NEWLIB_HOST_FLAGS, build_host, build_target, elf_symbols, newlib_host
 from mbd.codegen.target.replay import run_host, run_target
 from mbd.codegen.target.toolchain import QEMU, QEMU_ARGS, ToolMissing, compiler_version, require, run
+from mbd.core.fsutil import atomic_write_text
 
 BUILD = ROOT / "build" / "pil"
 # scenario, seconds replayed from t = 0 (the controller state must be the one of the flight)
@@ -156,9 +157,11 @@ def run_pil(out: Path | str = BUILD, controllers=("tde", "pid"), quiet: bool = F
     res = session(out, controllers, log=(lambda *a: None) if quiet else print)
     rep = res["report"]
     out = Path(out)
-    (out / "report.json").write_text(json.dumps(rep, indent=1) + "\n")
+    # the build folder keeps the extracted newlib sources between runs (not swapped whole); the reports
+    # are replaced atomically one by one
+    atomic_write_text(out / "report.json", json.dumps(rep, indent=1) + "\n")
     text = render(rep)
-    (out / "REPORT.md").write_text(text)
+    atomic_write_text(out / "REPORT.md", text)
     if not quiet:
         print(text)
         print(f"wrote {out / 'REPORT.md'} and {out / 'report.json'}")
