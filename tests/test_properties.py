@@ -146,7 +146,7 @@ LINES = st.one_of(
     st.sampled_from(KEYS).map(lambda k: f"[{k}]"),
     VALUE_TEXT.map(lambda v: f"value = {v}"),
     st.sampled_from(['unit = "kg"', 'unit = "1"', 'unit = "m"', "unit = 3", 'source = "x"', 'source = ""',
-                     "source = 1", 'note = "y"', "[[m]]", "m = 1", "[m.value]"]),
+                     "source = 1", 'note = "y"', "[[m]]", "m = 1", "[m.value]", '["m\\nx"]', '"a\\nb" = 1']),
     st.text(max_size=12))
 PARAM_TEXT = st.lists(LINES, max_size=14).map("\n".join)
 

@@ -7,7 +7,7 @@ import signal
 import sys
 from pathlib import Path
 
-from mbd.core.errors import ModelError
+from mbd.core.errors import ModelError, shown
 from mbd.core.paramset import parse_assignments
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.variants import VARIANT_DOCS, VARIANTS
@@ -163,11 +163,11 @@ def main(argv=None) -> int:
             for n in list_scenarios():
                 print(f"{n:18s} {load_scenario(n).title}")
     except ModelError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {shown(exc)}", file=sys.stderr)
         return 2
     except OSError as exc:
         # the file system refused (full, read-only, unwritable --out ...): one line, the old output is kept
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
+        print(f"error: {shown(where)}{shown(exc.strerror or exc)}", file=sys.stderr)
         return 2
     return 0

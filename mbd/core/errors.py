@@ -12,6 +12,13 @@ class ModelError(ValueError):
     """A model, a description or a user input is malformed (bad name, key, value, range)."""
 
 
+def shown(text: str) -> str:
+    """``text`` for a one-line message: as it is when printable, else with its escapes (a TOML key or a
+    --set key may hold a newline)."""
+    text = str(text)
+    return text if text.isprintable() else repr(text)[1:-1]
+
+
 def nearest(key: str, known, n: int = 3) -> list[str]:
     """Known keys closest to ``key``: those that end in ``.key`` first, then by spelling."""
     known = sorted(known)
@@ -31,4 +38,4 @@ def unknown_key(what: str, key: str, known) -> ModelError:
     near = nearest(key, known)
     known = sorted(known)
     hint = f"nearest: {', '.join(near)}" if near else f"known: {', '.join(known[:30])}" + (" ..." if len(known) > 30 else "")
-    return ModelError(f"{what}: unknown key '{key}' ({hint})")
+    return ModelError(f"{what}: unknown key '{shown(key)}' ({shown(hint)})")

@@ -20,7 +20,7 @@ import tomllib
 from pathlib import Path
 from typing import Mapping
 
-from mbd.core.errors import ModelError, unknown_key
+from mbd.core.errors import ModelError, shown, unknown_key
 from mbd.core.fsutil import atomic_write_text
 from mbd.core.params import Param
 
@@ -49,7 +49,7 @@ def _entries(data: dict, path: Path, prefix: str = ""):
     for key, val in data.items():
         qkey = f"{prefix}{key}"
         if not isinstance(val, dict):
-            raise ModelError(f"{path}: '{qkey}' must be a table with keys value, unit, source")
+            raise ModelError(f"{path}: '{shown(qkey)}' must be a table with keys value, unit, source")
         if set(val) & ENTRY_KEYS:
             yield qkey, val
         else:

@@ -22,7 +22,7 @@ from mbd.models.common import ACC_RANGE_M_S2, POS_RANGE_M, VEL_RANGE_M_S
 from mbd.models.parameters import load_vehicle
 from mbd.models.vehicle import VEHICLE, VEHICLE_PARAMS
 
-from mbd.core.errors import ModelError
+from mbd.core.errors import ModelError, shown
 from mbd.core.paramfile import read_toml
 from mbd.core.paramset import TRUTH, ParamSpace
 
@@ -136,13 +136,13 @@ def _check_value(where: str, spec, val):
             _bad(where, "must be a table")
         for k, v in val.items():
             if not _finite(v):
-                _bad(f"{where}.{k}", f"must be a finite number, got {v!r}")
+                _bad(f"{where}.{shown(k)}", f"must be a finite number, got {v!r}")
     elif isinstance(spec, dict):
         if not isinstance(val, dict):
             _bad(where, f"must be a table with keys {', '.join(sorted(spec))}")
         for k, v in val.items():
             if k not in spec:
-                _bad(f"{where}.{k}", f"unknown key (allowed: {', '.join(sorted(spec))})")
+                _bad(f"{where}.{shown(k)}", f"unknown key (allowed: {', '.join(sorted(spec))})")
             _check_value(f"{where}.{k}", spec[k], v)
     elif spec in ("faults", "payloads", "steps"):
         keys = {"faults": FAULT_KEYS, "payloads": PAYLOAD_KEYS, "steps": STEP_KEYS}[spec]
@@ -229,7 +229,7 @@ def parse_scenario(data: dict, where: str) -> Scenario:
         _bad(where, "must be a table of scenario keys")
     for k in data:
         if k not in SCHEMA:
-            _bad(f"{where}: '{k}'", f"unknown key (allowed: {', '.join(sorted(SCHEMA))})")
+            _bad(f"{where}: '{shown(k)}'", f"unknown key (allowed: {', '.join(sorted(SCHEMA))})")
     for req in ("name", "duration_s"):
         if req not in data:
             _bad(where, f"missing key '{req}'")
@@ -316,14 +316,10 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """A scenario by name (models/scenarios/<name>.toml) or by the path of a .toml file."""
     text = str(name_or_path)
     known = list_scenarios()
-    if text in known:
-        path = SCENARIO_DIR / f"{text}.toml"
-    elif Path(text).suffix:
-        path = Path(text)
-    else:
-        raise ModelError(f"scenario '{text}' not found (known: {', '.join(known)}; or the path of a .toml file)")
-    if not path.exists():
-        raise ModelError(f"scenario '{text}' not found (known: {', '.join(known)}; or the path of a .toml file)")
+    path = SCENARIO_DIR / f"{text}.toml" if text in known else Path(text)
+    if text not in known and (not path.suffix or not path.exists()):
+        raise ModelError(f"scenario '{shown(text)}' not found (known: {', '.join(known)}; "
+                         f"or the path of a .toml file)")
     sc = parse_scenario(read_toml(path), str(path))
     sc.path = path
     return sc
