@@ -286,3 +286,22 @@ def test_run_bench_refuses_no_repeats():
 def test_the_scenario_dir_is_left_alone():
     """No output of any test lands beside the packaged scenarios (defect 1's absolute-path case)."""
     assert all(p.suffix == ".toml" for p in Path(SCENARIO_DIR).iterdir())
+
+
+def test_keys_holding_a_newline_still_give_one_line(tmp_path):
+    """Found by the property tests: a --set key or a quoted TOML key may hold a newline."""
+    from mbd.core.paramfile import load_params
+    from mbd.core.paramset import parse_assignments
+    from mbd.models.vehicle import VEHICLE
+    from mbd.sim.flights import apply_overrides, controller_values
+    p = tmp_path / "p.toml"
+    p.write_text('"a\\nb" = 1\n')
+    cases = [lambda: apply_overrides(controller_values(("pid",)), parse_assignments(["0\n0=0"])),
+             lambda: load_params(p, VEHICLE),
+             lambda: parse_scenario({"name": "x", "duration_s": 1.0, "a\nb": 1}, "s.toml"),
+             lambda: parse_scenario({"name": "x", "duration_s": 1.0, "gust": {"a\nb": 1}}, "s.toml"),
+             lambda: load_scenario("no\nsuch")]
+    for case in cases:
+        with pytest.raises(ModelError) as exc:
+            case()
+        assert "\n" not in str(exc.value) and "\\n" in str(exc.value), str(exc.value)
