@@ -217,9 +217,9 @@ def test_a_file_without_read_permission_gives_one_line(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("args, words", [
-    (("sil", "--seed", "-1"), ("--seed", "-1 is outside 0 .. 4294967295")),
-    (("sil", "--seed", "x"), ("--seed", "'x' is not an integer")),
-    (("bench", "--repeats", "0"), ("--repeats", "0 is outside 1 .. 1000")),
+    (("sil", "--seed", "-1"), ("--seed", "-1 is outside the allowed 0 .. 4294967295")),
+    (("sil", "--seed", "x"), ("--seed", "'x' is not an integer (allowed: 0 .. 4294967295)")),
+    (("bench", "--repeats", "0"), ("--repeats", "0 is outside the allowed 1 .. 1000")),
     (("sil", "--scenario", "no_such"), ("scenario 'no_such' not found",)),
     (("sil", "--controller", "lqr"), ("--controller 'lqr'",)),
 ])
@@ -239,7 +239,7 @@ def test_a_missing_c_compiler_gives_one_line(tmp_path):
 def test_an_unwritable_out_gives_one_line_before_any_flight(tmp_path):
     (tmp_path / "file").write_text("x")
     res = mbd("sil", "--scenario", "hover_gusts", "--out", str(tmp_path / "file" / "o"))
-    one_line_exit_2(res, "cannot create the folder")
+    one_line_exit_2(res, "file is a file, not a folder")
     assert (tmp_path / "file").read_text() == "x"
 
 
@@ -267,7 +267,7 @@ def test_a_full_disk_gives_one_line_and_keeps_the_old_output(tmp_path, monkeypat
 def test_tune_refuses_a_budget_without_a_search_and_keeps_the_gains_file(evals):
     before = hashlib.sha256(gains_file("tde").read_bytes()).hexdigest()
     res = mbd("tune", "--controller", "tde", "--evals", evals)
-    one_line_exit_2(res, "--evals", "allowed: 2 .. 1000000")
+    one_line_exit_2(res, "--evals", "allowed 2 .. 1000000 (the start and at least one candidate)")
     assert hashlib.sha256(gains_file("tde").read_bytes()).hexdigest() == before
 
 

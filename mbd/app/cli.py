@@ -23,20 +23,22 @@ def _controllers(s):
     return tuple(sorted(names, key=lambda n: list(CONTROLLERS).index(n) * -1))  # pid first
 
 
-def _int_in(lo: int, hi: int, what: str):
-    """An argparse type: an integer in lo .. hi (argparse turns the ValueError into its usage error, exit 2)."""
+def _int_in(lo: int, hi: int, why: str = ""):
+    """An argparse type: an integer in lo .. hi (argparse turns the error into its usage error, exit 2)."""
+    why = f" ({why})" if why else ""
+
     def parse(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not an integer (allowed: {what})") from None
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer (allowed: {lo} .. {hi}{why})") from None
         if not lo <= v <= hi:
-            raise argparse.ArgumentTypeError(f"{v} is outside {lo} .. {hi} (allowed: {what})")
+            raise argparse.ArgumentTypeError(f"{v} is outside the allowed {lo} .. {hi}{why}")
         return v
     return parse
 
 
-SEED = _int_in(0, 2**32 - 1, "a seed 0 .. 4294967295")
+SEED = _int_in(0, 2**32 - 1)
 
 
 def _incomplete(doc: dict, out) -> int:
@@ -97,13 +99,13 @@ def main(argv=None) -> int:
 
     tune = sub.add_parser("tune", help="tune both controllers with the same optimiser and budget")
     tune.add_argument("--controller", default="both")
-    tune.add_argument("--evals", type=_int_in(2, 10**6, "2 .. 1000000: the start and at least one candidate"),
+    tune.add_argument("--evals", type=_int_in(2, 10**6, "the start and at least one candidate"),
                       default=None, help="evaluations per controller (default: the committed budget)")
     tune.add_argument("--seed", type=SEED, default=0)
     tune.add_argument("--dry-run", action="store_true", help="do not write the gains files")
 
     bench = sub.add_parser("bench", help="benchmark the simulator (medians over repeats)")
-    bench.add_argument("--repeats", type=_int_in(1, 1000, "1 .. 1000"), default=5)
+    bench.add_argument("--repeats", type=_int_in(1, 1000), default=5)
     bench.add_argument("--scenario", default="paper")
 
     cg = sub.add_parser("codegen", help="generate the C controllers and plants into generated/ and build the "

@@ -225,6 +225,11 @@ def temp_dir_beside(out: Path, kind: str = "output") -> Path:
     """An empty temporary folder next to ``out`` for ``kind`` output (same file system, so the swap is a
     rename), after checking that ``out`` may be replaced and removing leftovers of killed runs."""
     target = check_out(out, kind)
+    above = target.parent
+    while not os.path.lexists(above) and above != above.parent:
+        above = above.parent
+    if not above.is_dir():
+        raise ModelError(f"--out {str(out)!r}: {above} is a file, not a folder")
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
