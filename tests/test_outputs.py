@@ -350,3 +350,22 @@ def test_a_stale_temporary_file_of_a_param_write_is_removed(tmp_path):
     stale.write_text("half")
     atomic_write_text(tmp_path / "gains.toml", "x = 1\n")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["gains.toml"]
+
+
+def test_folders_in_the_repository_build_folder_are_the_tools_own(tmp_path):
+    """build/ is ignored by git and removed by `make clean`: its folders of an mbd older than the markers
+    (build/fmu, build/cross) are replaced; the same folder elsewhere is refused."""
+    legacy = ROOT / "build" / f"legacy-test-{os.getpid()}"
+    legacy.mkdir(parents=True)
+    (legacy / "old.fmu").write_text("x")
+    try:
+        write(legacy, "new")
+        assert version_of(legacy) == "new"
+    finally:
+        import shutil
+        shutil.rmtree(legacy, ignore_errors=True)
+    elsewhere = tmp_path / "fmu"
+    elsewhere.mkdir()
+    (elsewhere / "old.fmu").write_text("x")
+    with pytest.raises(ModelError, match="was not made by mbd"):
+        fsutil.temp_dir_beside(elsewhere, "fmu")

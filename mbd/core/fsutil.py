@@ -7,7 +7,8 @@ build cache):
   (``.mbd-output``, naming the kind of output). ``--out`` may point at nothing, at an empty folder
   or at a folder with the marker of the same kind; anything else (a folder of the user's, a regular
   file, a symbolic link, ``.``, ``..``, the repository root, ``$HOME``, a folder that contains one of
-  them) is refused with a one-line ModelError before any work starts.
+  them) is refused with a one-line ModelError before any work starts. Inside the repository's
+  ``build/`` (the tool's own, removed by ``make clean``) folders from before the markers are replaced.
 - **Old or new at every instant, even under SIGKILL.** The new output is written into a hidden
   sibling ``.<name>.tmp-<pid>-<random>`` (same file system) and swapped in with one
   ``renameat2(RENAME_EXCHANGE)``: the old and the new folder trade places atomically, so ``out`` is
@@ -169,9 +170,12 @@ def check_out(out: Path, kind: str) -> Path:
             empty = not any(os.scandir(target))
         except OSError as exc:
             raise ModelError(f"--out {text!r}: cannot read it ({exc.strerror})") from None
-        if not empty:
+        # the repository's build/ is the tool's own (ignored by git, removed by `make clean`): its folders
+        # from before the markers are replaced; anywhere else a folder without the marker is the user's
+        if not empty and not target.is_relative_to(_REPO_ROOT / "build"):
             raise ModelError(f"--out {text!r}: exists and was not made by mbd (no {MARKER} marker); refusing to "
-                             f"replace it (allowed: a new or empty folder, or one made by mbd)")
+                             f"replace it (allowed: a new or empty folder, or one made by mbd; an output of an "
+                             f"mbd older than the markers has to be removed once by hand)")
     elif found != kind:
         raise ModelError(f"--out {text!r}: holds mbd {found} output, not {kind} output; refusing to replace it")
     return target
