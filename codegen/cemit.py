@@ -6,10 +6,11 @@ controllers instead read the fields of their input, state and parameter
 structs and write those of their outputs directly, one local per operation.
 Each operation is printed as CasADi prints it (``x*x`` for a square, ``2.*x``,
 ``fmin``, ``(c?x:0)``, ...), in the same order, so the double code computes
-bit for bit what the simulator's CasADi code computes. The float variant gets
-float functions (``sinf``) and float literals here, and comparisons for
-``fmin``/``fmax`` (library calls of about 40 instructions each on a Cortex-M4F;
-the same for ordered operands, and inputs are validated upstream).
+bit for bit what the simulator's CasADi code computes. ``fmin``/``fmax`` are
+comparisons, as CasADi's C89 form that the simulator compiles (library calls
+cost about 40 instructions each on a Cortex-M4F, a comparison a few; the same
+for ordered operands, and inputs are validated upstream). The float variant
+gets float functions (``sinf``) and float literals here.
 """
 from __future__ import annotations
 
@@ -101,11 +102,8 @@ def emit(fn: ca.Function, real: str, args: list[list[str]], results: list[list[s
         elif op == ca.OP_IF_ELSE_ZERO:
             e = f"({x[0]}?{x[1]}:{literal(0.0, real)})"
         elif op in (ca.OP_FMIN, ca.OP_FMAX):
-            if f32:
-                cmp = "<" if op == ca.OP_FMIN else ">"
-                e = f"({x[0]}{cmp}{x[1]} ? {x[0]} : {x[1]})"
-            else:
-                e = call("fmin" if op == ca.OP_FMIN else "fmax", x[0], x[1])
+            cmp = "<" if op == ca.OP_FMIN else ">"
+            e = f"({x[0]}{cmp}{x[1]} ? {x[0]} : {x[1]})"
         elif op in _UNARY_FN:
             e = call(_UNARY_FN[op], x[0])
         elif op in _BINARY_FN:

@@ -46,7 +46,7 @@ void euler_tick_rk4(const euler_state_t* x, const euler_inputs_t* in, const eule
     (void)p;
     (void)d;
     (void)x_next;
-    const double t0 = fmax(x->p_z, p->ge_z_min);
+    const double t0 = (x->p_z>p->ge_z_min ? x->p_z : p->ge_z_min);
     const double t1 = (16.0*t0);
     const double t2 = (t1*t0);
     const double t3 = (t2-d[0]);
@@ -72,7 +72,7 @@ void euler_tick_rk4(const euler_state_t* x, const euler_inputs_t* in, const eule
     const double t23 = (t22+in->gust_x);
     const double t24 = (p->c_friction*x->v_x);
     const double t25 = (-x->p_z);
-    const double t26 = fmax(t25, 0.0);
+    const double t26 = (t25>0.0 ? t25 : 0.0);
     const double t27 = (0.0<t26);
     const double t28 = (t24*t27);
     const double t29 = (t23-t28);
@@ -84,23 +84,23 @@ void euler_tick_rk4(const euler_state_t* x, const euler_inputs_t* in, const eule
     const double t35 = (x->v_x+t34);
     const double t36 = (0.00025*x->v_z);
     const double t37 = (x->p_z+t36);
-    const double t38 = fmax(t37, p->ge_z_min);
+    const double t38 = (t37>p->ge_z_min ? t37 : p->ge_z_min);
     const double t39 = (16.0*t38);
     const double t40 = (t39*t38);
     const double t41 = (t40-d[0]);
     const double t42 = (d[0]/t41);
     const double t43 = (p->ground_effect*t42);
     const double t44 = (1.0+t43);
-    const double t45 = fmax(in->cmd_F_1, 0.0);
-    const double t46 = fmin(t45, p->F_max);
+    const double t45 = (in->cmd_F_1>0.0 ? in->cmd_F_1 : 0.0);
+    const double t46 = (t45<p->F_max ? t45 : p->F_max);
     const double t47 = (t46*in->motor_on_1);
     const double t48 = (t47*p->thrust_scale_1);
     const double t49 = (t48-x->F_1);
     const double t50 = (t49*d[1]);
     const double t51 = (0.00025*t50);
     const double t52 = (x->F_1+t51);
-    const double t53 = fmax(in->cmd_F_2, 0.0);
-    const double t54 = fmin(t53, p->F_max);
+    const double t53 = (in->cmd_F_2>0.0 ? in->cmd_F_2 : 0.0);
+    const double t54 = (t53<p->F_max ? t53 : p->F_max);
     const double t55 = (t54*in->motor_on_2);
     const double t56 = (t55*p->thrust_scale_2);
     const double t57 = (t56-x->F_2);
@@ -108,8 +108,8 @@ void euler_tick_rk4(const euler_state_t* x, const euler_inputs_t* in, const eule
     const double t59 = (0.00025*t58);
     const double t60 = (x->F_2+t59);
     const double t61 = (t52+t60);
-    const double t62 = fmax(in->cmd_F_3, 0.0);
-    const double t63 = fmin(t62, p->F_max);
+    const double t62 = (in->cmd_F_3>0.0 ? in->cmd_F_3 : 0.0);
+    const double t63 = (t62<p->F_max ? t62 : p->F_max);
     const double t64 = (t63*in->motor_on_3);
     const double t65 = (t64*p->thrust_scale_3);
     const double t66 = (t65-x->F_3);
@@ -117,8 +117,8 @@ void euler_tick_rk4(const euler_state_t* x, const euler_inputs_t* in, const eule
     const double t68 = (0.00025*t67);
     const double t69 = (x->F_3+t68);
     const double t70 = (t61+t69);
-    const double t71 = fmax(in->cmd_F_4, 0.0);
-    const double t72 = fmin(t71, p->F_max);
+    const double t71 = (in->cmd_F_4>0.0 ? in->cmd_F_4 : 0.0);
+    const double t72 = (t71<p->F_max ? t71 : p->F_max);
     const double t73 = (t72*in->motor_on_4);
     const double t74 = (t73*p->thrust_scale_4);
     const double t75 = (t74-x->F_4);
@@ -148,7 +148,7 @@ void euler_tick_rk4(const euler_state_t* x, const euler_inputs_t* in, const eule
     const double t99 = (t98+in->gust_x);
     const double t100 = (p->c_friction*t33);
     const double t101 = (-t37);
-    const double t102 = fmax(t101, 0.0);
+    const double t102 = (t101>0.0 ? t101 : 0.0);
     const double t103 = (0.0<t102);
     const double t104 = (t100*t103);
     const double t105 = (t99-t104);
@@ -167,7 +167,7 @@ void euler_tick_rk4(const euler_state_t* x, const euler_inputs_t* in, const eule
     const double t118 = (p->c_ground*x->v_z);
     const double t119 = (t118*t27);
     const double t120 = (t117-t119);
-    const double t121 = fmax(t120, 0.0);
+    const double t121 = (t120>0.0 ? t120 : 0.0);
     const double t122 = (t116+t121);
     const double t123 = (t122/t30);
     const double t124 = (t123-p->g);
@@ -175,7 +175,7 @@ void euler_tick_rk4(const euler_state_t* x, const euler_inputs_t* in, const eule
     const double t126 = (x->v_z+t125);
     const double t127 = (0.00025*t126);
     const double t128 = (x->p_z+t127);
-    const double t129 = fmax(t128, p->ge_z_min);
+    const double t129 = (t128>p->ge_z_min ? t128 : p->ge_z_min);
     const double t130 = (16.0*t129);
     const double t131 = (t130*t129);
     const double t132 = (t131-d[0]);
@@ -248,7 +248,7 @@ void euler_tick_rk4(const euler_state_t* x, const euler_inputs_t* in, const eule
     const double t199 = (t198+in->gust_x);
     const double t200 = (p->c_friction*t108);
     const double t201 = (-t128);
-    const double t202 = fmax(t201, 0.0);
+    const double t202 = (t201>0.0 ? t201 : 0.0);
     const double t203 = (0.0<t202);
     const double t204 = (t200*t203);
     const double t205 = (t199-t204);
@@ -321,7 +321,7 @@ void euler_tick_rk4(const euler_state_t* x, const euler_inputs_t* in, const eule
     const double t270 = (p->c_ground*t126);
     const double t271 = (t270*t103);
     const double t272 = (t269-t271);
-    const double t273 = fmax(t272, 0.0);
+    const double t273 = (t272>0.0 ? t272 : 0.0);
     const double t274 = (t268+t273);
     const double t275 = (t274/t30);
     const double t276 = (t275-p->g);
@@ -339,7 +339,7 @@ void euler_tick_rk4(const euler_state_t* x, const euler_inputs_t* in, const eule
     const double t288 = (p->c_ground*t278);
     const double t289 = (t288*t203);
     const double t290 = (t287-t289);
-    const double t291 = fmax(t290, 0.0);
+    const double t291 = (t290>0.0 ? t290 : 0.0);
     const double t292 = (t286+t291);
     const double t293 = (t292/t30);
     const double t294 = (t293-p->g);
@@ -355,7 +355,7 @@ void euler_tick_rk4(const euler_state_t* x, const euler_inputs_t* in, const eule
     const double t303 = (t301+t302);
     const double t304 = (0.0005*t278);
     const double t305 = (x->p_z+t304);
-    const double t306 = fmax(t305, p->ge_z_min);
+    const double t306 = (t305>p->ge_z_min ? t305 : p->ge_z_min);
     const double t307 = (16.0*t306);
     const double t308 = (t307*t306);
     const double t309 = (t308-d[0]);
@@ -428,7 +428,7 @@ void euler_tick_rk4(const euler_state_t* x, const euler_inputs_t* in, const eule
     const double t376 = (t375+in->gust_x);
     const double t377 = (p->c_friction*t208);
     const double t378 = (-t305);
-    const double t379 = fmax(t378, 0.0);
+    const double t379 = (t378>0.0 ? t378 : 0.0);
     const double t380 = (0.0<t379);
     const double t381 = (t377*t380);
     const double t382 = (t376-t381);
@@ -471,7 +471,7 @@ void euler_tick_rk4(const euler_state_t* x, const euler_inputs_t* in, const eule
     const double t417 = (p->c_ground*t296);
     const double t418 = (t417*t380);
     const double t419 = (t416-t418);
-    const double t420 = fmax(t419, 0.0);
+    const double t420 = (t419>0.0 ? t419 : 0.0);
     const double t421 = (t415+t420);
     const double t422 = (t421/t30);
     const double t423 = (t422-p->g);
@@ -693,7 +693,7 @@ void euler_sensors(const euler_state_t* x, const euler_inputs_t* in, const euler
     const double t63 = (t62*t62);
     const double t64 = (t56+t63);
     const double t65 = sqrt(t64);
-    const double t66 = fmax(t65, 1e-06);
+    const double t66 = (t65>1e-06 ? t65 : 1e-06);
     const double t67 = (t39/t66);
     const double t68 = (t46/t66);
     const double t69 = (t67*t68);
@@ -713,8 +713,8 @@ void euler_sensors(const euler_state_t* x, const euler_inputs_t* in, const euler
     const double t82 = (t71*t68);
     const double t83 = (t81-t82);
     const double t84 = (2.0*t83);
-    const double t85 = fmax(t84, (-1.0));
-    const double t86 = fmin(t85, 1.0);
+    const double t85 = (t84>(-1.0) ? t84 : (-1.0));
+    const double t86 = (t85<1.0 ? t85 : 1.0);
     const double t87 = asin(t86);
     y->meas_theta = t87;
     const double t88 = (t67*t71);
@@ -753,7 +753,7 @@ void euler_sensors(const euler_state_t* x, const euler_inputs_t* in, const euler
     y->meas_gyro_z = t113;
     const double t114 = cos(x->psi);
     const double t115 = (t114*t104);
-    const double t116 = fmax(x->p_z, p->ge_z_min);
+    const double t116 = (x->p_z>p->ge_z_min ? x->p_z : p->ge_z_min);
     const double t117 = (16.0*t116);
     const double t118 = (t117*t116);
     const double t119 = (t118-d[0]);
@@ -775,7 +775,7 @@ void euler_sensors(const euler_state_t* x, const euler_inputs_t* in, const euler
     const double t135 = (t134+in->gust_x);
     const double t136 = (p->c_friction*x->v_x);
     const double t137 = (-x->p_z);
-    const double t138 = fmax(t137, 0.0);
+    const double t138 = (t137>0.0 ? t137 : 0.0);
     const double t139 = (0.0<t138);
     const double t140 = (t136*t139);
     const double t141 = (t135-t140);
@@ -806,7 +806,7 @@ void euler_sensors(const euler_state_t* x, const euler_inputs_t* in, const euler
     const double t166 = (p->c_ground*x->v_z);
     const double t167 = (t166*t139);
     const double t168 = (t165-t167);
-    const double t169 = fmax(t168, 0.0);
+    const double t169 = (t168>0.0 ? t168 : 0.0);
     const double t170 = (t164+t169);
     const double t171 = (t170/t142);
     const double t172 = (t97*t171);

@@ -46,7 +46,7 @@ void truth_tick_rk4(const truth_state_t* x, const truth_inputs_t* in, const trut
     (void)p;
     (void)d;
     (void)x_next;
-    const double t0 = fmax(x->p_z, p->ge_z_min);
+    const double t0 = (x->p_z>p->ge_z_min ? x->p_z : p->ge_z_min);
     const double t1 = (16.0*t0);
     const double t2 = (t1*t0);
     const double t3 = (t2-d[0]);
@@ -67,7 +67,7 @@ void truth_tick_rk4(const truth_state_t* x, const truth_inputs_t* in, const trut
     const double t18 = (t17+in->gust_x);
     const double t19 = (p->c_friction*x->v_x);
     const double t20 = (-x->p_z);
-    const double t21 = fmax(t20, 0.0);
+    const double t21 = (t20>0.0 ? t20 : 0.0);
     const double t22 = (0.0<t21);
     const double t23 = (t19*t22);
     const double t24 = (t18-t23);
@@ -79,23 +79,23 @@ void truth_tick_rk4(const truth_state_t* x, const truth_inputs_t* in, const trut
     const double t30 = (x->v_x+t29);
     const double t31 = (0.00025*x->v_z);
     const double t32 = (x->p_z+t31);
-    const double t33 = fmax(t32, p->ge_z_min);
+    const double t33 = (t32>p->ge_z_min ? t32 : p->ge_z_min);
     const double t34 = (16.0*t33);
     const double t35 = (t34*t33);
     const double t36 = (t35-d[0]);
     const double t37 = (d[0]/t36);
     const double t38 = (p->ground_effect*t37);
     const double t39 = (1.0+t38);
-    const double t40 = fmax(in->cmd_F_1, 0.0);
-    const double t41 = fmin(t40, p->F_max);
+    const double t40 = (in->cmd_F_1>0.0 ? in->cmd_F_1 : 0.0);
+    const double t41 = (t40<p->F_max ? t40 : p->F_max);
     const double t42 = (t41*in->motor_on_1);
     const double t43 = (t42*p->thrust_scale_1);
     const double t44 = (t43-x->F_1);
     const double t45 = (t44*d[1]);
     const double t46 = (0.00025*t45);
     const double t47 = (x->F_1+t46);
-    const double t48 = fmax(in->cmd_F_2, 0.0);
-    const double t49 = fmin(t48, p->F_max);
+    const double t48 = (in->cmd_F_2>0.0 ? in->cmd_F_2 : 0.0);
+    const double t49 = (t48<p->F_max ? t48 : p->F_max);
     const double t50 = (t49*in->motor_on_2);
     const double t51 = (t50*p->thrust_scale_2);
     const double t52 = (t51-x->F_2);
@@ -103,8 +103,8 @@ void truth_tick_rk4(const truth_state_t* x, const truth_inputs_t* in, const trut
     const double t54 = (0.00025*t53);
     const double t55 = (x->F_2+t54);
     const double t56 = (t47+t55);
-    const double t57 = fmax(in->cmd_F_3, 0.0);
-    const double t58 = fmin(t57, p->F_max);
+    const double t57 = (in->cmd_F_3>0.0 ? in->cmd_F_3 : 0.0);
+    const double t58 = (t57<p->F_max ? t57 : p->F_max);
     const double t59 = (t58*in->motor_on_3);
     const double t60 = (t59*p->thrust_scale_3);
     const double t61 = (t60-x->F_3);
@@ -112,8 +112,8 @@ void truth_tick_rk4(const truth_state_t* x, const truth_inputs_t* in, const trut
     const double t63 = (0.00025*t62);
     const double t64 = (x->F_3+t63);
     const double t65 = (t56+t64);
-    const double t66 = fmax(in->cmd_F_4, 0.0);
-    const double t67 = fmin(t66, p->F_max);
+    const double t66 = (in->cmd_F_4>0.0 ? in->cmd_F_4 : 0.0);
+    const double t67 = (t66<p->F_max ? t66 : p->F_max);
     const double t68 = (t67*in->motor_on_4);
     const double t69 = (t68*p->thrust_scale_4);
     const double t70 = (t69-x->F_4);
@@ -160,7 +160,7 @@ void truth_tick_rk4(const truth_state_t* x, const truth_inputs_t* in, const trut
     const double t111 = (t110+in->gust_x);
     const double t112 = (p->c_friction*t28);
     const double t113 = (-t32);
-    const double t114 = fmax(t113, 0.0);
+    const double t114 = (t113>0.0 ? t113 : 0.0);
     const double t115 = (0.0<t114);
     const double t116 = (t112*t115);
     const double t117 = (t111-t116);
@@ -182,7 +182,7 @@ void truth_tick_rk4(const truth_state_t* x, const truth_inputs_t* in, const trut
     const double t133 = (p->c_ground*x->v_z);
     const double t134 = (t133*t22);
     const double t135 = (t132-t134);
-    const double t136 = fmax(t135, 0.0);
+    const double t136 = (t135>0.0 ? t135 : 0.0);
     const double t137 = (t131+t136);
     const double t138 = (t137/t25);
     const double t139 = (t138-p->g);
@@ -190,7 +190,7 @@ void truth_tick_rk4(const truth_state_t* x, const truth_inputs_t* in, const trut
     const double t141 = (x->v_z+t140);
     const double t142 = (0.00025*t141);
     const double t143 = (x->p_z+t142);
-    const double t144 = fmax(t143, p->ge_z_min);
+    const double t144 = (t143>p->ge_z_min ? t143 : p->ge_z_min);
     const double t145 = (16.0*t144);
     const double t146 = (t145*t144);
     const double t147 = (t146-d[0]);
@@ -302,7 +302,7 @@ void truth_tick_rk4(const truth_state_t* x, const truth_inputs_t* in, const trut
     const double t253 = (t252+in->gust_x);
     const double t254 = (p->c_friction*t120);
     const double t255 = (-t143);
-    const double t256 = fmax(t255, 0.0);
+    const double t256 = (t255>0.0 ? t255 : 0.0);
     const double t257 = (0.0<t256);
     const double t258 = (t254*t257);
     const double t259 = (t253-t258);
@@ -378,7 +378,7 @@ void truth_tick_rk4(const truth_state_t* x, const truth_inputs_t* in, const trut
     const double t327 = (p->c_ground*t141);
     const double t328 = (t327*t115);
     const double t329 = (t326-t328);
-    const double t330 = fmax(t329, 0.0);
+    const double t330 = (t329>0.0 ? t329 : 0.0);
     const double t331 = (t325+t330);
     const double t332 = (t331/t25);
     const double t333 = (t332-p->g);
@@ -399,7 +399,7 @@ void truth_tick_rk4(const truth_state_t* x, const truth_inputs_t* in, const trut
     const double t348 = (p->c_ground*t335);
     const double t349 = (t348*t257);
     const double t350 = (t347-t349);
-    const double t351 = fmax(t350, 0.0);
+    const double t351 = (t350>0.0 ? t350 : 0.0);
     const double t352 = (t346+t351);
     const double t353 = (t352/t25);
     const double t354 = (t353-p->g);
@@ -415,7 +415,7 @@ void truth_tick_rk4(const truth_state_t* x, const truth_inputs_t* in, const trut
     const double t363 = (t361+t362);
     const double t364 = (0.0005*t335);
     const double t365 = (x->p_z+t364);
-    const double t366 = fmax(t365, p->ge_z_min);
+    const double t366 = (t365>p->ge_z_min ? t365 : p->ge_z_min);
     const double t367 = (16.0*t366);
     const double t368 = (t367*t366);
     const double t369 = (t368-d[0]);
@@ -527,7 +527,7 @@ void truth_tick_rk4(const truth_state_t* x, const truth_inputs_t* in, const trut
     const double t475 = (t474+in->gust_x);
     const double t476 = (p->c_friction*t262);
     const double t477 = (-t365);
-    const double t478 = fmax(t477, 0.0);
+    const double t478 = (t477>0.0 ? t477 : 0.0);
     const double t479 = (0.0<t478);
     const double t480 = (t476*t479);
     const double t481 = (t475-t480);
@@ -573,7 +573,7 @@ void truth_tick_rk4(const truth_state_t* x, const truth_inputs_t* in, const trut
     const double t519 = (p->c_ground*t356);
     const double t520 = (t519*t479);
     const double t521 = (t518-t520);
-    const double t522 = fmax(t521, 0.0);
+    const double t522 = (t521>0.0 ? t521 : 0.0);
     const double t523 = (t517+t522);
     const double t524 = (t523/t25);
     const double t525 = (t524-p->g);
@@ -860,7 +860,7 @@ void truth_sensors(const truth_state_t* x, const truth_inputs_t* in, const truth
     const double t38 = (t37*t37);
     const double t39 = (t31+t38);
     const double t40 = sqrt(t39);
-    const double t41 = fmax(t40, 1e-06);
+    const double t41 = (t40>1e-06 ? t40 : 1e-06);
     const double t42 = (t14/t41);
     const double t43 = (t21/t41);
     const double t44 = (t42*t43);
@@ -880,8 +880,8 @@ void truth_sensors(const truth_state_t* x, const truth_inputs_t* in, const truth
     const double t57 = (t46*t43);
     const double t58 = (t56-t57);
     const double t59 = (2.0*t58);
-    const double t60 = fmax(t59, (-1.0));
-    const double t61 = fmin(t60, 1.0);
+    const double t60 = (t59>(-1.0) ? t59 : (-1.0));
+    const double t61 = (t60<1.0 ? t60 : 1.0);
     const double t62 = asin(t61);
     y->meas_theta = t62;
     const double t63 = (t42*t46);
@@ -909,7 +909,7 @@ void truth_sensors(const truth_state_t* x, const truth_inputs_t* in, const truth
     const double t77 = (t75+t76);
     const double t78 = (2.0*t77);
     const double t79 = (1.0-t78);
-    const double t80 = fmax(x->p_z, p->ge_z_min);
+    const double t80 = (x->p_z>p->ge_z_min ? x->p_z : p->ge_z_min);
     const double t81 = (16.0*t80);
     const double t82 = (t81*t80);
     const double t83 = (t82-d[0]);
@@ -930,7 +930,7 @@ void truth_sensors(const truth_state_t* x, const truth_inputs_t* in, const truth
     const double t98 = (t97+in->gust_x);
     const double t99 = (p->c_friction*x->v_x);
     const double t100 = (-x->p_z);
-    const double t101 = fmax(t100, 0.0);
+    const double t101 = (t100>0.0 ? t100 : 0.0);
     const double t102 = (0.0<t101);
     const double t103 = (t99*t102);
     const double t104 = (t98-t103);
@@ -969,7 +969,7 @@ void truth_sensors(const truth_state_t* x, const truth_inputs_t* in, const truth
     const double t137 = (p->c_ground*x->v_z);
     const double t138 = (t137*t102);
     const double t139 = (t136-t138);
-    const double t140 = fmax(t139, 0.0);
+    const double t140 = (t139>0.0 ? t139 : 0.0);
     const double t141 = (t135+t140);
     const double t142 = (t141/t105);
     const double t143 = (t127*t142);

@@ -15,6 +15,13 @@ from mbd.core.compose import rollout_function
 from mbd.sim.backends.base import register
 from mbd.sim.result import SimResult
 
+# CasADi's C calls the library's fmin/fmax/fabs in C99 mode (a function call each, about a fifth of
+# the rollout's instructions) and uses comparisons in C89 mode; the generated controllers and plants
+# compare too (mbd.codegen.cemit), so the backends stay bit-identical. gnu89 keeps copysign declared;
+# without semantic interposition the compiler may inline its small helpers (casadi_sq, casadi_fmax).
+ROLLOUT_CFLAGS = cbuild.DEFAULT_CFLAGS + ("-std=gnu89", "-Werror=implicit-function-declaration",
+                                          "-fno-semantic-interposition")
+
 
 @register("casadi")
 class CasadiRollout:
@@ -27,7 +34,7 @@ class CasadiRollout:
         fn = rollout_function(loop, self.frames_per_chunk, f"rollout_{sim.tag}")
         source = cbuild.emit_c([fn], fn.name())
         self.emit_s = time.perf_counter() - t0
-        self.build = cbuild.compile_shared(source, fn.name())
+        self.build = cbuild.compile_shared(source, fn.name(), ROLLOUT_CFLAGS)
         self.compile_s = self.build.seconds
         self._fn = cbuild.CFunction(self.build.path, fn)
 
