@@ -27,7 +27,6 @@ from pathlib import Path
 from mbd.codegen.generate import Tree, committed
 from mbd.codegen.render import ROOT
 from mbd.codegen.target.toolchain import TARGET_FLAGS, ToolMissing, compiler_version, require_cross, run  # noqa: F401
-
 from mbd.core.fsutil import output_dir
 
 BUILD = ROOT / "build" / "cross"

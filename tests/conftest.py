@@ -17,7 +17,8 @@ from mbd.core.integrators import rk4_tick
 from mbd.models.controllers import TICK_S
 from mbd.models.parameters import default_values, load_gains, load_vehicle, space
 from mbd.models.vehicle import arm_moment, euler_plant, truth_plant
-from mbd.sim.scenario import parse_scenario, signals
+from mbd.sim.scenario import parse_scenario
+from mbd.sim.signals import signals
 from mbd.sim.simulator import Simulator
 
 

@@ -11,13 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mbd.models.parameters import gains_file
 
 from mbd.app import cli
 from mbd.app import sil as sil_mod
 from mbd.app.sil import run_sil
 from mbd.core.errors import ModelError
 from mbd.core.paramfile import read_toml
+from mbd.models.parameters import gains_file
 from mbd.sim.metrics import flight_metrics
 from mbd.sim.scenario import SCENARIO_DIR, load_scenario, load_scenarios, parse_scenario
 

@@ -25,7 +25,8 @@ from mbd.codegen.fmu.build import FMU_MODELS, SHELL_HEADERS, SHELL_SOURCES, buil
 from mbd.codegen.generate import committed
 from mbd.models.vehicle import truth_plant
 from mbd.sim.flights import controller_values, scenario_values, simulator
-from mbd.sim.scenario import load_scenario, signals
+from mbd.sim.scenario import load_scenario
+from mbd.sim.signals import signals
 
 
 def _setup(controller, sc, backend="casadi"):

@@ -12,16 +12,26 @@ from pathlib import Path
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from mbd.models.common import REFERENCE
-from mbd.models.parameters import gain_table, space
-from mbd.models.vehicle import DISTURBANCE_INPUTS, NOISE_INPUTS, VEHICLE
 
 from mbd.core.errors import ModelError
 from mbd.core.paramfile import load_params
 from mbd.core.paramset import parse_assignments, vector
+from mbd.models.common import REFERENCE
+from mbd.models.parameters import gain_table, space
+from mbd.models.vehicle import DISTURBANCE_INPUTS, NOISE_INPUTS, VEHICLE
 from mbd.sim.flights import apply_overrides, check_setups, controller_values
-from mbd.sim.scenario import (FAULT_KEYS, NAME_RE, PAYLOAD_KEYS, POSITION, SCHEMA, STEP_KEYS, noise_keys,
-                              parse_scenario, signals, truth_values)
+from mbd.sim.scenario import (
+    FAULT_KEYS,
+    NAME_RE,
+    PAYLOAD_KEYS,
+    POSITION,
+    SCHEMA,
+    STEP_KEYS,
+    noise_keys,
+    parse_scenario,
+    truth_values,
+)
+from mbd.sim.signals import signals
 
 SETTINGS = dict(derandomize=True, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much,

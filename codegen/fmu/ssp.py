@@ -13,7 +13,6 @@ from pathlib import Path
 from xml.sax.saxutils import escape
 
 from mbd.codegen.description import LoopDesc, PlantDesc
-
 from mbd.core.fsutil import atomic_write_bytes
 
 

@@ -11,11 +11,11 @@ import statistics
 import tempfile
 import time
 
-from mbd.models.controllers import CONTROLLERS
-
 from mbd.core.errors import ModelError
+from mbd.models.controllers import CONTROLLERS
 from mbd.sim.flights import controller_values, scenario_values
-from mbd.sim.scenario import load_scenario, load_scenarios, signals
+from mbd.sim.scenario import load_scenario, load_scenarios
+from mbd.sim.signals import signals
 from mbd.sim.simulator import Simulator
 
 

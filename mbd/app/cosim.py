@@ -23,7 +23,8 @@ from mbd.core.fsutil import output_dir
 from mbd.sim.flights import controller_values, scenario_values, simulator
 from mbd.sim.metrics import flight_metrics
 from mbd.sim.result import SimResult
-from mbd.sim.scenario import load_scenario, signals
+from mbd.sim.scenario import load_scenario
+from mbd.sim.signals import signals
 
 
 class _Param:

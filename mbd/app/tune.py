@@ -29,7 +29,8 @@ from mbd.models.parameters import gain_table, gains_file, load_gains
 from mbd.models.tuning import BUDGET_EVALS, POPULATION, TUNING_FLIGHTS
 from mbd.sim.flights import controller_values, scenario_values, simulator
 from mbd.sim.metrics import flight_metrics
-from mbd.sim.scenario import load_scenario, signals
+from mbd.sim.scenario import load_scenario
+from mbd.sim.signals import signals
 
 FAIL_PENALTY = 20.0
 NON_FINITE_COST = 1e3

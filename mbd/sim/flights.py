@@ -15,7 +15,8 @@ from mbd.core.paramset import NOMINAL, TRUTH, mismatch, section
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.parameters import default_values, load_nominal, load_vehicle, space
 from mbd.sim.result import SimResult
-from mbd.sim.scenario import Scenario, check_mass, signals
+from mbd.sim.scenario import Scenario, check_mass
+from mbd.sim.signals import signals
 from mbd.sim.simulator import Simulator
 
 

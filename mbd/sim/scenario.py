@@ -1,10 +1,10 @@
-"""Scenarios as data files, and the precomputed signals they define.
+"""Scenarios as data files: what a flight is, checked against what is physical.
 
 A scenario file (TOML, models/scenarios/) says where the flight starts, what
 the reference is, which gusts, faults, payload events and sensor errors act,
-and which metrics window applies. ``signals()`` turns it and a seed into one
-row of exogenous inputs per plant tick, so a run is a pure function of its
-scenario and seed. Unknown keys and bad values are rejected naming the key.
+and which metrics window applies. ``mbd.sim.signals`` turns it and a seed
+into rows of exogenous inputs per plant tick, so a run is a pure function of
+its scenario and seed. Unknown keys and bad values are rejected naming the key.
 """
 from __future__ import annotations
 
@@ -18,13 +18,12 @@ from typing import Any
 import numpy as np
 
 import mbd.models
-from mbd.models.common import ACC_RANGE_M_S2, POS_RANGE_M, VEL_RANGE_M_S
-from mbd.models.parameters import load_vehicle
-from mbd.models.vehicle import VEHICLE, VEHICLE_PARAMS
-
 from mbd.core.errors import ModelError, shown
 from mbd.core.paramfile import read_toml
 from mbd.core.paramset import TRUTH, ParamSpace
+from mbd.models.common import ACC_RANGE_M_S2, POS_RANGE_M, VEL_RANGE_M_S
+from mbd.models.parameters import load_vehicle
+from mbd.models.vehicle import VEHICLE, VEHICLE_PARAMS
 
 SCENARIO_DIR = Path(mbd.models.__file__).resolve().parent / "scenarios"
 
@@ -393,77 +392,3 @@ def reference(sc: Scenario, t: np.ndarray) -> dict[str, np.ndarray]:
                 psi[m] = st["yaw_rad"]
     return {"pos": p, "vel": v, "acc": a, "psi": psi}
 
-
-def _held_noise(rng: np.random.Generator, n: int, dt: float, hold_s: float, std, tau_s: float = 0.0) -> np.ndarray:
-    """Noise of std per column, drawn every ``hold_s`` and held in between.
-
-    tau_s > 0: first-order Gauss-Markov process with that correlation time
-    (stationary, same std); tau_s = 0: independent draws.
-    """
-    every = max(1, int(round(hold_s / dt)))
-    w = rng.standard_normal((-(-n // every), len(std)))
-    if tau_s > 0:
-        a = math.exp(-every * dt / tau_s)
-        b = math.sqrt(1 - a * a)
-        for k in range(1, len(w)):
-            w[k] = a * w[k - 1] + b * w[k]
-    draws = w * np.asarray(std, dtype=float)
-    return np.repeat(draws, every, axis=0)[:n]
-
-
-def signals(sc: Scenario, exo_names: tuple[str, ...], dt: float, seed: int | None = None) -> np.ndarray:
-    """Exogenous inputs, one row per plant tick, columns in ``exo_names`` order."""
-    seed = sc.seed if seed is None else seed
-    n = int(round(sc.duration_s / dt))
-    t = np.arange(n) * dt
-    cols: dict[str, np.ndarray] = {}
-    ref = reference(sc, t)
-    for i, a in enumerate("xyz"):
-        cols[f"ref_pos_{a}"] = ref["pos"][:, i]
-        cols[f"ref_vel_{a}"] = ref["vel"][:, i]
-        cols[f"ref_acc_{a}"] = ref["acc"][:, i]
-    cols["ref_psi"] = ref["psi"]
-    # independent streams: changing one part of a scenario leaves the others' draws alone
-    rng_gust, rng_noise = (np.random.Generator(np.random.PCG64(s))
-                           for s in np.random.SeedSequence(seed).spawn(2))
-    gust = sc.data.get("gust", {})
-    for a in "xyz":
-        cols[f"gust_{a}"] = np.zeros(n)
-    if gust.get("enabled", False):
-        mean = np.asarray(gust.get("mean_N", [1.8, 1.8, 1.4]))
-        amp = np.asarray(gust.get("amplitude_N", [0.1, 0.1, 0.075]))
-        w = float(gust.get("omega_rad_s", 1.0))
-        rnd = float(gust.get("random_N", 1.0))
-        every = max(1, int(round(float(gust.get("hold_s", 0.1)) / dt)))
-        draws = rng_gust.uniform(-rnd, rnd, (-(-n // every), 3))
-        d = np.repeat(draws, every, axis=0)[:n]
-        for i, a in enumerate("xyz"):
-            cols[f"gust_{a}"] = mean[i] + amp[i] * np.sin(w * t) + d[:, i]
-    for i in range(1, 5):
-        cols[f"motor_on_{i}"] = np.ones(n)
-    for f in sc.faults:
-        m = (t >= f["start_s"]) & (t < f["start_s"] + f["duration_s"])
-        for mot in f["motors"]:
-            cols[f"motor_on_{mot}"][m] = 0.0
-    dm = np.zeros(n)
-    for ev in sc.data.get("payload", []):
-        dm[t >= ev["time_s"]] += ev["mass_kg"]
-    cols["payload_dm"] = dm
-    sensors = sc.data.get("sensors", {})
-    groups = dict(GPS_PRESET) if sensors.get("preset", "none") == "gps" else {}
-    for g in NOISE_GROUPS:
-        if g in sensors:
-            groups[g] = {**GPS_PRESET[g], **sensors[g]}
-    for g, names in NOISE_GROUPS.items():
-        spec = groups.get(g)
-        if spec is None:
-            noise = np.zeros((n, 3))
-        else:
-            noise = (_held_noise(rng_noise, n, dt, spec["hold_s"], spec["std"], spec.get("tau_s", 0.0))
-                     + np.asarray(spec["offset"]))
-        for i, nm in enumerate(names):
-            cols[nm] = noise[:, i]
-    missing = [nm for nm in exo_names if nm not in cols]
-    if missing:
-        raise ModelError(f"scenario '{sc.name}': no signal for exogenous input(s) {missing}")
-    return np.ascontiguousarray(np.column_stack([cols[nm] for nm in exo_names]))

@@ -15,7 +15,8 @@ import numpy as np
 from mbd.codegen.description import ControllerDesc
 from mbd.codegen.generate import Tree
 from mbd.sim.flights import controller_values, scenario_values
-from mbd.sim.scenario import load_scenario, signals
+from mbd.sim.scenario import load_scenario
+from mbd.sim.signals import signals
 from mbd.sim.simulator import Simulator
 
 

@@ -1,0 +1,154 @@
+"""The exogenous inputs of a scenario, one row per plant tick, generated in tick ranges.
+
+A flight of an hour has 7.2 million ticks: its inputs are made chunk by chunk
+as the rollout consumes them, and the rows do not depend on how the flight is
+cut into chunks (tested). A run is a pure function of its scenario and seed:
+the gusts and every sensor group draw from streams of their own (spawned from
+the seed), so changing one part of a scenario leaves the others' draws alone.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mbd.core.errors import ModelError
+from mbd.sim.scenario import GPS_PRESET, NOISE_GROUPS, Scenario, reference
+
+
+class _Held:
+    """Draws made every ``every`` ticks and held in between, made as far as they are asked for."""
+
+    def __init__(self, rng: np.random.Generator, every: int, width: int, draw, gauss_markov: float = 0.0):
+        self.rng, self.every, self.width, self.draw = rng, every, width, draw
+        self.a = gauss_markov                      # first-order Gauss-Markov: w[k] = a w[k-1] + b v[k]
+        self.b = math.sqrt(1 - gauss_markov * gauss_markov)
+        self.start = 0                             # index of the first draw in buf
+        self.buf = np.empty((0, width))
+        self.last = None                           # the last (filtered) draw, for the recursion
+
+    def _extend(self, upto: int) -> None:
+        n_new = upto - (self.start + len(self.buf))
+        if n_new <= 0:
+            return
+        w = self.draw(self.rng, (n_new, self.width))
+        if self.a:
+            for k in range(n_new):
+                if self.last is not None:
+                    w[k] = self.a * self.last + self.b * w[k]
+                self.last = w[k]
+        self.buf = np.vstack([self.buf, w])
+
+    def rows(self, k0: int, k1: int) -> np.ndarray:
+        i0, i1 = k0 // self.every, (k1 - 1) // self.every + 1
+        if i0 < self.start:
+            raise ModelError("signals are made forward only: ask for tick ranges in order")
+        self._extend(i1)
+        self.buf, self.start = self.buf[i0 - self.start:], i0
+        held = np.repeat(self.buf[:i1 - i0], self.every, axis=0)
+        off = k0 - i0 * self.every
+        keep = i1 - 1 - i0                                         # the last draw may hold into the next range
+        self.buf, self.start = self.buf[keep:], i1 - 1             # forget what is behind
+        return held[off:off + (k1 - k0)]
+
+
+def _uniform(lo, hi):
+    return lambda rng, shape: rng.uniform(lo, hi, shape)
+
+
+def _normal(rng, shape):
+    return rng.standard_normal(shape)
+
+
+class Signals:
+    """``rows(k0, k1)``: the exogenous inputs of ticks k0 .. k1 - 1, columns in ``exo_names`` order."""
+
+    def __init__(self, sc: Scenario, exo_names: tuple[str, ...], dt: float, seed: int | None = None):
+        self.sc, self.names, self.dt = sc, tuple(exo_names), dt
+        self.n_ticks = int(round(sc.duration_s / dt))
+        self.next_k = 0
+        seed = sc.seed if seed is None else seed
+        ss_gust, ss_noise = np.random.SeedSequence(seed).spawn(2)
+        gust = sc.data.get("gust", {})
+        self.gust = None
+        if gust.get("enabled", False):
+            rnd = float(gust.get("random_N", 1.0))
+            every = max(1, int(round(float(gust.get("hold_s", 0.1)) / dt)))
+            self.gust = (np.asarray(gust.get("mean_N", [1.8, 1.8, 1.4]), dtype=float),
+                         np.asarray(gust.get("amplitude_N", [0.1, 0.1, 0.075]), dtype=float),
+                         float(gust.get("omega_rad_s", 1.0)),
+                         _Held(np.random.Generator(np.random.PCG64(ss_gust)), every, 3, _uniform(-rnd, rnd)))
+        sensors = sc.data.get("sensors", {})
+        groups = dict(GPS_PRESET) if sensors.get("preset", "none") == "gps" else {}
+        for g in NOISE_GROUPS:
+            if g in sensors:
+                groups[g] = {**GPS_PRESET[g], **sensors[g]}
+        self.noise = {}
+        for (g, names), ss in zip(NOISE_GROUPS.items(), ss_noise.spawn(len(NOISE_GROUPS))):
+            spec = groups.get(g)
+            if spec is None:
+                continue
+            every = max(1, int(round(spec["hold_s"] / dt)))
+            tau = spec.get("tau_s", 0.0)
+            a = math.exp(-every * dt / tau) if tau > 0 else 0.0
+            self.noise[g] = (names, np.asarray(spec["std"], dtype=float), np.asarray(spec["offset"], dtype=float),
+                             _Held(np.random.Generator(np.random.PCG64(ss)), every, 3, _normal, a))
+        known = ({f"ref_{k}_{a}" for k in ("pos", "vel", "acc") for a in "xyz"} | {"ref_psi", "payload_dm"}
+                 | {f"gust_{a}" for a in "xyz"} | {f"motor_on_{i}" for i in range(1, 5)}
+                 | {n for names in NOISE_GROUPS.values() for n in names})
+        missing = [nm for nm in self.names if nm not in known]
+        if missing:
+            raise ModelError(f"scenario '{sc.name}': no signal for exogenous input(s) {missing}")
+
+    def rows(self, k0: int, k1: int) -> np.ndarray:
+        if k0 < self.next_k:
+            raise ModelError(f"signals are made forward only: ticks {k0}.. asked for after ..{self.next_k}")
+        self.next_k = k1
+        sc, n = self.sc, k1 - k0
+        t = np.arange(k0, k1) * self.dt
+        cols: dict[str, np.ndarray] = {}
+        ref = reference(sc, t)
+        for i, a in enumerate("xyz"):
+            cols[f"ref_pos_{a}"] = ref["pos"][:, i]
+            cols[f"ref_vel_{a}"] = ref["vel"][:, i]
+            cols[f"ref_acc_{a}"] = ref["acc"][:, i]
+        cols["ref_psi"] = ref["psi"]
+        if self.gust is None:
+            for a in "xyz":
+                cols[f"gust_{a}"] = np.zeros(n)
+        else:
+            mean, amp, w, held = self.gust
+            d = held.rows(k0, k1)
+            for i, a in enumerate("xyz"):
+                cols[f"gust_{a}"] = mean[i] + amp[i] * np.sin(w * t) + d[:, i]
+        for i in range(1, 5):
+            cols[f"motor_on_{i}"] = np.ones(n)
+        for f in sc.faults:
+            m = (t >= f["start_s"]) & (t < f["start_s"] + f["duration_s"])
+            for mot in f["motors"]:
+                cols[f"motor_on_{mot}"][m] = 0.0
+        dm = np.zeros(n)
+        for ev in sc.data.get("payload", []):
+            dm[t >= ev["time_s"]] += ev["mass_kg"]
+        cols["payload_dm"] = dm
+        for g, names in NOISE_GROUPS.items():
+            if g in self.noise:
+                _, std, offset, held = self.noise[g]
+                noise = held.rows(k0, k1) * std + offset
+            else:
+                noise = np.zeros((n, 3))
+            for i, nm in enumerate(names):
+                cols[nm] = noise[:, i]
+        return np.ascontiguousarray(np.column_stack([cols[nm] for nm in self.names]))
+
+    def chunks(self, size: int):
+        """(k0, rows) for consecutive ranges of ``size`` ticks over the whole flight."""
+        for k0 in range(0, self.n_ticks, size):
+            k1 = min(k0 + size, self.n_ticks)
+            yield k0, self.rows(k0, k1)
+
+
+def signals(sc: Scenario, exo_names: tuple[str, ...], dt: float, seed: int | None = None) -> np.ndarray:
+    """Every exogenous input of the whole flight, one row per plant tick (Signals.rows(0, n))."""
+    gen = Signals(sc, exo_names, dt, seed)
+    return gen.rows(0, gen.n_ticks)
