@@ -340,3 +340,13 @@ def fly(sim, scenario, seed=1, variant="refined", overrides=None, gains=None, ex
 def flight():
     """``flight.scenario(...)`` builds a hover scenario; ``flight.fly(sim, sc, ...)`` runs it."""
     return SimpleNamespace(scenario=hover_scenario, fly=fly, values=flight_values, dt=TICK_S)
+
+
+@pytest.fixture(scope="session")
+def sil_paper(tmp_path_factory):
+    """`make sil` once per session: the paper's experiments with both controllers, NPZ, plots and ULog
+    files (``mbd sil --ulog``, as the Makefile runs it); returns (output folder, summary document)."""
+    from mbd.app.sil import run_sil
+    out = tmp_path_factory.mktemp("sil") / "results"
+    doc = run_sil(out=out, echo=lambda *a: None, ulog=True)
+    return out, doc

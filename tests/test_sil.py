@@ -12,10 +12,8 @@ from mbd.app.sil import PAPER_EXPERIMENTS, run_sil
 
 
 @pytest.fixture(scope="module")
-def sil_out(tmp_path_factory):
-    out = tmp_path_factory.mktemp("sil") / "results"
-    doc = run_sil(out=out, echo=lambda *a: None)
-    return out, doc
+def sil_out(sil_paper):
+    return sil_paper     # `make sil` once per session (conftest), shared with the ULog tests
 
 
 def test_summary_has_every_experiment_and_controller(sil_out):

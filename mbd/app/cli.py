@@ -54,6 +54,9 @@ def main(argv=None) -> int:
                      help="nominal-model parameter file (keys g, m, l, Jxx, Jyy, Jzz, F_max, tau_motor, c_tau; "
                           "default: the vehicle file's values)")
     sil.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    sil.add_argument("--ulog", action="store_true",
+                     help="also write each flight as OUT/ulog/<scenario>_<controller>.ulg (PX4's ULog: "
+                          "PX4 topics in NED/FRD, for pyulog, PlotJuggler, Flight Review)")
 
     tune = sub.add_parser("tune", help="tune both controllers with the same optimiser and budget")
     tune.add_argument("--controller", default="both")
@@ -89,7 +92,7 @@ def main(argv=None) -> int:
             names = PAPER_EXPERIMENTS if args.scenario == "paper" else tuple(args.scenario.split(","))
             run_sil(names, _controllers(args.controller), args.plant, args.variant, args.seed, Path(args.out),
                     parse_assignments(args.set), not args.no_plots, backend=args.backend,
-                    nominal_file=Path(args.nominal) if args.nominal else None)
+                    nominal_file=Path(args.nominal) if args.nominal else None, ulog=args.ulog)
         elif args.cmd == "tune":
             from mbd.app.tune import run_tune
             run_tune(_controllers(args.controller), args.evals, args.seed, write=not args.dry_run)
