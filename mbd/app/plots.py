@@ -1,4 +1,9 @@
-"""PNG plots in the manner of the paper's Figs. 9-11 (reference vs both controllers)."""
+"""PNG plots in the manner of the paper's Figs. 9-11 (reference vs both controllers).
+
+Every figure names what was flown in its caption (scenario, controllers, variant, seed, plant, backend).
+``experiment_figures`` draws all figures of one experiment: position per axis against the reference and
+attitude per axis against each controller's set-point; the proposed law's TDE estimates, sliding surfaces
+and mixer saturation; for the spiral also its 3-D path and the tracking error over time."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -14,6 +19,32 @@ from mbd.sim.scenario import Scenario, reference  # noqa: E402
 
 STYLE = {"pid": dict(color="tab:orange", lw=1.0, label="cascaded PID"),
          "tde": dict(color="tab:blue", lw=1.0, label="FPID-TDE + FNTSM-TDE")}
+SP_STYLE = {"pid": dict(color="saddlebrown", lw=0.8, ls="--", label="PID set-point"),
+            "tde": dict(color="navy", lw=0.8, ls="--", label="TDE set-point")}
+
+
+def caption(sc: Scenario, runs: dict) -> str:
+    """What was flown: scenario, controllers, variant, seed, plant and backend (from the flights' meta)."""
+    metas = [r.meta for r in runs.values()]
+    m = metas[0] if metas else {}
+
+    def one(key, default="?"):
+        vals = sorted({str(x.get(key, default)) for x in metas})
+        return "/".join(vals) if vals else default
+    ctrls = ", ".join(STYLE[c]["label"] if c in STYLE else c for c in runs)
+    return (f"scenario {sc.name} | controller(s): {ctrls} | variant {one('variant', 'refined')} | "
+            f"seed {one('seed')} | {m.get('plant', 'truth')} plant | {m.get('backend', 'casadi')} backend")
+
+
+def _faults(ax, sc: Scenario) -> None:
+    """Shade the scenario's motor shutdowns."""
+    for f in sc.faults:
+        ax.axvspan(f["start_s"], f["start_s"] + f["duration_s"], color="0.5", alpha=0.15, lw=0)
+
+
+def _captioned(fig, sc: Scenario, runs: dict) -> None:
+    fig.tight_layout(rect=(0, 0.035, 1, 1))
+    fig.text(0.5, 0.008, caption(sc, runs), ha="center", va="bottom", fontsize=8, color="0.25")
 
 
 def _save(fig, path: Path):
@@ -36,15 +67,20 @@ def experiment_figure(sc: Scenario, runs: dict, path: Path, attitude: bool = Tru
         ax.plot(any_res.t, ref["pos"][:, i], "k--", lw=1.0, label="reference")
         for ctrl, res in runs.items():
             ax.plot(res.t, res[f"p_{a}"], **STYLE[ctrl])
+        _faults(ax, sc)
         ax.set_xlabel("t [s]"); ax.set_ylabel(f"{a} [m]"); ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=8)
     if attitude:
-        for i, a in enumerate(("roll", "pitch", "yaw")):
+        for i, (a, sp) in enumerate((("roll", "sp_phi"), ("pitch", "sp_theta"), ("yaw", "sp_psi"))):
             ax = axes[1][i]
             for ctrl, res in runs.items():
                 ax.plot(res.t, np.degrees(true_euler(res)[:, i]), **STYLE[ctrl])
+                ref = res[sp] if i < 2 else np.arctan2(np.sin(res[sp]), np.cos(res[sp]))
+                ax.plot(res.t, np.degrees(ref), **SP_STYLE[ctrl])
+            _faults(ax, sc)
             ax.set_xlabel("t [s]"); ax.set_ylabel(f"{a} [deg]"); ax.grid(alpha=0.3)
-    fig.tight_layout()
+        axes[1][0].legend(fontsize=8)
+    _captioned(fig, sc, runs)
     _save(fig, path)
 
 
@@ -59,7 +95,7 @@ def spiral_path_figure(sc: Scenario, runs: dict, path: Path) -> None:
     ax.set_xlabel("x [m]"); ax.set_ylabel("y [m]"); ax.set_zlabel("z [m]")
     ax.set_title(sc.title + ": 3-D path")
     ax.legend(fontsize=8)
-    fig.tight_layout()
+    _captioned(fig, sc, runs)
     _save(fig, path)
 
 
@@ -78,5 +114,81 @@ def sweep_figure(sc: Scenario, sweep_runs: dict, path: Path) -> None:
         ax.axhline(0.0, color="k", lw=0.8)
         ax.set_title(STYLE[ctrl]["label"]); ax.set_xlabel("t [s]"); ax.set_ylabel("z [m]"); ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.tight_layout()
+    _captioned(fig, sc, {c: next(iter(r.values())) for c, r in sweep_runs.items()})
     _save(fig, path)
+
+
+def tracking_error_figure(sc: Scenario, runs: dict, path: Path) -> None:
+    """Horizontal and vertical tracking error over time, both controllers, with the track-loss threshold."""
+    fig, axes = plt.subplots(2, 1, figsize=(15, 6.4), sharex=True)
+    fig.suptitle(sc.title + ": tracking error")
+    loss = float(sc.get("metrics", "track_loss_m", 1.0))
+    for ctrl, res in runs.items():
+        ref = reference(sc, res.t)["pos"]
+        e = np.column_stack([res[f"p_{a}"] for a in "xyz"]) - ref
+        horiz = np.hypot(e[:, 0], e[:, 1])
+        axes[0].plot(res.t, horiz, **STYLE[ctrl])
+        axes[1].plot(res.t, e[:, 2], **STYLE[ctrl])
+        lost = np.nonzero(horiz > loss)[0]
+        if lost.size:
+            axes[0].axvline(res.t[lost[0]], color=STYLE[ctrl]["color"], ls=":", lw=1.0,
+                            label=f"{STYLE[ctrl]['label']}: track lost at {res.t[lost[0]]:.1f} s")
+    axes[0].axhline(loss, color="k", ls="--", lw=0.8, label=f"track loss threshold {loss:g} m")
+    axes[0].set_ylabel("horizontal error [m]"); axes[1].set_ylabel("vertical error z - z_ref [m]")
+    axes[1].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    _captioned(fig, sc, runs)
+    _save(fig, path)
+
+
+def law_figure(sc: Scenario, res, path: Path) -> None:
+    """The proposed law's inside: TDE estimates, sliding surfaces and mixer saturation over time."""
+    fig, axes = plt.subplots(2, 2, figsize=(15, 7.2), sharex=True)
+    fig.suptitle(sc.title + ": " + STYLE.get(res.meta.get("controller"), {}).get("label", "law")
+                 + ", TDE estimates, surfaces, mixer")
+    colors = dict(zip("xyz", ("tab:red", "tab:green", "tab:blue")))
+    for a in "xyz":
+        axes[0][0].plot(res.t, res[f"Phat_out_{a}"], color=colors[a], lw=0.9, label=f"P_hat {a}")
+        axes[0][1].plot(res.t, res[f"s_pos_{a}"], color=colors[a], lw=0.9, label=f"s_pos {a}")
+    for a, c in zip(("phi", "theta", "psi"), colors.values()):
+        axes[1][0].plot(res.t, res[f"s_{a}"], color=c, lw=0.9, label=f"s_{a}")
+    axes[0][0].set_ylabel("TDE estimate (position loop) [N]")
+    axes[0][1].set_ylabel("position surface [m/s]")
+    axes[1][0].set_ylabel("attitude surface [rad]")
+    sat = res["mix_sat"]
+    dt = float(res.t[1] - res.t[0]) if res.t.size > 1 else 1.0
+    k = max(1, int(round(0.25 / dt)))
+    share = np.convolve(sat, np.ones(k) / k, mode="same")
+    ax = axes[1][1]
+    ax.fill_between(res.t, 0, sat, step="mid", color="tab:red", alpha=0.25, lw=0, label="saturated step")
+    ax.plot(res.t, share, color="tab:red", lw=1.0, label="share over 0.25 s")
+    ax.set_ylim(-0.02, 1.05)
+    ax.set_ylabel("mixer saturation"); ax.set_title(f"{100 * float(np.mean(sat)):.1f} % of attitude steps saturated",
+                                                    fontsize=9)
+    for row in axes:
+        for a in row:
+            _faults(a, sc)
+            a.grid(alpha=0.3); a.legend(fontsize=7, loc="upper right")
+    for a in axes[1]:
+        a.set_xlabel("t [s]")
+    _captioned(fig, sc, {res.meta.get("controller", "tde"): res})
+    _save(fig, path)
+
+
+def experiment_figures(sc: Scenario, runs: dict, folder: Path, attitude: bool = True) -> list[Path]:
+    """Every figure of one (non-sweep) experiment into ``folder``: ``<name>.png``, ``<name>_tde_law.png``
+    for the proposed law, and for a spiral ``<name>_path.png`` and ``<name>_error.png``."""
+    folder = Path(folder)
+    out = [folder / f"{sc.name}.png"]
+    experiment_figure(sc, runs, out[0], attitude=attitude)
+    for ctrl, res in runs.items():
+        if res.has("Phat_out_x") and res.has("mix_sat"):
+            out.append(folder / f"{sc.name}_{ctrl}_law.png")
+            law_figure(sc, res, out[-1])
+    if sc.data.get("reference", {}).get("kind") == "spiral":
+        out += [folder / f"{sc.name}_path.png", folder / f"{sc.name}_error.png"]
+        spiral_path_figure(sc, runs, out[-2])
+        tracking_error_figure(sc, runs, out[-1])
+    return out

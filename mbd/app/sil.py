@@ -107,10 +107,7 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
                 if sc.sweep_values:
                     plots.sweep_figure(sc, runs_for_plot, tmp / "plots" / f"{name}.png")
                 else:
-                    plots.experiment_figure(sc, runs_for_plot, tmp / "plots" / f"{name}.png",
-                                            attitude=name != "hover_gusts")
-                    if name == "spiral":
-                        plots.spiral_path_figure(sc, runs_for_plot, tmp / "plots" / "spiral_path.png")
+                    plots.experiment_figures(sc, runs_for_plot, tmp / "plots", attitude=name != "hover_gusts")
         rows = report.table_rows(summary)
         table = report.markdown_table(rows)
         sweep = report.sweep_table(summary)
