@@ -8,9 +8,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import sys
+
 import matplotlib
 
-matplotlib.use("Agg")
+if "IPython" not in sys.modules:    # files only; in a notebook (mbd.api) keep the notebook's backend
+    matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -56,7 +59,12 @@ def _save(fig, path: Path):
 
 
 def experiment_figure(sc: Scenario, runs: dict, path: Path, attitude: bool = True) -> None:
-    """Position per axis (and attitude) of each controller against the reference."""
+    """Position per axis (and attitude) of each controller against the reference, as a PNG."""
+    _save(draw_experiment(sc, runs, attitude), path)
+
+
+def draw_experiment(sc: Scenario, runs: dict, attitude: bool = True):
+    """The figure of ``experiment_figure`` (``runs``: controller -> SimResult), returned, not saved."""
     rows = 2 if attitude else 1
     fig, axes = plt.subplots(rows, 3, figsize=(15, 3.6 * rows), squeeze=False)
     fig.suptitle(sc.title)
@@ -81,7 +89,7 @@ def experiment_figure(sc: Scenario, runs: dict, path: Path, attitude: bool = Tru
             ax.set_xlabel("t [s]"); ax.set_ylabel(f"{a} [deg]"); ax.grid(alpha=0.3)
         axes[1][0].legend(fontsize=8)
     _captioned(fig, sc, runs)
-    _save(fig, path)
+    return fig
 
 
 def spiral_path_figure(sc: Scenario, runs: dict, path: Path) -> None:

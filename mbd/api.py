@@ -1,0 +1,191 @@
+"""The Python API, for notebooks and scripts: fly a scenario, look at the flight.
+
+    import mbd
+    f = mbd.fly("crash_recovery", "tde", overrides={"fpid_tde.m_bar": 0.5}, seed=3)
+    f["p_z"], f.unit("p_z")      # a signal (numpy array) and its unit
+    f.metrics["recovery_s"]       # the metrics of `mbd sil`
+    f.to_dataframe()              # pandas, when installed (pip install 'mbd-multirotor[notebook]')
+    f.plot()                      # matplotlib figure: position vs reference, attitude vs set-point
+    f.to_ulog("f.ulg"); f.save("f.npz"); mbd.load("f.npz")
+
+Everything is the command line's own path (mbd.sim.flights.fly, mbd.sim.metrics, mbd.app.plots,
+mbd.app.ulog): a flight here equals the same flight of `mbd sil` bit for bit. Keys of ``overrides``
+are the qualified keys of ``--set`` (``fpid_tde.m_bar``, ``truth.m``, ``nominal.m``, a switch by its
+name); unknown keys raise ``mbd.ModelError`` naming the nearest known keys.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from mbd.core.errors import ModelError
+from mbd.models.controllers import CONTROLLERS
+from mbd.sim.flights import controller_values, scenario_values
+from mbd.sim.flights import fly as _fly
+from mbd.sim.metrics import flight_metrics, true_euler
+from mbd.sim.result import SimResult
+from mbd.sim.scenario import Scenario, list_scenarios, load_scenario, reference
+
+__all__ = ["Flight", "ModelError", "compare", "controllers", "fly", "load", "scenarios"]
+
+
+def scenarios() -> dict[str, str]:
+    """Scenario name -> title, for every scenario file."""
+    return {n: load_scenario(n).title for n in list_scenarios()}
+
+
+def controllers() -> dict[str, str]:
+    """Controller key -> label."""
+    return {k: c.label for k, c in CONTROLLERS.items()}
+
+
+@dataclass
+class Flight:
+    """One flight: the log with named, unit-annotated signals, what was flown, and its metrics.
+
+    ``f[name]`` is a signal as a numpy array (one sample per 2.5 ms, ``f.t`` [s]); ``f.names`` and
+    ``f.units`` list them; ``f.meta`` records scenario, controller, seed, plant, backend, variant, the
+    truth plant, the nominal model, their mismatch and the switches; ``f.values`` every qualified
+    parameter value of the flight (empty for a flight loaded from an NPZ)."""
+
+    result: SimResult
+    scenario: Scenario
+    values: dict = field(default_factory=dict)
+
+    # --- the log ---------------------------------------------------------------
+    @property
+    def t(self) -> np.ndarray:
+        return self.result.t
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.result.names)
+
+    @property
+    def units(self) -> dict[str, str]:
+        """Signal name -> unit (SI; ``1`` for dimensionless)."""
+        return dict(zip(self.result.names, self.result.units))
+
+    @property
+    def meta(self) -> dict:
+        return self.result.meta
+
+    @property
+    def controller(self) -> str:
+        return self.meta.get("controller", "")
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "t":
+            return self.t
+        if not self.result.has(name):
+            raise KeyError(f"no signal '{name}' (signals: {', '.join(self.names)})")
+        return self.result[name]
+
+    def __contains__(self, name: str) -> bool:
+        return name == "t" or self.result.has(name)
+
+    def unit(self, name: str) -> str:
+        return "s" if name == "t" else self.units[name]
+
+    def signals(self, *names: str) -> dict[str, np.ndarray]:
+        """Signals by name (all of them without names)."""
+        return {n: self[n] for n in (names or self.names)}
+
+    @property
+    def euler(self) -> np.ndarray:
+        """(n, 3) true roll, pitch, yaw [rad] (ZYX, from the truth plant's quaternion)."""
+        return true_euler(self.result)
+
+    @property
+    def reference(self) -> dict[str, np.ndarray]:
+        """The scenario's reference at ``t``: pos (n, 3) [m], vel [m/s], acc [m/s^2], psi [rad]."""
+        return reference(self.scenario, self.t)
+
+    @cached_property
+    def metrics(self) -> dict:
+        """The flight's metrics, as `mbd sil` reports them (mbd.sim.metrics; README "Metrics")."""
+        return flight_metrics(self.result, self.scenario)
+
+    def to_dataframe(self):
+        """A pandas DataFrame: one column per signal, index ``t`` [s]; ``df.attrs['units']`` and
+        ``df.attrs['meta']``. Needs pandas (optional: ``pip install 'mbd-multirotor[notebook]'``)."""
+        try:
+            import pandas as pd
+        except ImportError as exc:
+            raise ImportError("Flight.to_dataframe needs pandas: pip install pandas "
+                              "(or 'mbd-multirotor[notebook]')") from exc
+        df = pd.DataFrame(self.result.log, columns=list(self.names), index=pd.Index(self.t, name="t"))
+        df.attrs["units"] = self.units
+        df.attrs["meta"] = self.meta
+        return df
+
+    # --- views and files ---------------------------------------------------------
+    def plot(self, *others: "Flight", attitude: bool = True):
+        """Position per axis against the reference and attitude against the set-point, this flight and
+        ``others`` (other controllers, same scenario) in one matplotlib Figure (returned, not saved)."""
+        from mbd.app import plots
+        runs = {}
+        for f in (self, *others):
+            if f.controller in runs:
+                raise ModelError(f"plot: two flights of controller '{f.controller}' (one each)")
+            runs[f.controller] = f.result
+        return plots.draw_experiment(self.scenario, runs, attitude)
+
+    def save(self, path: str | Path) -> Path:
+        """The flight as an NPZ like `mbd sil` writes (t, log, names, units, meta)."""
+        from mbd.app.sil import save_npz
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        save_npz(path, self.result)
+        return path
+
+    def to_ulog(self, path: str | Path) -> Path:
+        """The flight as a ULog file for PX4's tools (mbd.app.ulog: PX4's topics in NED / FRD)."""
+        from mbd.app.ulog import write_flight_ulog
+        return write_flight_ulog(Path(path), self.result, self.scenario, self.values or None)
+
+    def __repr__(self) -> str:
+        m = self.metrics
+        return (f"Flight({self.meta.get('scenario')!r}, {self.controller!r}, {self.scenario.duration_s:g} s, "
+                f"seed {self.meta.get('seed')}, {len(self.names)} signals; RMSE x/y/z "
+                f"{m['rmse_x']:.3f}/{m['rmse_y']:.3f}/{m['rmse_z']:.3f} m)")
+
+
+def fly(scenario: str | Path | Scenario = "hover_gusts", controller: str = "tde",
+        overrides: Mapping[str, object] | None = None, seed: int | None = None, plant: str = "truth",
+        variant: str = "refined", backend: str = "casadi", nominal: str | Path | None = None) -> Flight:
+    """Fly ``scenario`` (a name of ``mbd.scenarios()``, a .toml path or a Scenario) with ``controller``
+    (``tde`` or ``pid``). ``overrides``: qualified key -> value, as ``--set``; ``seed``: instead of the
+    scenario's; ``plant``: ``truth`` or ``euler``; ``variant``: ``refined`` or ``literal``; ``backend``:
+    ``casadi``, ``c``, ``c-float``, ``fmi2``, ``fmi3``; ``nominal``: a nominal-model parameter file."""
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    values = controller_values((controller,), variant, Path(nominal) if nominal else None,
+                               {k: v for k, v in (overrides or {}).items()})[controller]
+    res = _fly(sc, controller, values, plant, backend, seed)
+    res.meta["variant"] = variant
+    return Flight(res, sc, scenario_values(sc, values, controller))
+
+
+def compare(scenario: str | Path | Scenario = "hover_gusts", controllers=("pid", "tde"), **kw) -> dict[str, Flight]:
+    """The same scenario flown by each controller: controller -> Flight (``kw`` as for ``fly``)."""
+    return {c: fly(scenario, c, **kw) for c in controllers}
+
+
+def load(path: str | Path, scenario: str | Path | Scenario | None = None) -> Flight:
+    """A flight from an NPZ of `mbd sil` (or ``Flight.save``); ``scenario`` when its file is not a
+    scenario of the project (else found by the name recorded in the NPZ)."""
+    with np.load(Path(path)) as z:
+        meta = json.loads(str(z["meta"]))
+        res = SimResult(z["t"], z["log"], tuple(str(n) for n in z["names"]), tuple(str(u) for u in z["units"]),
+                        np.zeros(0), float("nan"), meta)
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario or meta["scenario"])
+    if sc.faults and meta.get("scenario") == sc.name:
+        off = Path(path).stem.rsplit("_off", 1)
+        if len(off) == 2:               # a flight of a sweep: its fault duration is in its name
+            sc = sc.with_fault_duration(float(off[1]))
+    return Flight(res, sc)
