@@ -509,7 +509,8 @@ def test_random_call_sequences_under_sanitizers(fmus, tmp_path, key, version):
 
 
 def test_ssp_runs_the_loop_with_one_step_of_delay(tmp_path):
-    """fmpy.ssp's Jacobi master: same system, 0.5 ms delay each way; figures close, not equal."""
+    """fmpy.ssp's Jacobi master: the same system with one 0.5 ms step of delay in the loop, outside inputs a
+    step late and a first step on zero inputs (tests/test_ssp.py); figures close, not equal."""
     from mbd.codegen.fmu.ssp import parameters, write_ssp
 
     from mbd.app.cosim import run_ssp

@@ -4,6 +4,15 @@ Connectors and connections come from the loop's layout in the description:
 the exogenous signals are system inputs, the controller's external inputs
 are fed by the system inputs or the plant's outputs, the plant's commands by
 the controller's outputs; the parameter values are bound per component.
+
+OMSimulator (3.0) imports an SSP 1.0 only when its root system carries
+OMSimulator's vendor annotation naming the kind of system: without one its
+importer finds no system type and refuses to add the system. So the system
+carries ``<ssc:Annotation type="org.openmodelica">`` with
+``oms:SimulationInformation/oms:FixedStepMaster`` (a weakly coupled system,
+master ``oms-ma``, step = the loop's 0.5 ms tick), and the default experiment
+(start, stop) its ``oms:SimulationInformation`` with a result file. Both are
+annotations of the standard's schema, which fmpy.ssp validates and ignores.
 """
 from __future__ import annotations
 
@@ -16,12 +25,24 @@ from xml.sax.saxutils import escape
 from mbd.codegen.description import LoopDesc, PlantDesc
 
 
+OMS_NS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
+OMS_MASTER = "oms-ma"       # OMSimulator's fixed-step master of a weakly coupled (FMI co-simulation) system
+
+
+def _oms_annotation(inner: str, indent: str) -> list[str]:
+    return [f'{indent}<ssd:Annotations>', f'{indent}  <ssc:Annotation type="org.openmodelica">',
+            f'{indent}    <oms:Annotations>', f'{indent}      {inner}', f'{indent}    </oms:Annotations>',
+            f'{indent}  </ssc:Annotation>', f'{indent}</ssd:Annotations>']
+
+
 def ssd_xml(lp: LoopDesc, plant: PlantDesc, controller_fmu: str, plant_fmu: str,
-            params: dict[str, dict[str, float]]) -> str:
+            params: dict[str, dict[str, float]], stop_time_s: float = 1.0) -> str:
     lay = lp.layout
+    step = lay.schedule.tick_s
     lines = ['<?xml version="1.0" encoding="UTF-8"?>',
              '<ssd:SystemStructureDescription xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
-             'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" version="1.0" name="closed_loop">',
+             'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
+             f'xmlns:oms="{OMS_NS}" version="1.0" name="closed_loop">',
              '  <ssd:System name="closed_loop">', '    <ssd:Connectors>']
     for n in lay.exo.names:
         lines.append(f'      <ssd:Connector name="{n}" kind="input"><ssc:Real/></ssd:Connector>')
@@ -59,7 +80,14 @@ def ssd_xml(lp: LoopDesc, plant: PlantDesc, controller_fmu: str, plant_fmu: str,
         if src == "controller":
             lines.append(f'      <ssd:Connection startElement="controller" startConnector="{n}" '
                          f'endElement="plant" endConnector="{n}"/>')
-    lines += ['    </ssd:Connections>', '  </ssd:System>', '</ssd:SystemStructureDescription>']
+    lines += ['    </ssd:Connections>']
+    lines += _oms_annotation(f'<oms:SimulationInformation><oms:FixedStepMaster description="{OMS_MASTER}" '
+                             f'stepSize="{step!r}" absoluteTolerance="0.0001" relativeTolerance="0.0001"/>'
+                             '</oms:SimulationInformation>', '    ')
+    lines += ['  </ssd:System>', f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{float(stop_time_s)!r}">']
+    lines += _oms_annotation('<oms:SimulationInformation resultFile="closed_loop_res.mat" loggingInterval="0.0" '
+                             'bufferSize="10"/>', '    ')
+    lines += ['  </ssd:DefaultExperiment>', '</ssd:SystemStructureDescription>']
     return "\n".join(lines) + "\n"
 
 
@@ -78,10 +106,10 @@ def parameters(lp: LoopDesc, plant: PlantDesc, params, x0) -> dict[str, dict[str
 
 
 def write_ssp(path: Path, lp: LoopDesc, plant: PlantDesc, controller_fmu: Path, plant_fmu: Path,
-              params: dict[str, dict[str, float]]) -> None:
-    """The SSP file (zip), written atomically."""
+              params: dict[str, dict[str, float]], stop_time_s: float = 1.0) -> None:
+    """The SSP file (zip), written atomically; ``stop_time_s``: its default experiment's stop time."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    xml = ssd_xml(lp, plant, Path(controller_fmu).name, Path(plant_fmu).name, params)
+    xml = ssd_xml(lp, plant, Path(controller_fmu).name, Path(plant_fmu).name, params, stop_time_s)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
     os.close(fd)
     try:

@@ -3,8 +3,11 @@
 Our master (mbd.sim.backends.fmi) keeps the simulator's order of operations,
 so the co-simulated flights equal the SIL. The same loop is also written as
 an SSP (mbd.codegen.fmu.ssp) and run with fmpy.ssp, whose master steps all
-FMUs and then copies every connection (Jacobi), with fmpy.ssp's own handling
-of the system inputs (see run_ssp).
+FMUs and then copies every connection (Jacobi): the controller's commands reach
+the plant one 0.5 ms step late (one step of delay in the loop in total; the
+plant's outputs reach the controller as with our master), the system inputs
+reach the FMUs one step late, and the first step runs on zero inputs (every
+connector starts at 0). See run_ssp and tests/test_ssp.py.
 """
 from __future__ import annotations
 
@@ -37,7 +40,9 @@ class _ParamSet:
 def run_ssp(ssp: Path, lp, plant, exo: np.ndarray, params: np.ndarray, x0: np.ndarray):
     """Run the SSP with fmpy.ssp (Jacobi master, FMI 2.0); returns (t, log in the loop's layout, wall s).
 
-    The log row of step k holds the values after that step, i.e. at t = (k + 1) dt."""
+    The system inputs are given as they are (exo[k] at t = k dt): fmpy.ssp copies them to the FMUs after
+    step k, so the FMUs see them from step k + 1 on, and step 0 runs on zeros. The log row of step k holds
+    the values after that step, i.e. at t = (k + 1) dt."""
     from fmpy.ssp.simulation import simulate_ssp
     lay = lp.layout
     dt = lay.schedule.tick_s
@@ -78,7 +83,7 @@ def run_cosim(out: Path = Path("results/cosim"), fmi_version: int = 2, ssp_scena
         x0 = sim.initial_state(vals, sc.start_position, sc.start_yaw)
         ssp = out / f"{ssp_scenario}_{ctrl}.ssp"
         write_ssp(ssp, lp, plant, paths[(lp.controller, 2)], paths[(plant.prefix, 2)],
-                  parameters(lp, plant, params, x0))
+                  parameters(lp, plant, params, x0), stop_time_s=sc.duration_s)
         t, log, wall = run_ssp(ssp, lp, plant, exo, params, x0)
         m_ssp = flight_metrics(SimResult(t, log, lp.layout.log.names, lp.layout.log.units, np.zeros(0), wall), sc)
         m_sil = doc["experiments"][ssp_scenario][ctrl]
