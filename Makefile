@@ -26,7 +26,7 @@ sil: $(STAMP)    ## fly the paper's experiments with both controllers; table, JS
 	$(PY) -m mbd sil --ulog --out $(OUT) $(ARGS)
 
 sil-literal: $(STAMP) ## the same with the paper-literal laws (section 4a refinements off)
-	$(PY) -m mbd sil --variant literal --out results/sil-literal $(ARGS)
+	$(PY) -m mbd sil --ulog --variant literal --out results/sil-literal $(ARGS)
 
 test: $(STAMP)   ## run the test suite
 	$(PY) -m pytest -q $(ARGS)

@@ -95,6 +95,7 @@ def test_writer_round_trips_through_pyulog(tmp_path):
     w.topic("slow", t_fast[::4], {"x": ("float", [1.5, -2.5])})
     w.log(5000, "halfway", "warning")
     path = w.write(tmp_path / "x.ulg")
+    assert path.read_bytes() == w.to_bytes()
     u = ULog(str(path))
     assert not u.file_corruption
     assert u.msg_info_dict["sys_name"] == "unit test" and u.msg_info_dict["ver_sw_release"] == 0x01020304

@@ -170,7 +170,7 @@ def law_figure(sc: Scenario, res, path: Path) -> None:
     k = max(1, int(round(0.25 / dt)))
     share = np.convolve(sat, np.ones(k) / k, mode="same")
     ax = axes[1][1]
-    ax.fill_between(res.t, 0, sat, step="mid", color="tab:red", alpha=0.25, lw=0, label="saturated step")
+    ax.plot(res.t, sat, color="tab:red", alpha=0.3, lw=0.5, drawstyle="steps-mid", label="saturated step")
     ax.plot(res.t, share, color="tab:red", lw=1.0, label="share over 0.25 s")
     ax.set_ylim(-0.02, 1.05)
     ax.set_ylabel("mixer saturation"); ax.set_title(f"{100 * float(np.mean(sat)):.1f} % of attitude steps saturated",

@@ -10,7 +10,7 @@ import numpy as np
 
 from mbd.app import plots, report
 from mbd.app.jsonio import dumps
-from mbd.app.ulog import BackgroundWriter
+from mbd.app.ulog import write_flight_ulog
 from mbd.core.fsutil import swap_in, temp_dir_beside
 from mbd.models.controllers import CONTROLLERS
 from mbd.sim.flights import controller_values, fly, scenario_values
@@ -66,7 +66,6 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
     summary: dict = {}
     models: dict = {}
     timing: dict = {}
-    ulogs = BackgroundWriter(enabled=ulog)   # ULog files are written while the next flight is flown
     try:
         for sc in flights:
             name = sc.name
@@ -82,8 +81,9 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
                         runs[off] = flight_metrics(res, sc_off)
                         results[off] = res
                         save_npz(tmp / f"{name}_{ctrl}_off{off:g}.npz", res)
-                        ulogs.submit(tmp / "ulog" / f"{name}_{ctrl}_off{off:g}.ulg", res, sc_off,
-                                     scenario_values(sc_off, values[ctrl], ctrl))
+                        if ulog:
+                            write_flight_ulog(tmp / "ulog" / f"{name}_{ctrl}_off{off:g}.ulg", res, sc_off,
+                                              scenario_values(sc_off, values[ctrl], ctrl))
                         timing.setdefault(name, {}).setdefault(ctrl, 0.0)
                         timing[name][ctrl] += res.run_s
                     summary[name][ctrl] = sweep_summary(runs)
@@ -98,7 +98,9 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
                     runs_for_plot[ctrl] = res
                     timing.setdefault(name, {})[ctrl] = res.run_s
                     save_npz(tmp / f"{name}_{ctrl}.npz", res)
-                    ulogs.submit(tmp / "ulog" / f"{name}_{ctrl}.ulg", res, sc, scenario_values(sc, values[ctrl], ctrl))
+                    if ulog:
+                        write_flight_ulog(tmp / "ulog" / f"{name}_{ctrl}.ulg", res, sc,
+                                          scenario_values(sc, values[ctrl], ctrl))
                     echo(f"  {name:16s} {ctrl:4s} {sc.duration_s:6.1f} s simulated in {res.run_s:6.3f} s "
                          f"({sc.duration_s / res.run_s:7.0f} x real time); RMSE x/y/z "
                          f"{m['rmse_x']:.3f}/{m['rmse_y']:.3f}/{m['rmse_z']:.3f} m")
@@ -121,11 +123,8 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
         if sweep:
             md += ["## Motor-off sweep from 5 m (paper 4.2.2)", "", sweep, ""]
         (tmp / "table.md").write_text("\n".join(md))
-        ulogs.wait()
-        ulogs.close()
         swap_in(tmp, out)
     except BaseException:
-        ulogs.close(cancel=True)
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     echo("")

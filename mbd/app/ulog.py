@@ -45,7 +45,6 @@ import json
 import math
 import platform
 import subprocess
-from concurrent.futures import Future, ThreadPoolExecutor
 from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
@@ -366,27 +365,3 @@ def write_flight_ulog(path: Path, res: SimResult, sc: Scenario | None = None, va
     """Write the flight as ``path`` (.ulg), atomically."""
     return flight_ulog(res, sc, values).write(Path(path))
 
-
-class BackgroundWriter:
-    """Writes flights as ULog files on one worker thread while the caller flies the next flight (the
-    rollout runs in compiled code without the GIL); ``wait`` re-raises the first error of a write."""
-
-    def __init__(self, enabled: bool = True):
-        self.enabled = enabled
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ulog") if enabled else None
-        self._jobs: list[Future] = []
-
-    def submit(self, path: Path, res: SimResult, sc: Scenario | None = None, values: dict | None = None) -> None:
-        if self._pool is not None:
-            self._jobs.append(self._pool.submit(write_flight_ulog, path, res, sc, values))
-
-    def wait(self) -> None:
-        """Block until every submitted file is written."""
-        jobs, self._jobs = self._jobs, []
-        for job in jobs:
-            job.result()
-
-    def close(self, cancel: bool = False) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=cancel)
-            self._pool = None

@@ -134,34 +134,42 @@ class ULogWriter:
         out += [_msg("P", kv) for kv in self.params]
         return b"".join(out)
 
-    def _data(self) -> bytes:
+    def _data(self) -> list:
         """Subscriptions, then every data message and logged string in time order (at one instant: the
-        strings, then the topics by message id). Topics with the same timestamps form one group whose
-        records are laid side by side per instant; the groups are merged by time into runs of
-        consecutive rows, joined as memory slices."""
-        subs = [_msg("A", struct.pack("<BH", tp.multi_id, i) + tp.name.encode()) for i, tp in enumerate(self.topics)]
-        groups: list[tuple[np.ndarray, list[np.ndarray], int]] = []    # (timestamps, record arrays, first id)
+        strings, then the topics by message id), as a list of bytes-like pieces. Topics with the same
+        timestamps form one group whose records are laid side by side per instant (one array per group);
+        the groups are merged by time into runs of consecutive rows, each one memory slice."""
+        pieces: list = [_msg("A", struct.pack("<BH", tp.multi_id, i) + tp.name.encode())
+                        for i, tp in enumerate(self.topics)]
+        groups: list[tuple[np.ndarray, list[int], int]] = []     # (timestamps, topic indices, first id)
         for i, tp in enumerate(self.topics):
-            n, size = tp.data.size, tp.data.dtype.itemsize
-            rec = np.empty((n, 5 + size), dtype=np.uint8)
-            head = np.zeros(n, dtype=[("size", "<u2"), ("kind", "u1"), ("id", "<u2")])
-            head["size"], head["kind"], head["id"] = 2 + size, ord("D"), i
-            rec[:, :5] = head.view(np.uint8).reshape(n, 5)
-            rec[:, 5:] = tp.data.view(np.uint8).reshape(n, size)
             ts = tp.data["timestamp"]
-            for g in groups:
-                if np.array_equal(g[0], ts):
-                    g[1].append(rec)
-                    break
+            g = next((g for g in groups if np.array_equal(g[0], ts)), None)
+            if g is None:
+                groups.append((ts, [i], i))
             else:
-                groups.append((ts, [rec], i))
+                g[1].append(i)
+        blocks = []
+        for ts, members, _ in groups:
+            n = ts.size
+            block = np.empty((n, sum(5 + self.topics[i].data.dtype.itemsize for i in members)), dtype=np.uint8)
+            col = 0
+            for i in members:
+                data = self.topics[i].data
+                size = data.dtype.itemsize
+                head = np.zeros(n, dtype=[("size", "<u2"), ("kind", "u1"), ("id", "<u2")])
+                head["size"], head["kind"], head["id"] = 2 + size, ord("D"), i
+                block[:, col:col + 5] = head.view(np.uint8).reshape(n, 5)
+                block[:, col + 5:col + 5 + size] = data.view(np.uint8).reshape(n, size)
+                col += 5 + size
+            blocks.append(block)
         for t_us, level, text in self.strings:
             body = _msg("L", struct.pack("<BQ", ord("0") + level, t_us) + text.encode())
-            groups.append((np.array([t_us], dtype=np.uint64), [np.frombuffer(body, dtype=np.uint8)[None, :]], -1))
+            groups.append((np.array([t_us], dtype=np.uint64), [], -1))
+            blocks.append(np.frombuffer(body, dtype=np.uint8)[None, :])
         if not groups:
-            return b"".join(subs)
-        blocks = [np.hstack(recs) if len(recs) > 1 else recs[0] for _, recs, _ in groups]
-        views = [memoryview(np.ascontiguousarray(b)).cast("B") for b in blocks]
+            return pieces
+        views = [memoryview(b).cast("B") for b in blocks]
         width = np.array([b.shape[1] for b in blocks])
         ts = np.concatenate([g[0] for g in groups])
         gid = np.concatenate([np.full(g[0].size, k) for k, g in enumerate(groups)])
@@ -169,19 +177,18 @@ class ULogWriter:
         prio = np.concatenate([np.full(g[0].size, g[2]) for g in groups])
         perm = np.lexsort((prio, ts))
         gid, row = gid[perm], row[perm]
-        # runs: consecutive rows of one group
-        new = np.ones(gid.size, dtype=bool)
+        new = np.ones(gid.size, dtype=bool)           # runs: consecutive rows of one group
         new[1:] = (gid[1:] != gid[:-1]) | (row[1:] != row[:-1] + 1)
         first = np.flatnonzero(new)
         last = np.append(first[1:], gid.size) - 1
         g_run = gid[first]
         lo = (row[first] * width[g_run]).tolist()
         hi = ((row[last] + 1) * width[g_run]).tolist()
-        pieces = [views[g][a:b] for g, a, b in zip(g_run.tolist(), lo, hi)]
-        return b"".join(subs) + b"".join(pieces)
+        pieces += [views[g][a:b] for g, a, b in zip(g_run.tolist(), lo, hi)]
+        return pieces
 
     def to_bytes(self) -> bytes:
-        return self._definitions() + self._data()
+        return self._definitions() + b"".join(self._data())
 
     def write(self, path: Path) -> Path:
         """Write the file atomically (a temporary file beside ``path``, renamed over it)."""
@@ -189,8 +196,10 @@ class ULogWriter:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         try:
+            os.fchmod(fd, 0o644)          # as a plain file (mkstemp makes it private)
             with os.fdopen(fd, "wb") as fh:
-                fh.write(self.to_bytes())
+                fh.write(self._definitions())
+                fh.writelines(self._data())
             os.replace(tmp, path)
         except BaseException:
             if os.path.exists(tmp):
