@@ -9,9 +9,10 @@ import numpy as np
 
 from mbd.app import plots, report
 from mbd.app.jsonio import dumps
+from mbd.app.ulog import write_flight_ulog
 from mbd.core.fsutil import discard, swap_in, temp_dir_beside
 from mbd.models.controllers import CONTROLLERS
-from mbd.sim.flights import check_setups, controller_values, fly
+from mbd.sim.flights import check_setups, controller_values, fly, scenario_values
 from mbd.sim.metrics import flight_metrics
 from mbd.sim.scenario import load_scenarios
 
@@ -53,8 +54,10 @@ def sweep_summary(runs: dict[float, dict]) -> dict:
 
 def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="truth", variant="refined",
             seed=None, out: Path = Path("results/sil"), overrides=None, make_plots=True,
-            echo=print, backend: str = "casadi", nominal_file: Path | None = None, into: Path | None = None) -> dict:
-    """Fly ``scenarios`` with ``controllers``; ``overrides``: ``key=value`` text by qualified key.
+            echo=print, backend: str = "casadi", nominal_file: Path | None = None, into: Path | None = None,
+            ulog: bool = False) -> dict:
+    """Fly ``scenarios`` with ``controllers``; ``overrides``: ``key=value`` text by qualified key;
+    ``ulog``: also write each flight as ``ulog/<flight>.ulg`` (mbd.app.ulog).
 
     Every input is checked before the first flight; the output folder is swapped in whole (or, with
     ``into``, written into that folder, which the caller swaps). ``meta.complete`` is false when a
@@ -86,6 +89,9 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
                             non_finite.append(f"{sc_off.name}/{ctrl}")
                         results[off] = res
                         save_npz(tmp / f"{name}_{ctrl}_off{off:g}.npz", res)
+                        if ulog:
+                            write_flight_ulog(tmp / "ulog" / f"{name}_{ctrl}_off{off:g}.ulg", res, sc_off,
+                                              scenario_values(sc_off, values[ctrl], ctrl))
                         timing.setdefault(name, {}).setdefault(ctrl, 0.0)
                         timing[name][ctrl] += res.run_s
                     summary[name][ctrl] = sweep_summary(runs)
@@ -102,6 +108,9 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
                     runs_for_plot[ctrl] = res
                     timing.setdefault(name, {})[ctrl] = res.run_s
                     save_npz(tmp / f"{name}_{ctrl}.npz", res)
+                    if ulog:
+                        write_flight_ulog(tmp / "ulog" / f"{name}_{ctrl}.ulg", res, sc,
+                                          scenario_values(sc, values[ctrl], ctrl))
                     echo(f"  {name:16s} {ctrl:4s} {sc.duration_s:6.1f} s simulated in {res.run_s:6.3f} s "
                          f"({sc.duration_s / res.run_s:7.0f} x real time); RMSE x/y/z "
                          f"{m['rmse_x']:.3f}/{m['rmse_y']:.3f}/{m['rmse_z']:.3f} m")
@@ -110,10 +119,7 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
                 if sc.sweep_values:
                     plots.sweep_figure(sc, runs_for_plot, tmp / "plots" / f"{name}.png")
                 else:
-                    plots.experiment_figure(sc, runs_for_plot, tmp / "plots" / f"{name}.png",
-                                            attitude=name != "hover_gusts")
-                    if name == "spiral":
-                        plots.spiral_path_figure(sc, runs_for_plot, tmp / "plots" / "spiral_path.png")
+                    plots.experiment_figures(sc, runs_for_plot, tmp / "plots", attitude=name != "hover_gusts")
         rows = report.table_rows(summary)
         table = report.markdown_table(rows)
         sweep = report.sweep_table(summary)
@@ -139,5 +145,5 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
     if sweep:
         echo("")
         echo(sweep)
-    echo(f"\nwrote {out}/summary.json, table.md, *.npz, plots/*.png")
+    echo(f"\nwrote {out}/summary.json, table.md, *.npz, plots/*.png" + (", ulog/*.ulg" if ulog else ""))
     return doc
