@@ -158,8 +158,11 @@ def render_all(sysdesc: SystemDesc, models) -> dict[str, str]:
                 for _, lp in sorted(sysdesc.loops.items())]
     benches = [dict(ctrl=c.prefix, real=c.real, steps=[st.block for st in c.steps])
                for _, c in sorted(sysdesc.controllers.items())]
-    files["host/mbd_rollout.c"] = e.get_template("rollout.c.j2").render(
-        rollouts=rollouts, benches=benches, generator=sysdesc.generator)
+    for r in rollouts:
+        files[f"host/rollout_{r['name']}.c"] = e.get_template("rollout.c.j2").render(
+            rollouts=[r], benches=[], generator=sysdesc.generator, file=f"rollout_{r['name']}.c")
+    files["host/mbd_bench.c"] = e.get_template("rollout.c.j2").render(
+        rollouts=[], benches=benches, generator=sysdesc.generator, file="mbd_bench.c")
     files["description.json"] = sysdesc.to_json()
     lib_files = sorted(k for k in files if k.endswith(".c") and not k.startswith("host/"))
     entries = [(m.desc.prefix, m.folder) for m in models]

@@ -138,10 +138,10 @@ class Flight:
 
     def save(self, path: str | Path) -> Path:
         """The flight as an NPZ like `mbd sil` writes (t, log, names, units, meta)."""
-        from mbd.app.sil import save_npz
+        from mbd.app.record import write_npz
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        save_npz(path, self.result)
+        write_npz(path, self.result)
         return path
 
     def to_ulog(self, path: str | Path) -> Path:

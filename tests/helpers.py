@@ -1,5 +1,25 @@
-"""Comparisons shared by the back-to-back tests."""
+"""Comparisons shared by the back-to-back tests, and running the command line."""
+import os
+import subprocess
+import sys
+
 import numpy as np
+
+
+def mbd(*args, cwd=None, env=None):
+    """`python -m mbd ARGS` in a child process (exit code, stdout, stderr)."""
+    return subprocess.run([sys.executable, "-m", "mbd", *args], capture_output=True, text=True, cwd=cwd,
+                          env={**os.environ, **(env or {})})
+
+
+def one_line_exit_2(res, *words):
+    """Bad input: exit code 2 and one line on stderr holding each of ``words``."""
+    assert res.returncode == 2, (res.returncode, res.stderr)
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1, res.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+    return lines[0]
 
 
 def until_ground_contact(res, *logs):

@@ -4,38 +4,23 @@ non-finite flight flagged and the run non-zero."""
 import hashlib
 import json
 import os
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import mbd, one_line_exit_2
 
 from mbd.app import cli
-from mbd.app import sil as sil_mod
 from mbd.app.sil import run_sil
 from mbd.core.errors import ModelError
+from mbd.core.npzfile import RowStream
 from mbd.core.paramfile import read_toml
 from mbd.models.parameters import gains_file
 from mbd.sim.metrics import flight_metrics
 from mbd.sim.scenario import SCENARIO_DIR, load_scenario, load_scenarios, parse_scenario
 
 SHORT = 'name = "short"\nduration_s = 1.0\n[start]\nposition_m = [0.0, 0.0, 2.0]\n'
-
-
-def mbd(*args, cwd=None, env=None):
-    return subprocess.run([sys.executable, "-m", "mbd", *args], capture_output=True, text=True, cwd=cwd,
-                          env={**os.environ, **(env or {})})
-
-
-def one_line_exit_2(res, *words):
-    assert res.returncode == 2, (res.returncode, res.stderr)
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1, res.stderr
-    for w in words:
-        assert w in lines[0], lines[0]
-    return lines[0]
 
 
 # --- defect 1: a scenario given as a path -------------------------------------------------------------
@@ -168,13 +153,14 @@ def test_a_crash_is_flagged_without_fault_metrics(tmp_path):
 
 
 def test_a_non_finite_flight_is_flagged_and_the_run_exits_1(tmp_path, monkeypatch, capsys):
-    real_fly = sil_mod.fly
+    from mbd.sim.flights import FlightRun
+    real_chunks = FlightRun.chunks
 
-    def diverging(*a, **k):       # what a diverging law does to the log
-        res = real_fly(*a, **k)
-        res.log[len(res.t) // 2:, :] = np.nan
-        return res
-    monkeypatch.setattr(sil_mod, "fly", diverging)
+    def diverging(self, progress=None):       # what a diverging law does to the log, from 0.5 s on
+        for t, log in real_chunks(self, progress):
+            log[t >= 0.5, :] = np.nan
+            yield t, log
+    monkeypatch.setattr(FlightRun, "chunks", diverging)
     sc = tmp_path / "s.toml"
     sc.write_text(SHORT)
     rc = cli.main(["sil", "--scenario", str(sc), "--controller", "tde", "--no-plots", "--out", str(tmp_path / "o")])
@@ -251,9 +237,9 @@ def test_a_full_disk_gives_one_line_and_keeps_the_old_output(tmp_path, monkeypat
     assert cli.main(argv) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
 
-    def full(path, res):
-        raise OSError(28, "No space left on device", str(path))
-    monkeypatch.setattr(sil_mod, "save_npz", full)
+    def full(self, rows):
+        raise OSError(28, "No space left on device", "log.npy")
+    monkeypatch.setattr(RowStream, "write", full)
     capsys.readouterr()
     assert cli.main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()

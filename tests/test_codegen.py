@@ -70,7 +70,7 @@ def test_headers_carry_hash_version_and_units(generated):
 
 def test_float_variants_use_float_only(generated):
     _, files = generated
-    f32 = {k: v for k, v in files.items() if "_f32" in k}
+    f32 = {k: v for k, v in files.items() if "_f32" in k and not k.startswith("host/")}   # host: double I/O
     assert len(f32) == 12
     double_math = re.compile(r"(?<![\w.])(" + "|".join(MATH_FUNCTIONS) + r")\(")
     double_literal = re.compile(r"(?<![\w.])\d+\.\d*(?:e[+-]?\d+)?(?![\w.f])")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 from pathlib import Path
@@ -41,6 +42,16 @@ def _int_in(lo: int, hi: int, why: str = ""):
 SEED = _int_in(0, 2**32 - 1)
 
 
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: allowed: a positive number")
+    return v
+
+
 def _incomplete(doc: dict, out) -> int:
     """Exit code 1 with one line when a requested flight did not complete (went non-finite)."""
     bad = doc["meta"].get("non_finite") or []
@@ -65,8 +76,7 @@ def _terminate(signum, frame):
 
 
 def main(argv=None) -> int:
-    from mbd.app.sil import PAPER_EXPERIMENTS
-    from mbd.sim.scenario import list_scenarios
+    from mbd.sim.scenario import PAPER_EXPERIMENTS, list_scenarios
     ap = _Parser(prog="mbd", description="Model-based design toolchain for multirotor control")
     sub = ap.add_subparsers(dest="cmd", required=True)
     sil = sub.add_parser("sil", help="fly scenarios in the compiled SIL simulator",
@@ -99,6 +109,12 @@ def main(argv=None) -> int:
     sil.add_argument("--ulog", action="store_true",
                      help="also write each flight as OUT/ulog/<scenario>_<controller>.ulg (PX4's ULog: "
                           "PX4 topics in NED/FRD, for pyulog, PlotJuggler, Flight Review)")
+    sil.add_argument("--log-rate", type=_positive, default=None, metavar="HZ",
+                     help="rate of the NPZ log (400 Hz divided by a whole number; default: the scenario's "
+                          "[log] rate_hz, else 400); the metrics always use the full rate")
+    sil.add_argument("--log-signals", default=None, metavar="A,B,...",
+                     help="comma list of the logged signals the NPZ keeps (default: the scenario's [log] "
+                          "signals, else all); plots and ULog use every signal")
 
     tune = sub.add_parser("tune", help="tune both controllers with the same optimiser and budget")
     tune.add_argument("--controller", default="both")
@@ -137,7 +153,9 @@ def main(argv=None) -> int:
             names = PAPER_EXPERIMENTS if args.scenario == "paper" else tuple(args.scenario.split(","))
             doc = run_sil(names, _controllers(args.controller), args.plant, args.variant, args.seed,
                           Path(args.out), parse_assignments(args.set), not args.no_plots, backend=args.backend,
-                          nominal_file=Path(args.nominal) if args.nominal else None, ulog=args.ulog)
+                          nominal_file=Path(args.nominal) if args.nominal else None, ulog=args.ulog,
+                          log_rate_hz=args.log_rate,
+                          log_signals=tuple(args.log_signals.split(",")) if args.log_signals is not None else None)
             return _incomplete(doc, args.out)
         elif args.cmd == "tune":
             from mbd.app.tune import run_tune

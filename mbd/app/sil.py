@@ -5,25 +5,14 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from mbd.app import plots, report
 from mbd.app.jsonio import dumps
+from mbd.app.record import LogSpec, record
 from mbd.app.ulog import write_flight_ulog
 from mbd.core.fsutil import discard, swap_in, temp_dir_beside
 from mbd.models.controllers import CONTROLLERS
-from mbd.sim.flights import check_setups, controller_values, fly, scenario_values
-from mbd.sim.metrics import flight_metrics
-from mbd.sim.scenario import load_scenarios
-
-PAPER_EXPERIMENTS = ("hover_gusts", "crash_recovery", "spiral", "motor_off_sweep")
-
-
-def save_npz(path: Path, res) -> None:
-    """The flight's log with its names and units, and what was flown (scenario, seed, truth plant,
-    nominal model, mismatch, switches) as JSON in ``meta``."""
-    np.savez_compressed(path, t=res.t, log=res.log, names=np.array(res.names), units=np.array(res.units),
-                        meta=np.array(dumps(res.meta)))
+from mbd.sim.flights import FlightRun, check_setups, controller_values, simulator
+from mbd.sim.scenario import PAPER_EXPERIMENTS, load_scenarios
 
 
 def _progress(label):
@@ -52,12 +41,23 @@ def sweep_summary(runs: dict[float, dict]) -> dict:
     return out
 
 
+def _record(sc, ctrl, values, plant, backend, seed, variant, npz, spec, progress):
+    """Fly one flight, streamed: (metrics, the kept copy for plots and ULog, the flight's values); the NPZ
+    written as it flies."""
+    run = FlightRun(sc, ctrl, values, plant, backend, seed)
+    run.meta["variant"] = variant
+    m, res = record(run, npz, spec, spec.where(sc, False), progress)
+    return m, res, run.values
+
+
 def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="truth", variant="refined",
             seed=None, out: Path = Path("results/sil"), overrides=None, make_plots=True,
             echo=print, backend: str = "casadi", nominal_file: Path | None = None, into: Path | None = None,
-            ulog: bool = False) -> dict:
+            ulog: bool = False, log_rate_hz: float | None = None, log_signals: tuple[str, ...] | None = None) -> dict:
     """Fly ``scenarios`` with ``controllers``; ``overrides``: ``key=value`` text by qualified key;
-    ``ulog``: also write each flight as ``ulog/<flight>.ulg`` (mbd.app.ulog).
+    ``ulog``: also write each flight as ``ulog/<flight>.ulg`` (mbd.app.ulog); ``log_rate_hz``,
+    ``log_signals``: what the NPZ files keep, over each scenario's ``[log]`` (mbd.app.record).
+    Each flight streams: its log goes to disk chunk by chunk, memory stays bounded whatever its length.
 
     Every input is checked before the first flight; the output folder is swapped in whole (or, with
     ``into``, written into that folder, which the caller swaps). ``meta.complete`` is false when a
@@ -66,6 +66,12 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
     values = controller_values(controllers, variant, nominal_file, overrides)
     flights = load_scenarios(scenarios)
     check_setups(flights, values)
+    cli = log_rate_hz is not None or log_signals is not None
+    specs = {sc.name: LogSpec.of(sc, log_rate_hz, log_signals) for sc in flights}
+    for sc in flights:              # rate and names against each loop's log, before the first flight
+        for ctrl in controllers:
+            loop = simulator(plant, ctrl, backend, values[ctrl]).loop
+            specs[sc.name].resolve(loop.log.names, 1.0 / (loop.log_every * loop.dt), specs[sc.name].where(sc, cli))
     tmp = into if into is not None else temp_dir_beside(out, "sil")
     non_finite: list[str] = []
     t_start = time.perf_counter()
@@ -82,16 +88,13 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
                     runs, results = {}, {}
                     for off in sc.sweep_values:
                         sc_off = sc.with_fault_duration(off)
-                        res = fly(sc_off, ctrl, values[ctrl], plant, backend, seed)
-                        res.meta["variant"] = variant
-                        runs[off] = flight_metrics(res, sc_off)
+                        runs[off], res, vals = _record(sc_off, ctrl, values[ctrl], plant, backend, seed, variant,
+                                                       tmp / f"{name}_{ctrl}_off{off:g}.npz", specs[name], None)
                         if not runs[off]["finite"]:
                             non_finite.append(f"{sc_off.name}/{ctrl}")
                         results[off] = res
-                        save_npz(tmp / f"{name}_{ctrl}_off{off:g}.npz", res)
                         if ulog:
-                            write_flight_ulog(tmp / "ulog" / f"{name}_{ctrl}_off{off:g}.ulg", res, sc_off,
-                                              scenario_values(sc_off, values[ctrl], ctrl))
+                            write_flight_ulog(tmp / "ulog" / f"{name}_{ctrl}_off{off:g}.ulg", res, sc_off, vals)
                         timing.setdefault(name, {}).setdefault(ctrl, 0.0)
                         timing[name][ctrl] += res.run_s
                     summary[name][ctrl] = sweep_summary(runs)
@@ -99,18 +102,15 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
                     echo(f"  {name:16s} {ctrl:4s} {len(runs)} flights of {sc.duration_s:g} s; longest recovered "
                          f"shutdown {summary[name][ctrl]['longest_recovered_off_s']:g} s")
                 else:
-                    res = fly(sc, ctrl, values[ctrl], plant, backend, seed, _progress(f"{name}/{ctrl}"))
-                    res.meta["variant"] = variant
-                    m = flight_metrics(res, sc)
+                    m, res, vals = _record(sc, ctrl, values[ctrl], plant, backend, seed, variant,
+                                           tmp / f"{name}_{ctrl}.npz", specs[name], _progress(f"{name}/{ctrl}"))
                     if not m["finite"]:
                         non_finite.append(f"{name}/{ctrl}")
                     summary[name][ctrl] = m
                     runs_for_plot[ctrl] = res
                     timing.setdefault(name, {})[ctrl] = res.run_s
-                    save_npz(tmp / f"{name}_{ctrl}.npz", res)
                     if ulog:
-                        write_flight_ulog(tmp / "ulog" / f"{name}_{ctrl}.ulg", res, sc,
-                                          scenario_values(sc, values[ctrl], ctrl))
+                        write_flight_ulog(tmp / "ulog" / f"{name}_{ctrl}.ulg", res, sc, vals)
                     echo(f"  {name:16s} {ctrl:4s} {sc.duration_s:6.1f} s simulated in {res.run_s:6.3f} s "
                          f"({sc.duration_s / res.run_s:7.0f} x real time); RMSE x/y/z "
                          f"{m['rmse_x']:.3f}/{m['rmse_y']:.3f}/{m['rmse_z']:.3f} m")

@@ -24,6 +24,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -134,6 +135,22 @@ def _remove_dead_builds(out_dir: Path) -> None:
             shutil.rmtree(p, ignore_errors=True)
 
 
+def _cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:      # not Linux
+        return os.cpu_count() or 1
+
+
+def _run_cc(name: str, cmd: list[str]) -> None:
+    try:
+        res = subprocess.run(cmd, capture_output=True, text=True)
+    except OSError as exc:
+        raise ModelError(f"CC={cmd[0]!r}: cannot run the C compiler ({exc.strerror})") from None
+    if res.returncode != 0:
+        raise RuntimeError(f"compiling {name} failed ({' '.join(cmd)}):\n{res.stderr[-4000:]}")
+
+
 def compile_files(sources: list[Path], name: str, include_dirs=(), cflags: tuple[str, ...] = DEFAULT_CFLAGS,
                   extra: tuple[str, ...] = ()) -> BuildInfo:
     """Compile several C files into one shared library in the cache (reused once verified)."""
@@ -156,14 +173,17 @@ def compile_files(sources: list[Path], name: str, include_dirs=(), cflags: tuple
         with open(tmp / ".lock", "w") as lock:
             fcntl.flock(lock.fileno(), fcntl.LOCK_EX)   # held while compiling: the next run keeps this folder
             tmp_lib = tmp / "lib.so"
-            cmd = [cc, *cflags, *extra, *[f"-I{d}" for d in include_dirs], "-o", str(tmp_lib),
-                   *[str(s) for s in sources], "-lm"]
-            try:
-                res = subprocess.run(cmd, capture_output=True, text=True)
-            except OSError as exc:
-                raise ModelError(f"CC={cc!r}: cannot run the C compiler ({exc.strerror})") from None
-            if res.returncode != 0:
-                raise RuntimeError(f"compiling {name} failed ({' '.join(cmd)}):\n{res.stderr[-4000:]}")
+            inc = [f"-I{d}" for d in include_dirs]
+            if len(sources) == 1:
+                _run_cc(name, [cc, *cflags, *extra, *inc, "-o", str(tmp_lib), str(sources[0]), "-lm"])
+            else:   # one compiler per source on every core, largest first, then one link
+                compile_flags = [f for f in cflags if f != "-shared"]
+                order = sorted(range(len(sources)), key=lambda i: -Path(sources[i]).stat().st_size)
+                objs = [tmp / f"{i}.o" for i in range(len(sources))]
+                with ThreadPoolExecutor(_cores()) as pool:
+                    list(pool.map(lambda i: _run_cc(name, [cc, *compile_flags, *extra, *inc, "-c", "-o",
+                                                           str(objs[i]), str(sources[i])]), order))
+                _run_cc(name, [cc, *cflags, *extra, "-o", str(tmp_lib), *map(str, objs), "-lm"])
             stamp = {"size": tmp_lib.stat().st_size, "sha256": _sha256(tmp_lib)}
             os.replace(tmp_lib, lib)
             atomic_write_text(_stamp(lib), json.dumps(stamp) + "\n")   # last: a library without it is redone

@@ -10,13 +10,15 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import Iterable, Mapping
 
+import numpy as np
+
 from mbd.core.errors import ModelError, unknown_key
 from mbd.core.paramset import NOMINAL, TRUTH, mismatch, section
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.parameters import default_values, load_nominal, load_vehicle, space
 from mbd.sim.result import SimResult
 from mbd.sim.scenario import Scenario, check_mass
-from mbd.sim.signals import signals
+from mbd.sim.signals import Signals
 from mbd.sim.simulator import Simulator
 
 
@@ -87,17 +89,62 @@ def model_record(values: Mapping[str, float]) -> dict:
     return {"truth": section(values, TRUTH), "nominal": section(values, NOMINAL), "mismatch": mismatch(values)}
 
 
+class FlightRun:
+    """One flight as a stream of log chunks: memory bounded by a chunk, whatever the flight's length.
+
+    ``chunks()`` yields (t, log) rows in order; afterwards ``final_state``, ``run_s`` and ``meta`` hold
+    what ``fly()`` puts in its SimResult. The chunks are the flight the whole-flight rollout flies, bit
+    for bit (tests/test_stream.py): the rollout restarts from the state after each chunk's last frame.
+    A backend that cannot restart (the FMUs start from their reset state) gets the flight in one chunk.
+    """
+
+    def __init__(self, sc: Scenario, controller: str, values: Mapping[str, float], plant: str = "truth",
+                 backend: str = "casadi", seed: int | None = None):
+        self.sc, self.controller = sc, controller
+        self.values = scenario_values(sc, values, controller)
+        self.sim = sim = simulator(plant, controller, backend, self.values)
+        self.signals = Signals(sc, sim.loop.exo.names, sim.loop.dt, seed)
+        self.params = sim.param_vector(self.values)
+        self.x0 = sim.initial_state(self.values, sc.start_position, sc.start_yaw)
+        loop = sim.loop
+        self.names, self.units = loop.log.names, loop.log.units
+        self.n_samples = -(-self.signals.n_ticks // loop.log_every)
+        if self.n_samples == 0:
+            raise ModelError(f"scenario '{sc.name}' is shorter than one log interval")
+        self.final_state, self.run_s = None, 0.0
+        self.meta = dict(scenario=sc.name, controller=controller, plant=plant, backend=backend,
+                         seed=sc.seed if seed is None else seed, model=model_record(self.values),
+                         switches={k: sim.space.table[k].choice(v) for k, v in sim.switches.items()})
+
+    def chunks(self, progress=None):
+        sim, loop, gen = self.sim, self.sim.loop, self.signals
+        size = getattr(sim.backend, "chunk_ticks", None) or gen.n_ticks
+        x = self.x0
+        self.run_s = 0.0
+        for k0, exo in gen.chunks(size):
+            res = sim.run(exo, self.params, x)
+            self.run_s += res.run_s
+            x = res.final_state
+            s0 = k0 // loop.log_every
+            yield np.arange(s0, s0 + len(res.t)) * loop.log_every * loop.dt, res.log
+            self.final_state, self.meta["final_state_time_s"] = x, k0 * loop.dt + res.meta["final_state_time_s"]
+            if progress:
+                progress((k0 + len(exo)) * loop.dt, gen.n_ticks * loop.dt)
+
+    def result(self, progress=None) -> SimResult:
+        """The whole flight in memory."""
+        log = np.empty((self.n_samples, len(self.names)))
+        t = np.empty(self.n_samples)
+        i = 0
+        for tc, lc in self.chunks(progress):
+            log[i:i + len(tc)], t[i:i + len(tc)] = lc, tc
+            i += len(tc)
+        res = SimResult(t, log, self.names, self.units, self.final_state, self.run_s)
+        res.meta.update(self.meta)
+        return res
+
+
 def fly(sc: Scenario, controller: str, values: Mapping[str, float], plant: str = "truth", backend: str = "casadi",
         seed: int | None = None, progress=None) -> SimResult:
-    vals = scenario_values(sc, values, controller)
-    sim = simulator(plant, controller, backend, vals)
-    exo = signals(sc, sim.loop.exo.names, sim.loop.dt, seed)
-    params = sim.param_vector(vals)
-    x0 = sim.initial_state(vals, sc.start_position, sc.start_yaw)
-    res = sim.run(exo, params, x0, progress)
-    if res.log.shape[0] == 0:
-        raise ModelError(f"scenario '{sc.name}' is shorter than one log interval")
-    res.meta.update(scenario=sc.name, controller=controller, plant=plant, backend=backend,
-                    seed=sc.seed if seed is None else seed, model=model_record(vals),
-                    switches={k: sim.space.table[k].choice(v) for k, v in sim.switches.items()})
-    return res
+    """Fly one scenario, the whole log in memory (``FlightRun`` streams it)."""
+    return FlightRun(sc, controller, values, plant, backend, seed).result(progress)

@@ -24,6 +24,11 @@ Definitions (also in the README):
 - Command roughness: mean |change of a motor command| per attitude step [N]
   (design page 4a: watch the increments, not only the tracking error), and
   the share of attitude steps in which the mixer saturated.
+
+The metrics are accumulated chunk by chunk (``FlightMetrics.add``), so a flight
+of any length is measured without its log in memory; ``flight_metrics`` is the
+one-chunk case. Chunked and whole agree (tests/test_metrics.py checks both
+against a whole-array implementation of the definitions above).
 """
 from __future__ import annotations
 
@@ -46,98 +51,206 @@ def true_euler(res: SimResult) -> np.ndarray:
     return np.column_stack([res["phi"], res["theta"], np.arctan2(np.sin(res["psi"]), np.cos(res["psi"]))])
 
 
-def _rmse(a: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(a * a))) if a.size else float("nan")
+
+class _Columns:
+    """A chunk's named columns (the SimResult interface that true_euler reads)."""
+
+    def __init__(self, names, log):
+        self._i, self.log = {n: k for k, n in enumerate(names)}, log
+
+    def __getitem__(self, name):
+        return self.log[:, self._i[name]]
+
+    def has(self, name):
+        return name in self._i
 
 
-def _first_persistent(ok: np.ndarray) -> int | None:
-    """Index from which ``ok`` holds to the end, or None."""
-    if not ok.size or not ok[-1]:
-        return None
-    bad = np.nonzero(~ok)[0]
-    return 0 if bad.size == 0 else int(bad[-1] + 1)
+_PENDING = object()
+
+
+def _max(prev: float, values: np.ndarray) -> float:
+    """The running maximum; NaN, once seen, stays (as np.max of the whole flight would have it)."""
+    return float(np.max((prev, np.max(values)))) if values.size else prev
+
+
+class FlightMetrics:
+    """The metrics of one flight, fed its log in consecutive chunks of rows."""
+
+    def __init__(self, sc: Scenario, names: tuple[str, ...]):
+        self.sc, self.names = sc, tuple(names)
+        self.lo, self.hi = sc.get("metrics", "window_s", [0.0, sc.duration_s])
+        self.loss = float(sc.get("metrics", "track_loss_m", 1.0))
+        self.n = 0
+        self.sq = np.zeros(6)              # window sums of squared position [m^2] and attitude [rad^2] errors
+        self.n_win = 0
+        self.peak = {k: -math.inf for k in ("speed", "speed_x", "speed_y", "speed_z", "acc_x", "acc_y", "acc_z",
+                                            "acc_h", "roll", "tilt", "error")}
+        self.min_z = math.inf
+        self.track_loss_s = None
+        self.dt_log = None
+        self.v_tail = np.zeros((0, 3))     # the last two velocity rows, for the central difference
+        self.fwd_done = False
+        self.cmd_last, self.cmd_sum, self.cmd_n = None, 0.0, 0
+        self.sat_n = 0
+        # outcome
+        self.first_bad = None              # sample index of the first non-finite row
+        self.airborne = False              # z > 0 seen before the current sample
+        self.contact_s = None
+        self.bad_s = None
+        # fault metrics
+        self.fault = None
+        if sc.get("metrics", "fault_metrics", False) and sc.faults:
+            f = min(sc.faults, key=lambda f: f["start_s"])
+            self.fault = {"t_f": f["start_s"], "t_on": f["start_s"] + f["duration_s"], "dur": f["duration_s"],
+                          "z_f": None, "z_min": math.inf, "over": -math.inf, "down": -math.inf,
+                          "ex_x": -math.inf, "ex_y": -math.inf, "rec": None, "last_ok": None,
+                          "p": float(sc.get("metrics", "settle_pos_m", 0.3)),
+                          "v": float(sc.get("metrics", "settle_vel_m_s", 0.5))}
+
+    def _peak(self, key, values):
+        self.peak[key] = _max(self.peak[key], values)
+
+    def add(self, t: np.ndarray, log: np.ndarray) -> None:
+        if not len(t):
+            return
+        c = _Columns(self.names, log)
+        ref = reference(self.sc, t)
+        pos = np.column_stack([c[f"p_{a}"] for a in "xyz"])
+        vel = np.column_stack([c[f"v_{a}"] for a in "xyz"])
+        eul = true_euler(c)
+        err = pos - ref["pos"]
+        win = (t >= self.lo) & (t <= self.hi)
+        att_err = eul - np.column_stack([c["sp_phi"], c["sp_theta"], ref["psi"]])
+        att_err[:, 2] = np.arctan2(np.sin(att_err[:, 2]), np.cos(att_err[:, 2]))
+        self.sq[:3] += np.sum(err[win] ** 2, axis=0)
+        self.sq[3:] += np.sum(att_err[win] ** 2, axis=0)
+        self.n_win += int(np.count_nonzero(win))
+        if self.dt_log is None:                                # t[1] - t[0] of the flight
+            if self.n == 0:
+                self.t_first = t[0]
+            if self.n + len(t) > 1:
+                self.dt_log = t[1 - self.n] - self.t_first
+        self._acc(vel)
+        self._peak("speed", np.linalg.norm(vel, axis=1))
+        for i, a in enumerate("xyz"):
+            self._peak(f"speed_{a}", np.abs(vel[:, i]))
+        self._peak("roll", np.abs(eul[:, 0]))
+        self._peak("tilt", np.arccos(np.clip(np.cos(eul[:, 0]) * np.cos(eul[:, 1]), -1, 1)))
+        self._peak("error", np.linalg.norm(err, axis=1))
+        if self.track_loss_s is None:
+            lost = np.nonzero(np.linalg.norm(err[:, :2], axis=1) > self.loss)[0]
+            if lost.size:
+                self.track_loss_s = float(t[lost[0]])
+        cmds = np.column_stack([c[f"cmd_F_{i}"] for i in range(1, 5)])
+        d = np.diff(cmds if self.cmd_last is None else np.vstack([self.cmd_last, cmds]), axis=0)
+        self.cmd_sum += float(np.sum(np.abs(d)))
+        self.cmd_n += d.size
+        self.cmd_last = cmds[-1:]
+        if c.has("mix_sat"):
+            self.sat_n += int(np.count_nonzero(c["mix_sat"] > 0.5))
+        self.min_z = -_max(-self.min_z, -pos[:, 2])
+        self._outcome(t, log, pos[:, 2])
+        if self.fault is not None:
+            self._fault(t, pos, vel, err, ref["pos"][:, 2])
+        self.n += len(t)
+
+    def _acc(self, vel):
+        """Peak accelerations of np.gradient(vel, dt_log): central inside, one-sided at both ends."""
+        v = np.vstack([self.v_tail, vel])
+        dx = self.dt_log if self.dt_log is not None else 1.0
+        if not self.fwd_done and len(v) >= 2:                 # the first sample: forward difference
+            self._acc_peaks((v[1:2] - v[0:1]) / dx)
+            self.fwd_done = True
+        if len(v) >= 3:
+            self._acc_peaks((v[2:] - v[:-2]) / (2.0 * dx))
+        self.v_tail = v[-2:]
+
+    def _acc_peaks(self, acc):
+        for i, a in enumerate("xyz"):
+            self._peak(f"acc_{a}", np.abs(acc[:, i]))
+        self._peak("acc_h", np.linalg.norm(acc[:, :2], axis=1))
+
+    def _outcome(self, t, log, z):
+        if self.first_bad is not None:
+            return
+        bad = ~np.all(np.isfinite(log), axis=1)
+        n_ok = int(np.argmax(bad)) if bad.any() else len(t)
+        if n_ok < len(t):
+            self.first_bad, self.bad_s = self.n + n_ok, float(t[n_ok])
+        zz = z[:n_ok]
+        if self.contact_s is None and zz.size:
+            before = np.concatenate([[self.airborne], self.airborne | np.maximum.accumulate(zz > 0.0)[:-1]])
+            hit = np.nonzero((zz <= 0.0) & before)[0]
+            if hit.size:
+                self.contact_s = float(t[hit[0]])
+        self.airborne = self.airborne or bool(np.any(zz > 0.0))
+
+    def _fault(self, t, pos, vel, err, ref_z):
+        f = self.fault
+        after = t >= f["t_f"]
+        if after.any():
+            z = pos[after, 2]
+            if f["z_f"] is None:
+                f["z_f"] = float(z[0])
+            j = int(np.argmin(z))
+            over = z - ref_z[after]
+            if z[j] < f["z_min"] or math.isnan(z[j]):     # a new lowest point: the overshoot counts from it
+                f["z_min"], f["over"] = float(z[j]), float(np.max(over[j:]))
+            else:
+                f["over"] = _max(f["over"], over)
+            f["down"] = _max(f["down"], -vel[after, 2])
+            f["ex_x"] = _max(f["ex_x"], np.abs(err[after, 0]))
+            f["ex_y"] = _max(f["ex_y"], np.abs(err[after, 1]))
+        post = t >= f["t_on"]
+        if post.any():
+            tp = t[post]
+            ok = (np.linalg.norm(err[post], axis=1) < f["p"]) & (np.linalg.norm(vel[post], axis=1) < f["v"])
+            bad = np.nonzero(~ok)[0]
+            if bad.size:       # settled from the sample after the last bad one (perhaps in the next chunk)
+                f["rec"] = float(tp[bad[-1] + 1]) if bad[-1] + 1 < len(tp) else _PENDING
+            elif f["rec"] is None or f["rec"] is _PENDING:
+                f["rec"] = float(tp[0])
+            f["last_ok"] = bool(ok[-1])
+
+    def result(self) -> dict:
+        m: dict = {}
+        for i, a in enumerate("xyz"):
+            m[f"rmse_{a}"] = math.sqrt(self.sq[i] / self.n_win) if self.n_win else float("nan")
+        for i, a in enumerate(("roll", "pitch", "yaw")):
+            m[f"rmse_{a}"] = math.degrees(math.sqrt(self.sq[3 + i] / self.n_win)) if self.n_win else float("nan")
+        if self.n < 2:                                        # np.gradient of one sample is undefined
+            raise ValueError("metrics need at least two log samples")
+        v = self.v_tail                                       # the last sample: backward difference
+        self._acc_peaks((v[1:2] - v[0:1]) / self.dt_log)
+        pk = self.peak
+        m["peak_speed"] = pk["speed"]
+        for a in "xyz":
+            m[f"peak_speed_{a}"] = pk[f"speed_{a}"]
+            m[f"peak_acc_{a}"] = pk[f"acc_{a}"]
+        m["peak_acc_h"] = pk["acc_h"]
+        m["peak_roll"] = math.degrees(pk["roll"])
+        m["peak_tilt"] = math.degrees(pk["tilt"])
+        m["max_error"] = pk["error"]
+        m["track_loss_s"] = self.track_loss_s
+        m["cmd_increment_N"] = self.cmd_sum / self.cmd_n if self.cmd_n else 0.0
+        m["mixer_saturated_share"] = self.sat_n / self.n if "mix_sat" in self.names else 0.0
+        m["min_z"] = self.min_z
+        first = [s for s in (self.contact_s, self.bad_s) if s is not None]
+        m.update(finite=self.first_bad is None, crashed=bool(first), crash_s=min(first) if first else None)
+        f = self.fault
+        if f is not None and f["z_f"] is not None:
+            contact = f["z_min"] <= 0.0
+            settled = f["last_ok"] and f["rec"] is not None and f["rec"] is not _PENDING
+            rec = float(f["rec"] - f["t_on"]) if settled and not contact else None
+            m.update({"fault_start_s": f["t_f"], "fault_duration_s": f["dur"], "descent": f["z_f"] - f["z_min"],
+                      "peak_down_speed": f["down"], "excursion_x": f["ex_x"], "excursion_y": f["ex_y"],
+                      "overshoot": max(0.0, f["over"]), "ground_contact": bool(contact), "recovery_s": rec,
+                      "recovered": rec is not None})
+        return m
 
 
 def flight_metrics(res: SimResult, sc: Scenario) -> dict:
-    t = res.t
-    ref = reference(sc, t)
-    pos = np.column_stack([res[f"p_{a}"] for a in "xyz"])
-    vel = np.column_stack([res[f"v_{a}"] for a in "xyz"])
-    eul = true_euler(res)
-    err = pos - ref["pos"]
-    lo, hi = sc.get("metrics", "window_s", [0.0, sc.duration_s])
-    win = (t >= lo) & (t <= hi)
-    att_sp = np.column_stack([res["sp_phi"], res["sp_theta"], ref["psi"]])
-    att_err = eul - att_sp
-    att_err[:, 2] = np.arctan2(np.sin(att_err[:, 2]), np.cos(att_err[:, 2]))
-    m: dict = {}
-    for i, a in enumerate("xyz"):
-        m[f"rmse_{a}"] = _rmse(err[win, i])
-    for i, a in enumerate(("roll", "pitch", "yaw")):
-        m[f"rmse_{a}"] = math.degrees(_rmse(att_err[win, i]))
-    dt_log = t[1] - t[0] if t.size > 1 else 1.0
-    acc = np.gradient(vel, dt_log, axis=0)
-    m["peak_speed"] = float(np.max(np.linalg.norm(vel, axis=1)))
-    for i, a in enumerate("xyz"):
-        m[f"peak_speed_{a}"] = float(np.max(np.abs(vel[:, i])))
-        m[f"peak_acc_{a}"] = float(np.max(np.abs(acc[:, i])))
-    m["peak_acc_h"] = float(np.max(np.linalg.norm(acc[:, :2], axis=1)))
-    m["peak_roll"] = math.degrees(float(np.max(np.abs(eul[:, 0]))))
-    m["peak_tilt"] = math.degrees(float(np.max(np.arccos(np.clip(np.cos(eul[:, 0]) * np.cos(eul[:, 1]), -1, 1)))))
-    m["max_error"] = float(np.max(np.linalg.norm(err, axis=1)))
-    loss = float(sc.get("metrics", "track_loss_m", 1.0))
-    lost = np.nonzero(np.linalg.norm(err[:, :2], axis=1) > loss)[0]
-    m["track_loss_s"] = float(t[lost[0]]) if lost.size else None
-    cmds = np.column_stack([res[f"cmd_F_{i}"] for i in range(1, 5)])
-    m["cmd_increment_N"] = float(np.mean(np.abs(np.diff(cmds, axis=0)))) if len(cmds) > 1 else 0.0
-    m["mixer_saturated_share"] = float(np.mean(res["mix_sat"] > 0.5)) if res.has("mix_sat") else 0.0
-    m["min_z"] = float(np.min(pos[:, 2]))
-    m.update(outcome(t, res.log, pos[:, 2]))
-    if sc.get("metrics", "fault_metrics", False) and sc.faults:
-        m.update(_fault_metrics(sc, t, pos, vel, err, ref))
-    return m
-
-
-def outcome(t: np.ndarray, log: np.ndarray, z: np.ndarray) -> dict:
-    """Whatever the scenario's metrics: did the flight stay finite, and did it touch the ground?
-
-    ``crashed``: the vehicle touched the ground (z <= 0) after it had been in the air, or the flight
-    went non-finite (nothing after that is known); ``crash_s``: when (first non-finite sample or first
-    contact); ``finite``: every logged value is finite."""
-    bad = ~np.all(np.isfinite(log), axis=1)
-    n_ok = int(np.argmax(bad)) if bad.any() else len(t)
-    zz = z[:n_ok]
-    airborne = np.maximum.accumulate(zz > 0.0) if zz.size else zz.astype(bool)
-    # contact after having been airborne (a flight that starts on the ground has not crashed yet)
-    hit = np.nonzero((zz <= 0.0) & np.concatenate([[False], airborne[:-1]]))[0] if zz.size else np.zeros(0, int)
-    first = [float(t[hit[0]])] if hit.size else []
-    if n_ok < len(t):
-        first.append(float(t[n_ok]))
-    return {"finite": n_ok == len(t), "crashed": bool(first), "crash_s": min(first) if first else None}
-
-
-def _fault_metrics(sc, t, pos, vel, err, ref) -> dict:
-    f = min(sc.faults, key=lambda f: f["start_s"])
-    t_f, t_on = f["start_s"], f["start_s"] + f["duration_s"]
-    after = t >= t_f
-    i_f = int(np.argmax(after))
-    z = pos[:, 2]
-    i_min = i_f + int(np.argmin(z[after]))
-    settle_p = float(sc.get("metrics", "settle_pos_m", 0.3))
-    settle_v = float(sc.get("metrics", "settle_vel_m_s", 0.5))
-    contact = bool(np.min(z[after]) <= 0.0)
-    post = t >= t_on
-    ok = (np.linalg.norm(err, axis=1) < settle_p) & (np.linalg.norm(vel, axis=1) < settle_v)
-    idx = _first_persistent(ok[post])
-    rec = None if (idx is None or contact) else float(t[post][idx] - t_on)
-    return {
-        "fault_start_s": t_f, "fault_duration_s": f["duration_s"],
-        "descent": float(z[i_f] - z[i_min]),
-        "peak_down_speed": float(np.max(-vel[after, 2])),
-        "excursion_x": float(np.max(np.abs(err[after, 0]))),
-        "excursion_y": float(np.max(np.abs(err[after, 1]))),
-        "overshoot": float(max(0.0, np.max(z[i_min:] - ref["pos"][i_min:, 2]))),
-        "ground_contact": contact,
-        "recovery_s": rec,
-        "recovered": rec is not None,
-    }
+    """The metrics of a flight held in memory (one chunk)."""
+    acc = FlightMetrics(sc, res.names)
+    acc.add(res.t, res.log)
+    return acc.result()

@@ -42,6 +42,9 @@ REF_LIMITS = {"pos": POS_RANGE_M, "vel": VEL_RANGE_M_S, "acc": ACC_RANGE_M_S2}
 _TRUTH_SPACE = ParamSpace.of(VEHICLE_PARAMS, (), ())
 MIN_WINDOW_S = 0.01        # at least a few logged samples (the log runs at 400 Hz)
 NAME_RE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_@.-]{0,63}")
+# the paper's experiments (design page section 7), flown by `make sil`
+PAPER_EXPERIMENTS = ("hover_gusts", "crash_recovery", "spiral", "motor_off_sweep")
+SIGNAL_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
 NAME_ALLOWED = ("1-64 letters, digits and _ @ . -, not starting with . or - "
                 "(it names the output files: no path)")
 
@@ -72,6 +75,8 @@ SCHEMA: dict[str, Any] = {
     "metrics": {"window_s": _vec(2, 0.0, 3600.0, "s"), "fault_metrics": bool, "track_loss_m": ("num", 0.01, 1000.0),
                 "settle_pos_m": ("num", 0.001, 100.0), "settle_vel_m_s": ("num", 0.001, 100.0)},
     "sweep": {"motor_off_s": "numlist"},
+    # what is written of the flight (mbd.app.record.LogSpec); rate and names are checked against the loop's log
+    "log": {"rate_hz": ("num", 0.001, 400.0), "signals": "names"},
 }
 
 
@@ -158,6 +163,9 @@ def _check_value(where: str, spec, val):
         if not isinstance(val, list) or not val or not all(
                 isinstance(m, int) and not isinstance(m, bool) and 1 <= m <= 4 for m in val):
             _bad(where, f"must be a non-empty list of motor numbers 1..4, got {val!r}")
+    elif spec == "names":
+        if not isinstance(val, list) or not val or not all(isinstance(v, str) and SIGNAL_RE.fullmatch(v) for v in val):
+            _bad(where, f"must be a non-empty list of signal names (letters, digits, _), got {val!r}")
     elif spec == "numlist":
         if not isinstance(val, list) or not val or not all(_finite(v) and 0 <= v <= 100 for v in val):
             _bad(where, f"must be a non-empty list of numbers in 0 .. 100, got {val!r}")

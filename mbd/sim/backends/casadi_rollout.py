@@ -30,6 +30,7 @@ class CasadiRollout:
         loop = self.loop = sim.loop
         self.frames_per_chunk = max(1, round(sim.chunk_s / loop.frame_s))
         self.ticks_per_chunk = self.frames_per_chunk * loop.frame_ticks
+        self.chunk_ticks = self.ticks_per_chunk      # what a streamed flight (FlightRun) hands over per call
         t0 = time.perf_counter()
         fn = rollout_function(loop, self.frames_per_chunk, f"rollout_{sim.tag}")
         source = cbuild.emit_c([fn], fn.name())

@@ -1,6 +1,6 @@
 """Backends ``c`` and ``c-float``: the generated C controller (double / float) with the generated plant.
 
-The closed loop is the generated ``host/mbd_rollout.c`` of the generated tree
+The closed loop is the generated ``host/rollout_<loop>.c`` of the generated tree
 that holds the simulator's controller variant (mbd.codegen.generate.tree):
 one C call per flight. Its layout is read from the tree's description and
 must be the simulator's own (a stale ``generated/`` is refused).
@@ -25,6 +25,8 @@ class GeneratedC:
         self.name = name
         self.loop = sim.loop
         self.emit_s = 0.0
+        # a streamed flight (FlightRun) restarts the rollout after whole frames: the schedule's phase is 0 there
+        self.chunk_ticks = max(1, round(sim.chunk_s / sim.loop.frame_s)) * sim.loop.frame_ticks
         variant = Variant.of_switches(sim.controller, sim.switches)
         t = tree(sim.controller, variant)
         self.desc = t.desc
