@@ -7,9 +7,10 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= results/sil
+CAMPAIGN ?= default
 ARGS   ?=
 
-.PHONY: help venv sil sil-literal codegen fmu cosim cross pil test tune bench clean distclean
+.PHONY: help venv sil sil-literal codegen fmu cosim cross pil test tune bench campaign campaign-bench clean distclean
 
 help:            ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
@@ -51,6 +52,12 @@ tune: $(STAMP)   ## tune both controllers with the same optimiser and budget; re
 
 bench: $(STAMP)  ## benchmark: wall time and real-time factor of each experiment (medians), compile time apart
 	$(PY) -m mbd bench $(ARGS)
+
+campaign: $(STAMP) ## robustness campaign (models/campaigns/default.toml) on Dask; rows, report, plots in results/campaign/default
+	$(PY) -m mbd campaign $(CAMPAIGN) $(ARGS)
+
+campaign-bench: $(STAMP) ## flights per second of the same campaign with 1 and with 2 Dask workers
+	$(PY) -m mbd campaign $(CAMPAIGN) --bench $(ARGS)
 
 clean:           ## remove build outputs and results (keeps .venv)
 	rm -rf build results .pytest_cache

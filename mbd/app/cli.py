@@ -54,6 +54,30 @@ def main(argv=None) -> int:
                      help="nominal-model parameter file (keys g, m, l, Jxx, Jyy, Jzz, F_max, tau_motor, c_tau; "
                           "default: the vehicle file's values)")
     sil.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    sil.add_argument("--campaign", default=None, metavar="RESULTS",
+                     help="re-fly one draw of the campaign in RESULTS (with --draw K --scenario S) with full logs "
+                          "and plots, and compare it with the campaign's rows")
+    sil.add_argument("--draw", type=int, default=None, metavar="K", help="the draw to re-fly (with --campaign)")
+
+    camp = sub.add_parser("campaign", help="robustness campaign: Monte Carlo over model mismatch, wind, payload "
+                                           "and faults, on Dask",
+                          description="Fly every draw of a campaign file (models/campaigns/) with every controller "
+                                      "in every scenario, on a Dask LocalCluster (one worker process per core) or "
+                                      "an existing cluster; rows as Parquet (resumed when run again), "
+                                      "summary.json, report.md and plots.")
+    camp.add_argument("file", nargs="?", default="default",
+                      help="campaign name (models/campaigns/: default) or a .toml path")
+    camp.add_argument("--out", default=None, help="output folder (default results/campaign/<name>)")
+    camp.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                      help="run on an existing Dask cluster (dask-jobqueue, Kubernetes, SSH ...) instead of a "
+                           "LocalCluster")
+    camp.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default: one per core)")
+    camp.add_argument("--draws", type=int, default=None, help="override the campaign's number of draws")
+    camp.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    camp.add_argument("--bench", action="store_true",
+                      help="measure flights per second with 1 and with 2 workers on the campaign (default: its "
+                           "first 128 draws) instead of running it")
+    camp.add_argument("--repeats", type=int, default=3, help="--bench: measurements per worker count (default 3)")
 
     tune = sub.add_parser("tune", help="tune both controllers with the same optimiser and budget")
     tune.add_argument("--controller", default="both")
@@ -84,7 +108,25 @@ def main(argv=None) -> int:
     sub.add_parser("scenarios", help="list the scenario files")
     args = ap.parse_args(argv)
     try:
-        if args.cmd == "sil":
+        if args.cmd == "sil" and (args.campaign or args.draw is not None):
+            from mbd.app.campaign.refly import run_refly
+            if not args.campaign or args.draw is None or args.scenario == "paper" or "," in args.scenario:
+                raise ModelError("--campaign RESULTS --draw K --scenario S: all three, one scenario")
+            out = None if args.out == sil.get_default("out") else Path(args.out)
+            return run_refly(Path(args.campaign), args.draw, args.scenario,
+                             None if args.controller == "both" else _controllers(args.controller), out,
+                             not args.no_plots)
+        elif args.cmd == "campaign":
+            if args.workers is not None and args.workers < 1:
+                raise ModelError(f"--workers {args.workers}: allowed 1 or more")
+            if args.bench:
+                from mbd.app.campaign.bench import run_campaign_bench
+                run_campaign_bench(args.file, repeats=args.repeats, draws=args.draws)
+            else:
+                from mbd.app.campaign import run_campaign
+                run_campaign(args.file, Path(args.out) if args.out else None, args.scheduler, args.workers,
+                             args.draws, make_plots=not args.no_plots)
+        elif args.cmd == "sil":
             from mbd.app.sil import run_sil
             names = PAPER_EXPERIMENTS if args.scenario == "paper" else tuple(args.scenario.split(","))
             run_sil(names, _controllers(args.controller), args.plant, args.variant, args.seed, Path(args.out),
@@ -121,4 +163,7 @@ def main(argv=None) -> int:
     except ModelError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
     return 0

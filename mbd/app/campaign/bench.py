@@ -1,0 +1,67 @@
+"""`mbd campaign --bench`: flights per second of the same campaign with 1 and with 2 workers.
+
+Each measurement starts a LocalCluster of n single-threaded worker processes, compiles or loads the
+models on every worker first (not timed), then times the flights of every batch of the campaign,
+written to a temporary folder as in a real run. Repeats alternate the worker counts; the figures
+are medians with their spread (the machine may be shared).
+"""
+from __future__ import annotations
+
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from mbd.app.campaign import store
+from mbd.app.campaign.engine import RESULTS, central_rows, dask_client, fly_batches
+from mbd.app.jsonio import write_json
+from mbd.core.errors import ModelError
+from mbd.sim.campaign import campaign_key, design, fingerprint, load_campaign, warm_up
+
+BENCH_DRAWS = 128
+
+
+def run_campaign_bench(name_or_path="default", workers=(1, 2), repeats: int = 3, draws: int | None = None,
+                       out: Path | None = None, echo=print) -> dict:
+    if repeats < 1:
+        raise ModelError(f"--repeats {repeats}: allowed 1 or more")
+    c0 = load_campaign(name_or_path)
+    c = load_campaign(name_or_path, draws or min(BENCH_DRAWS, c0.draws))
+    fp = fingerprint(c)
+    key = campaign_key(c, fp)
+    u = design(c)
+    schema = store.schema_of(central_rows(c), c.dists)
+    rates: dict[int, list[float]] = {n: [] for n in workers}
+    echo(f"campaign bench '{c.name}': {c.draws} draws x {len(c.scenarios)} scenarios x {len(c.controllers)} "
+         f"controllers = {c.draws * len(c.scenarios) * len(c.controllers)} flights per measurement, "
+         f"{len(c.batches())} batches; workers {', '.join(map(str, workers))}; {repeats} repeats; "
+         f"{os.cpu_count()} cores")
+    for r in range(repeats):
+        for n in workers:
+            with tempfile.TemporaryDirectory() as tmp:
+                rows_dir = store.prepare(Path(tmp) / "bench", key)
+                with dask_client(None, n, echo=lambda *_: None) as client:
+                    client.run(warm_up, c, fp)
+                    t0 = time.perf_counter()
+                    flights = fly_batches(client, c, fp, key, u, schema, rows_dir, c.batches())
+                    dt = time.perf_counter() - t0
+            rates[n].append(flights / dt)
+            echo(f"  repeat {r + 1}: {n} worker(s): {flights} flights in {dt:6.2f} s = {flights / dt:6.1f} flights/s")
+    med = {n: statistics.median(v) for n, v in rates.items()}
+    doc = {"campaign": c.name, "draws": c.draws, "flights": c.draws * len(c.scenarios) * len(c.controllers),
+           "cores": os.cpu_count(), "repeats": repeats, "flights_per_s": {str(n): v for n, v in rates.items()},
+           "median_flights_per_s": {str(n): v for n, v in med.items()},
+           "date": time.strftime("%Y-%m-%d %H:%M")}
+    echo("")
+    for n in workers:
+        echo(f"  {n} worker(s): median {med[n]:6.1f} flights/s (spread {min(rates[n]):.1f} .. {max(rates[n]):.1f})")
+    if len(workers) > 1:
+        base = workers[0]
+        for n in workers[1:]:
+            doc[f"speedup_{n}_vs_{base}"] = med[n] / med[base]
+            echo(f"  {n} workers / {base}: {med[n] / med[base]:.2f}x")
+    path = Path(out) if out else RESULTS / f"bench_{c.name}.json"
+    write_json(path, doc)
+    echo(f"wrote {path}")
+    return doc

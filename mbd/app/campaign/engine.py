@@ -1,0 +1,244 @@
+"""`mbd campaign FILE`: the draws of a campaign flown on Dask, rows stored, the report written.
+
+By default a ``LocalCluster`` with one single-threaded worker process per core;
+``scheduler="tcp://HOST:8786"`` runs the same campaign on an existing Dask
+cluster (dask-jobqueue, Kubernetes, SSH ...). The client validates the
+campaign, samples the whole design once, compiles the models (for their
+hashes) and flies the central draw to learn the row layout; each task flies
+one batch of draws (every scenario with every controller) through the
+compiled rollout and returns its rows; the client writes each finished batch
+as one Parquet file, atomically. Rows depend only on the campaign and the draw
+index, so the number of workers and the order tasks finish in change nothing.
+A worker that dies loses its task to another worker (Dask reschedules it);
+the client writes each batch once. Ctrl-C cancels the tasks and keeps every
+finished batch: the next run resumes.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from mbd.app.campaign import store
+from mbd.app.jsonio import write_json
+from mbd.core.errors import ModelError
+from mbd.sim.campaign import (BatchJob, Campaign, campaign_key, design, fingerprint, fly_draw, load_campaign,
+                              run_batch, warm_up)
+
+RESULTS = Path("results/campaign")
+
+
+class Progress:
+    """A one-line progress bar (flights, flights/s, ETA) on a terminal; a line every few seconds otherwise."""
+
+    def __init__(self, total: int, done: int, stream=None, every_s: float = 10.0):
+        self.total, self.done, self.start_done = total, done, done
+        self.stream = stream or sys.stderr
+        self.tty = getattr(self.stream, "isatty", lambda: False)()
+        self.t0 = time.perf_counter()
+        self.every_s, self.last = every_s, 0.0
+
+    def rate(self) -> float:
+        dt = time.perf_counter() - self.t0
+        return (self.done - self.start_done) / dt if dt > 0 else 0.0
+
+    def update(self, n: int) -> None:
+        self.done += n
+        now = time.perf_counter()
+        if not self.tty and now - self.last < self.every_s and self.done < self.total:
+            return
+        self.last = now
+        r = self.rate()
+        eta = (self.total - self.done) / r if r > 0 else float("inf")
+        frac = self.done / self.total if self.total else 1.0
+        bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
+        eta_s = f"{eta:5.0f} s" if math.isfinite(eta) else "    ? s"
+        line = f"  [{bar}] {self.done}/{self.total} flights  {r:6.1f} flights/s  ETA {eta_s}"
+        self.stream.write(("\r" + line) if self.tty else (line + "\n"))
+        if self.tty and self.done >= self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def _dashboard(client) -> str | None:
+    import importlib.util
+    if importlib.util.find_spec("bokeh") is None:      # the dashboard's pages need bokeh
+        return None
+    try:
+        if "dashboard" in client.scheduler_info().get("services", {}):
+            return client.dashboard_link
+    except Exception:          # the address is a courtesy, never a failure
+        return None
+    return None
+
+
+@contextmanager
+def dask_client(scheduler: str | None = None, workers: int | None = None, echo=print):
+    """A Dask client: of the cluster at ``scheduler``, or of a new LocalCluster of ``workers``
+    single-threaded worker processes (default: one per core)."""
+    from dask.distributed import Client, LocalCluster
+    cluster = None
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            raise ModelError(f"--scheduler {scheduler}: no Dask scheduler answers ({exc})") from None
+        n = len(client.scheduler_info().get("workers", {}))
+        echo(f"  Dask cluster at {scheduler}: {n} worker(s)")
+    else:
+        import dask
+        n = workers or os.cpu_count() or 1
+        # Dask sets MALLOC_TRIM_THRESHOLD_ in its workers, which makes glibc map and unmap every large
+        # array afresh (about a fifth of a flight's time in page faults): keep freed memory instead.
+        env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+        env.update(MALLOC_TRIM_THRESHOLD_=str(1 << 28), MALLOC_MMAP_THRESHOLD_=str(1 << 25))
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": env}):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                   silence_logs=logging.ERROR)
+        client = Client(cluster)
+        echo(f"  Dask LocalCluster: {n} single-threaded worker process(es)")
+    link = _dashboard(client)
+    echo(f"  Dask dashboard: {link}" if link else "  (Dask dashboard: not available; `pip install bokeh` enables it)")
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def central_rows(c: Campaign) -> list[dict]:
+    """The central draw (every quantile 0.5) flown in the client: it checks that the campaign flies
+    and gives the layout of the rows. An error here stops the campaign before any output."""
+    rows = fly_draw(c, 0, np.full(len(c.dims), 0.5))
+    for r in rows:
+        r["draw"] = -1                 # not a draw of the design
+        if r["error"]:
+            raise ModelError(f"{c.where}: the central draw fails in {r['scenario']} with {r['controller']}: "
+                             f"{r['error']}")
+    names = {k for r in rows for k in r}
+    for s, ms in c.report_metrics.items():
+        for m in ms:
+            if m not in names or "." in m:
+                known = sorted(k for r in rows if r["scenario"] == s for k in r if "." not in k)
+                raise ModelError(f"{c.where}: report.metrics.{s}: unknown metric '{m}' (known: {', '.join(known)})")
+    return rows
+
+
+def fly_batches(client, c: Campaign, fp: dict, key: str, u: np.ndarray, schema, rows_dir: Path,
+                todo: list[tuple[int, int]], progress: Progress | None = None,
+                on_batch: Callable[[dict], None] | None = None) -> int:
+    """Submit one task per batch; write each result as it arrives. Returns the flights written."""
+    from dask.distributed import as_completed
+    token = os.urandom(3).hex()
+    futures = [client.submit(run_batch, BatchJob(c, d0, d1, u[d0:d1], fp), pure=False,
+                             key=f"mbd-campaign-{key[:8]}-{d0:07d}-{d1:07d}-{token}") for d0, d1 in todo]
+    flights = 0
+    try:
+        for fut in as_completed(futures):
+            try:
+                res = fut.result()
+            except (ModelError, KeyboardInterrupt):
+                raise
+            except Exception as exc:   # on the cluster: a worker that cannot import us, died too often ...
+                msg = " ".join(str(exc).split())[:300]
+                raise ModelError(f"Dask task {fut.key} failed: {type(exc).__name__}: {msg}") from None
+            store.write_batch(rows_dir, key, schema, res["d0"], res["d1"], res["rows"])
+            fut.release()
+            flights += len(res["rows"])
+            if progress:
+                progress.update(len(res["rows"]))
+            if on_batch:
+                on_batch(res)
+    except BaseException:
+        client.cancel(futures)
+        raise
+    return flights
+
+
+def prepare_campaign(c: Campaign, out: Path | None):
+    """Compile, hash, sample and probe; then (only then) the output folder. Returns what the run needs."""
+    t0 = time.perf_counter()
+    fp = fingerprint(c)
+    compile_s = time.perf_counter() - t0
+    key = campaign_key(c, fp)
+    u = design(c)
+    central = central_rows(c)
+    schema = store.schema_of(central, c.dists)
+    out = Path(out) if out else RESULTS / c.name
+    rows_dir = store.prepare(out, key)
+    write_json(out / "campaign.json", {"key": key, "name": c.name, "title": c.title, "file": c.where,
+                                       "data": c.raw, "content": c.content(), "fingerprint": fp,
+                                       "columns": schema.names, "central": central})
+    return fp, key, u, central, schema, out, rows_dir, compile_s
+
+
+def run_campaign(name_or_path=None, out: Path | None = None, scheduler: str | None = None,
+                 workers: int | None = None, draws: int | None = None, echo=print, make_report: bool = True,
+                 make_plots: bool = True, on_batch=None, campaign: Campaign | None = None) -> dict:
+    """Fly a campaign (resuming what is done) and write its report; returns the run's facts."""
+    t_start = time.perf_counter()
+    c = campaign or load_campaign(name_or_path, draws)
+    fp, key, u, central, schema, out, rows_dir, compile_s = prepare_campaign(c, out)
+    batches = c.batches()
+    done = store.done_batches(rows_dir, key)
+    todo = [b for b in batches if b not in done]
+    per_draw = len(c.scenarios) * len(c.controllers)
+    total = c.draws * per_draw
+    echo(f"campaign '{c.name}' ({key}): {c.draws} draws x {len(c.scenarios)} scenarios x "
+         f"{len(c.controllers)} controllers = {total} flights, {len(batches)} batches of {c.batch} draws; "
+         f"{len(batches) - len(todo)} batches done before")
+    echo(f"  {c.sampling} design over {len(c.dims)} drawn quantities; models compiled (or loaded) and hashed in "
+         f"{compile_s:.1f} s; the central draw flies; {time.perf_counter() - t_start:.1f} s so far")
+    flown, fly_s = 0, 0.0
+    if todo:
+        with dask_client(scheduler, workers, echo) as client:
+            prog = Progress(total, sum(b[1] - b[0] for b in done) * per_draw)
+            t0 = time.perf_counter()
+            try:
+                flown = fly_batches(client, c, fp, key, u, schema, rows_dir, todo, prog, on_batch)
+            except KeyboardInterrupt:
+                left = len(store.done_batches(rows_dir, key))
+                echo(f"\ninterrupted: {left} of {len(batches)} batches are written in {rows_dir}; "
+                     f"run the same campaign again to resume")
+                raise
+            fly_s = time.perf_counter() - t0
+    info = {"key": key, "out": str(out), "flights": total, "flown": flown, "fly_s": fly_s,
+            "compile_s": compile_s, "batches": len(batches), "resumed_batches": len(batches) - len(todo)}
+    if make_report:
+        from mbd.app.campaign.report import write_report
+        t_rep = time.perf_counter()
+        table = store.read_rows(out)
+        if table.num_rows != total:
+            raise ModelError(f"{rows_dir}: {table.num_rows} rows, expected {total}")
+        info["wall_s"] = time.perf_counter() - t_start
+        summary = write_report(c, out, table, central, info, make_plots=make_plots)
+        info["summary"] = summary
+        info["report_s"] = time.perf_counter() - t_rep
+        echo(summary["markdown_brief"])
+    info["wall_s"] = time.perf_counter() - t_start
+    rate = f" ({flown / fly_s:.1f} flights/s)" if fly_s > 0 else ""
+    rep = f", report and plots {info['report_s']:.1f} s" if "report_s" in info else ""
+    echo(f"\n{flown} flights flown in {fly_s:.1f} s{rate}{rep}; {info['wall_s']:.1f} s in all; "
+         f"wrote {out}/rows/*.parquet" + (", summary.json, report.md" if make_report else "")
+         + (", plots/*.png" if make_report and make_plots else ""))
+    return info
+
+
+def read_campaign_json(out: Path) -> dict:
+    path = Path(out) / "campaign.json"
+    if not path.exists():
+        raise ModelError(f"{out}: not a campaign result folder (no campaign.json)")
+    return json.loads(path.read_text())
+
+
+__all__ = ["run_campaign", "dask_client", "fly_batches", "prepare_campaign", "Progress", "read_campaign_json",
+           "warm_up"]
