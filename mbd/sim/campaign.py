@@ -245,7 +245,7 @@ class Campaign:
     values: dict[str, dict[str, float]]           # per controller, before scenario and draw
     dists: dict[str, Dist]                        # vary key -> distribution
     targets: dict[str, tuple[str, ...]]           # group -> scenario names it applies to
-    fault_motors: tuple[int, ...] = (1, 2, 3, 4)
+    fault_motors: tuple[int, ...] | None = None   # motors of the drawn shutdown (None: the scenario's, or all)
     report_metrics: dict[str, list[str]] = field(default_factory=dict)
 
     @property
@@ -275,7 +275,7 @@ class Campaign:
                 "sampling": self.sampling, "batch": self.batch, "plant": self.plant, "variant": self.variant,
                 "values": self.values, "vary": {k: d.as_dict() for k, d in sorted(self.dists.items())},
                 "targets": {g: list(v) for g, v in sorted(self.targets.items())},
-                "fault_motors": list(self.fault_motors)}
+                "fault_motors": list(self.fault_motors or ())}
 
 
 def campaign_path(name_or_path: str | Path) -> Path:
@@ -380,7 +380,7 @@ def parse_campaign(data: dict, where: str) -> Campaign:
         _bad(f"{where}: vary", "must be a table")
     dists: dict[str, Dist] = {}
     targets: dict[str, tuple[str, ...]] = {}
-    motors = (1, 2, 3, 4)
+    motors = None
     sp = {c: _space(c) for c in ctrls}
     for group, body in vary.items():
         if group in (TRUTH, NOMINAL):
@@ -591,7 +591,9 @@ def draw_scenario(c: Campaign, sc: Scenario, dr: Mapping[str, Any], truth_m: flo
         mass = dr["payload.mass_kg"] if "payload.mass_kg" in dr else dr["payload.mass_share"] * truth_m
         data["payload"] = list(data.get("payload", [])) + [{"time_s": dr["payload.time_s"], "mass_kg": mass}]
     if c.applies("motor_fault", sc.name):
-        faults = [dict(f) for f in sc.faults] or [{"start_s": 0.0, "duration_s": 0.0, "motors": list(c.fault_motors)}]
+        faults = [dict(f) for f in sc.faults] or [{"start_s": 0.0, "duration_s": 0.0, "motors": [1, 2, 3, 4]}]
+        if c.fault_motors:
+            faults[0]["motors"] = list(c.fault_motors)
         for q in ("start_s", "duration_s"):
             if f"motor_fault.{q}" in dr:
                 faults[0][q] = dr[f"motor_fault.{q}"]
