@@ -22,6 +22,13 @@ from mbd.sim.campaign import campaign_key, design, fingerprint, load_campaign, w
 BENCH_DRAWS = 128
 
 
+def _cpu_s() -> float:
+    """CPU seconds of this process (user + system)."""
+    import resource
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
 def run_campaign_bench(name_or_path="default", workers=(1, 2), repeats: int = 3, draws: int | None = None,
                        out: Path | None = None, echo=print) -> dict:
     if repeats < 1:
@@ -33,6 +40,8 @@ def run_campaign_bench(name_or_path="default", workers=(1, 2), repeats: int = 3,
     u = design(c)
     schema = store.schema_of(central_rows(c), c.dists)
     rates: dict[int, list[float]] = {n: [] for n in workers}
+    shares: dict[int, list[float]] = {n: [] for n in workers}
+    loads: list[float] = []
     echo(f"campaign bench '{c.name}': {c.draws} draws x {len(c.scenarios)} scenarios x {len(c.controllers)} "
          f"controllers = {c.draws * len(c.scenarios) * len(c.controllers)} flights per measurement, "
          f"{len(c.batches())} batches; workers {', '.join(map(str, workers))}; {repeats} repeats; "
@@ -43,15 +52,24 @@ def run_campaign_bench(name_or_path="default", workers=(1, 2), repeats: int = 3,
                 rows_dir = store.prepare(Path(tmp) / "bench", key)
                 with dask_client(None, n, echo=lambda *_: None) as client:
                     client.run(warm_up, c, fp)
+                    load = os.getloadavg()[0]
+                    cpu0, me0 = client.run(_cpu_s), _cpu_s()
                     t0 = time.perf_counter()
                     flights = fly_batches(client, c, fp, key, u, schema, rows_dir, c.batches())
                     dt = time.perf_counter() - t0
+                    cpu1, me1 = client.run(_cpu_s), _cpu_s()
+            share = sum(cpu1[w] - cpu0[w] for w in cpu1 if w in cpu0) / (n * dt)
             rates[n].append(flights / dt)
-            echo(f"  repeat {r + 1}: {n} worker(s): {flights} flights in {dt:6.2f} s = {flights / dt:6.1f} flights/s")
+            shares[n].append(share)
+            loads.append(load)
+            echo(f"  repeat {r + 1}: {n} worker(s): {flights} flights in {dt:6.2f} s = {flights / dt:6.1f} flights/s; "
+                 f"workers busy {100 * share:3.0f} % of their wall time, client {100 * (me1 - me0) / dt:3.0f} % "
+                 f"of a core; load average before {load:.1f}")
     med = {n: statistics.median(v) for n, v in rates.items()}
     doc = {"campaign": c.name, "draws": c.draws, "flights": c.draws * len(c.scenarios) * len(c.controllers),
            "cores": os.cpu_count(), "repeats": repeats, "flights_per_s": {str(n): v for n, v in rates.items()},
            "median_flights_per_s": {str(n): v for n, v in med.items()},
+           "worker_cpu_share": {str(n): v for n, v in shares.items()}, "load_average_before": loads,
            "date": time.strftime("%Y-%m-%d %H:%M")}
     echo("")
     for n in workers:
