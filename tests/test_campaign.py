@@ -392,10 +392,14 @@ def test_a_killed_worker_loses_no_row_and_duplicates_none(small_file, tmp_path):
                 """Kill, once, a worker process in the middle of a batch (the first one seen busy)."""
                 if killed:
                     return
-                for _ in range(200):
+                import time
+                t_end = time.monotonic() + 10.0
+                busy: dict = {}
+                while not busy and time.monotonic() < t_end:
                     busy = {a: list(k) for a, k in client.processing().items() if k and a in pids}
-                    if busy:
-                        break
+                    if not busy:
+                        time.sleep(0.01)
+                assert busy, "no worker was flying a batch"
                 addr, keys = next(iter(busy.items()))
                 os.kill(pids[addr], signal.SIGKILL)
                 killed.append(pids[addr])

@@ -135,19 +135,39 @@ def central_rows(c: Campaign) -> list[dict]:
 
 def fly_batches(client, c: Campaign, fp: dict, key: str, u: np.ndarray, schema, rows_dir: Path,
                 todo: list[tuple[int, int]], progress: Progress | None = None,
-                on_batch: Callable[[dict], None] | None = None) -> int:
-    """Submit one task per batch; write each result as it arrives. Returns the flights written."""
+                on_batch: Callable[[dict], None] | None = None, resubmits: int = 3) -> int:
+    """Submit one task per batch; write each result as it arrives. Returns the flights written.
+
+    A batch whose result is lost before the client fetched it (its worker died just after finishing) is
+    submitted again, up to ``resubmits`` times; every batch is written once."""
+    from concurrent.futures import CancelledError
+
     from dask.distributed import as_completed
     token = os.urandom(3).hex()
-    futures = [client.submit(run_batch, BatchJob(c, d0, d1, u[d0:d1], fp), pure=False,
-                             key=f"mbd-campaign-{key[:8]}-{d0:07d}-{d1:07d}-{token}") for d0, d1 in todo]
+    tries: dict[tuple[int, int], int] = {}
+
+    def submit(d0, d1):
+        n = tries[(d0, d1)] = tries.get((d0, d1), -1) + 1
+        return client.submit(run_batch, BatchJob(c, d0, d1, u[d0:d1], fp), pure=False,
+                             key=f"mbd-campaign-{key[:8]}-{d0:07d}-{d1:07d}-{token}-{n}")
+
+    futures = {submit(d0, d1): (d0, d1) for d0, d1 in todo}
     flights = 0
+    ac = as_completed(list(futures))
     try:
-        for fut in as_completed(futures):
+        for fut in ac:
             try:
                 res = fut.result()
             except (ModelError, KeyboardInterrupt):
                 raise
+            except CancelledError as exc:     # the result was lost with its worker: fly the batch again
+                batch = futures[fut]
+                if tries[batch] >= resubmits:
+                    raise ModelError(f"Dask task {fut.key}: lost {tries[batch] + 1} times ({exc})") from None
+                again = submit(*batch)
+                futures[again] = batch
+                ac.add(again)
+                continue
             except Exception as exc:   # on the cluster: a worker that cannot import us, died too often ...
                 msg = " ".join(str(exc).split())[:300]
                 raise ModelError(f"Dask task {fut.key} failed: {type(exc).__name__}: {msg}") from None
@@ -159,7 +179,7 @@ def fly_batches(client, c: Campaign, fp: dict, key: str, u: np.ndarray, schema, 
             if on_batch:
                 on_batch(res)
     except BaseException:
-        client.cancel(futures)
+        client.cancel(list(futures))
         raise
     return flights
 
