@@ -13,6 +13,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from mbd.app.record import LogSpec
 from mbd.core.errors import ModelError
 from mbd.core.paramfile import load_params
 from mbd.core.paramset import parse_assignments, vector
@@ -26,6 +27,7 @@ from mbd.sim.scenario import (
     PAYLOAD_KEYS,
     POSITION,
     SCHEMA,
+    SIGNAL_RE,
     STEP_KEYS,
     noise_keys,
     parse_scenario,
@@ -49,6 +51,9 @@ JUNK = st.recursive(
     st.one_of(st.booleans(), st.integers(-10**30, 10**30), st.integers(), st.floats(), st.text(max_size=8)),
     lambda inner: st.one_of(st.lists(inner, max_size=4), st.dictionaries(st.text(max_size=6), inner, max_size=3)),
     max_leaves=6)
+
+
+LOG_NAMES = ("p_x", "p_y", "p_z", "cmd_F_1", "mix_sat")
 
 
 def numbers(lo=-1e4, hi=1e4):
@@ -78,6 +83,9 @@ def from_spec(spec, junk=True):
         s = st.lists(st.one_of(st.integers(0, 5), st.booleans()), max_size=5)
     elif spec == "numlist":
         s = st.lists(numbers(-1, 120), max_size=4)
+    elif spec == "names":
+        s = st.lists(st.one_of(st.sampled_from(LOG_NAMES), st.from_regex(SIGNAL_RE, fullmatch=True),
+                               st.text(max_size=6)), max_size=4)
     elif spec == POSITION:
         s = st.lists(numbers(-20, 50), min_size=2, max_size=4)
     elif isinstance(spec, tuple) and spec[0] == "list":
@@ -127,6 +135,11 @@ def _check_scenario(doc):
         return
     # valid: physical, and its signals are finite for the whole flight (coarse steps: bounded work)
     assert 0.0 <= sc.start_position[2] and sc.duration_s > 0
+    try:            # the log choices: against a loop's log they resolve or give one line too
+        step, cols = LogSpec.of(sc).resolve(LOG_NAMES, 400.0, "random.toml: log")
+        assert step >= 1 and len(cols) >= 1
+    except ModelError as exc:
+        one_line(exc, "random.toml: log")
     flights = [sc.with_fault_duration(v) for v in sc.sweep_values] if sc.sweep_values else [sc]
     for f in flights:
         dt = max(0.01, f.duration_s / 500)

@@ -80,42 +80,77 @@ def step_costs(repeats: int = 5, n_steps: int = 20000, echo=print) -> dict:
     return out
 
 
-def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print) -> dict:
+def _spread(rtfs) -> str:
+    return f"{min(rtfs):.0f}-{max(rtfs):.0f}"
+
+
+def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print, baseline: str | None = None,
+              extras: bool = True) -> dict:
+    """Real-time factor of each experiment, median of ``repeats`` (spread: slowest and fastest repeat).
+
+    ``baseline``: a git revision timed in the same run, one repeat here and one there in turn
+    (mbd.app.bench_baseline), so that the ratio of the medians is measured under the same load."""
     if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
         raise ModelError(f"--repeats {repeats!r}: allowed an integer >= 1")
     flights_of = {sc.name: sc for sc in load_scenarios(scenarios)}     # every input checked before any work
     values = controller_values(tuple(CONTROLLERS))
     out: dict = {"repeats": repeats, "experiments": {}, "compile": {}}
-    echo(f"benchmark: {plant} plant, 2 kHz RK4, medians over {repeats} runs (one core, compiled rollout)")
-    sims = {}
-    for ctrl in CONTROLLERS:
-        emit_s, cc_s, sim = _compile_times(plant, ctrl)
-        sims[ctrl] = sim
-        out["compile"][ctrl] = {"emit_s": emit_s, "compile_s": cc_s}
-        echo(f"  compile {ctrl}: CasADi emit {emit_s:.2f} s + C compiler {cc_s:.2f} s (once; cached afterwards)")
-    echo("")
-    echo(f"  {'experiment':18s} {'controller':10s} {'simulated':>10s} {'wall (median)':>14s} {'real-time factor':>17s}")
-    for name, sc in flights_of.items():
-        flights = [sc.with_fault_duration(v) for v in sc.sweep_values] if sc.sweep_values else [sc]
-        for ctrl, sim in sims.items():
-            prepared = []
-            for f in flights:
-                vals = scenario_values(f, values[ctrl], ctrl)
-                prepared.append((signals(f, sim.loop.exo.names, sim.loop.dt), sim.param_vector(vals),
-                                 sim.initial_state(vals, f.start_position, f.start_yaw)))
-            walls = []
-            for _ in range(repeats):
-                t0 = time.perf_counter()
-                for exo, p, x0 in prepared:
-                    sim.run(exo, p, x0)
-                walls.append(time.perf_counter() - t0)
-            med = statistics.median(walls)
+    base = None
+    if baseline is not None:
+        from mbd.app.bench_baseline import Baseline
+        base = Baseline(baseline)
+        out["baseline"] = base.sha
+    echo(f"benchmark: {plant} plant, 2 kHz RK4, medians over {repeats} runs (one core, compiled rollout)"
+         + (f"; baseline {base.sha[:12]} timed in turn" if base else ""))
+    try:
+        sims = {}
+        for ctrl in CONTROLLERS:
+            emit_s, cc_s, sim = _compile_times(plant, ctrl)
+            sims[ctrl] = sim
+            out["compile"][ctrl] = {"emit_s": emit_s, "compile_s": cc_s}
+            echo(f"  compile {ctrl}: CasADi emit {emit_s:.2f} s + C compiler {cc_s:.2f} s (once; cached afterwards)")
+        echo("")
+        echo(f"  {'experiment':18s} {'controller':10s} {'simulated':>10s} {'wall (median)':>14s} "
+             f"{'real-time factor (spread)':>26s}" + (f" {'baseline':>18s} {'ratio':>6s}" if base else ""))
+        for name, sc in flights_of.items():
+            flights = [sc.with_fault_duration(v) for v in sc.sweep_values] if sc.sweep_values else [sc]
             sim_s = sum(f.duration_s for f in flights)
-            out["experiments"].setdefault(name, {})[ctrl] = {"sim_s": sim_s, "wall_median_s": med,
-                                                             "rtf": sim_s / med, "walls_s": walls}
-            echo(f"  {name:18s} {ctrl:10s} {sim_s:9.1f}s {med * 1e3:12.1f}ms {sim_s / med:16.0f}x")
-    out["cosim"] = cosim_speed(echo=echo)
-    out["steps"] = step_costs(repeats, echo=echo)
+            for ctrl, sim in sims.items():
+                prepared = []
+                for f in flights:
+                    vals = scenario_values(f, values[ctrl], ctrl)
+                    prepared.append((signals(f, sim.loop.exo.names, sim.loop.dt), sim.param_vector(vals),
+                                     sim.initial_state(vals, f.start_position, f.start_yaw)))
+                for exo, p, x0 in prepared:     # warm-up: page faults and caches outside the timed region
+                    sim.run(exo, p, x0)
+                walls, base_walls = [], []
+                for _ in range(repeats):
+                    t0 = time.perf_counter()
+                    for exo, p, x0 in prepared:
+                        sim.run(exo, p, x0)
+                    walls.append(time.perf_counter() - t0)
+                    if base:
+                        base_walls.append(base.time(name, ctrl, sc.sweep_values))
+                med = statistics.median(walls)
+                rtfs = [sim_s / w for w in walls]
+                row = {"sim_s": sim_s, "wall_median_s": med, "rtf": sim_s / med, "walls_s": walls,
+                       "rtf_spread": [min(rtfs), max(rtfs)]}
+                line = (f"  {name:18s} {ctrl:10s} {sim_s:9.1f}s {med * 1e3:12.1f}ms "
+                        f"{sim_s / med:14.0f}x ({_spread(rtfs):>9s})")
+                if base:
+                    bmed = statistics.median(base_walls)
+                    brtfs = [sim_s / w for w in base_walls]
+                    row["baseline"] = {"wall_median_s": bmed, "rtf": sim_s / bmed, "walls_s": base_walls,
+                                       "rtf_spread": [min(brtfs), max(brtfs)], "ratio": bmed / med}
+                    line += f" {sim_s / bmed:6.0f}x ({_spread(brtfs):>9s}) {bmed / med:5.2f}x"
+                out["experiments"].setdefault(name, {})[ctrl] = row
+                echo(line)
+    finally:
+        if base:
+            base.close()
+    if extras:
+        out["cosim"] = cosim_speed(echo=echo)
+        out["steps"] = step_costs(repeats, echo=echo)
     return out
 
 

@@ -150,6 +150,10 @@ def main(argv=None) -> int:
     bench = sub.add_parser("bench", help="benchmark the simulator (medians over repeats)")
     bench.add_argument("--repeats", type=_int_in(1, 1000), default=5)
     bench.add_argument("--scenario", default="paper")
+    bench.add_argument("--baseline", default=None, metavar="REV",
+                       help="also time the same flights on git revision REV (checked out once into build/bench/), "
+                            "one repeat here and one there in turn, and print the ratio")
+    bench.add_argument("--sil-only", action="store_true", help="skip the co-simulation and per-step figures")
 
     cg = sub.add_parser("codegen", help="generate the C controllers and plants into generated/ and build the "
                                          "host library")
@@ -205,7 +209,7 @@ def main(argv=None) -> int:
         elif args.cmd == "bench":
             from mbd.app.bench import run_bench
             names = PAPER_EXPERIMENTS if args.scenario == "paper" else tuple(args.scenario.split(","))
-            run_bench(names, args.repeats)
+            run_bench(names, args.repeats, baseline=args.baseline, extras=not args.sil_only)
         elif args.cmd == "codegen":
             from mbd.codegen.generate import GENERATED, run_codegen
             run_codegen(Path(args.out) if args.out else GENERATED, build=not args.no_build)
