@@ -87,12 +87,14 @@ def test_the_log_file_is_the_same_bytes_on_a_rerun(tmp_path):
     assert res.returncode == 0 and (out / "short_tde.npz").read_bytes() == first
 
 
+# peak RSS from VmHWM: getrusage's ru_maxrss survives execve, so a child of a large pytest would report
+# the parent's peak
 HOUR = """
-import resource, sys
+import sys
 from pathlib import Path
 from mbd.app.sil import run_sil
 run_sil((sys.argv[1],), ("tde",), out=Path(sys.argv[2]), make_plots=True, ulog=True, echo=lambda *a: None)
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+print(next(line.split()[1] for line in open("/proc/self/status") if line.startswith("VmHWM:")))
 """
 
 
@@ -104,7 +106,7 @@ def test_a_one_hour_hover_runs_in_bounded_memory_with_its_whole_log_on_disk(tmp_
     run = subprocess.run([sys.executable, "-c", HOUR, str(tmp_path / "hour.toml"), str(tmp_path / "out")],
                          capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
-    peak_mb = int(run.stdout.split()[-1]) / 1024        # ru_maxrss: kB on Linux
+    peak_mb = int(run.stdout.split()[-1]) / 1024        # kB
     assert peak_mb < 500, f"peak RSS {peak_mb:.0f} MB"
     # complete on disk: every 400 Hz sample of every signal, read back without loading the 700 MB
     path = tmp_path / "out" / "hover_hour_tde.npz"
