@@ -11,6 +11,14 @@ imported on first use, so that ``import mbd.core...`` and the command line stay 
 """
 from __future__ import annotations
 
+import os
+
+# One flight is one thread; parallel work (campaigns) runs in processes. OpenBLAS's worker threads
+# only spin after numpy's few small matrix products and took a core from the rollout on this 2-core
+# machine. (Takes effect when numpy is imported after mbd; a caller's own setting wins.)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 __all__ = ["Flight", "ModelError", "compare", "controllers", "fly", "load", "scenarios"]
 
 

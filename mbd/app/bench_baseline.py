@@ -24,14 +24,15 @@ WORKER = r'''
 import importlib.util, json, sys, time
 root = sys.argv[1]
 sys.path.insert(0, root)
+import mbd
+assert mbd.__file__.startswith(root), mbd.__file__
 for sub in ("models", "codegen"):        # the package-dir mapping of pyproject.toml, by hand
     spec = importlib.util.spec_from_file_location(f"mbd.{sub}", f"{root}/{sub}/__init__.py",
                                                   submodule_search_locations=[f"{root}/{sub}"])
     mod = importlib.util.module_from_spec(spec)
     sys.modules[f"mbd.{sub}"] = mod
+    setattr(mbd, sub, mod)
     spec.loader.exec_module(mod)
-import mbd
-assert mbd.__file__.startswith(root), mbd.__file__
 from mbd.sim.flights import controller_values, scenario_values, simulator
 from mbd.sim.scenario import load_scenario
 try:
