@@ -1,7 +1,7 @@
 /*
  * pil_io.h: what the PIL replay (pil_main.c) needs from its platform. Two
- * implementations: pil_target.c (STM32F405 under QEMU: semihosting files and
- * the TIM2 counter) and pil_host.c (stdio; no counter), so that the target
+ * implementations: pil_target.c with counter.c (STM32F405 under QEMU: semihosting
+ * files and the TIM2 counter) and pil_host.c (stdio; no counter), so that the target
  * and the host run the same replay code. Hand-written, not generated.
  */
 #ifndef PIL_IO_H
@@ -18,7 +18,8 @@ void pil_close(int h);
 void pil_log(const char* msg);
 
 /* Free-running counter: on the target it advances by one per executed
- * instruction (see pil_target.c); 0 on the host. */
+ * instruction (see counter.c, started by pil_counter_start); 0 on the host. */
+void pil_counter_start(void);
 uint32_t pil_counter(void);
 /* Instructions between two back-to-back pil_counter() reads, and the counter
  * difference across a block of exactly 100 NOPs minus that (should be 100). */

@@ -105,7 +105,7 @@ def build_target(tree: Tree, prefix: str, out: Path, profile: bool = False) -> P
     d = out / desc.key / ("profile" if profile else "")
     d.mkdir(parents=True, exist_ok=True)
     elf = d / "pil.elf"
-    srcs = [TARGET_SRC / f for f in ("startup.c", "semihost.c", "pil_target.c", "pil_main.c")]
+    srcs = [TARGET_SRC / f for f in ("startup.c", "semihost.c", "counter.c", "pil_target.c", "pil_main.c")]
     extra: list = []
     profiled: tuple[str, ...] = ()
     if profile:
