@@ -10,7 +10,7 @@ OUT    ?= results/sil
 CAMPAIGN ?= default
 ARGS   ?=
 
-.PHONY: help venv sil sil-literal codegen fmu cosim cross pil test tune bench campaign campaign-bench clean distclean
+.PHONY: help venv sil sil-literal codegen fmu cosim cross pil hil test tune bench campaign campaign-bench clean distclean
 
 help:            ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
@@ -46,6 +46,9 @@ cross: $(STAMP)  ## cross-compile the float controllers for a Cortex-M4F (arm-no
 
 pil: $(STAMP)    ## run them on an emulated STM32F405 (QEMU netduinoplus2) against host and double builds; instructions vs budgets in build/pil
 	$(PY) -m mbd pil
+
+hil: $(STAMP)    ## closed loop: the float controllers' firmware on QEMU netduinoplus2 flies the plant over MAVLink 2; results/hil
+	$(PY) -m mbd hil $(ARGS)
 
 tune: $(STAMP)   ## tune both controllers with the same optimiser and budget; rewrites models/params/gains_*.toml
 	$(PY) -m mbd tune $(ARGS)

@@ -1,5 +1,5 @@
-"""Command line: `mbd sil`, `mbd codegen`, `mbd fmu`, `mbd cosim`, `mbd cross`, `mbd pil`, `mbd tune`, `mbd bench`,
-`mbd scenarios`."""
+"""Command line: `mbd sil`, `mbd codegen`, `mbd fmu`, `mbd cosim`, `mbd cross`, `mbd pil`, `mbd hil`, `mbd tune`,
+`mbd bench`, `mbd scenarios`."""
 from __future__ import annotations
 
 import argparse
@@ -171,6 +171,24 @@ def main(argv=None) -> int:
     sub.add_parser("pil", help="processor-in-the-loop on QEMU netduinoplus2 (STM32F405) against host and "
                                "double builds; instruction counts against the loop budgets")
 
+    hil = sub.add_parser("hil", help="closed-loop HIL: the float controller's firmware on QEMU netduinoplus2 flies the "
+                                     "truth plant over MAVLink 2 in lockstep",
+                         description="Fly scenarios with the firmware in the loop; summary.json, NPZ and plots as "
+                                     "`mbd sil`, the firmware's instructions per tick, the comparison with the SIL "
+                                     "built with the target's libm, and what injected link faults did.")
+    hil.add_argument("--scenario", default=",".join(("hover_gusts", "crash_recovery")),
+                     help="comma list of scenario names (default hover_gusts,crash_recovery)")
+    hil.add_argument("--controller", default="both", help="tde, pid or both (default both)")
+    hil.add_argument("--seed", type=SEED, default=None, help="override every scenario's seed (0 .. 2^32-1)")
+    hil.add_argument("--seconds", type=float, default=None, help="fly only the first SECONDS of each scenario")
+    hil.add_argument("--faults", default=None, metavar="KIND=RATE,...",
+                     help="link faults per frame host -> firmware: drop, delay, corrupt (bit flip), truncate, "
+                          "duplicate, garbage (bytes after a frame), all; rates in [0, 1]; delay_max=STEPS; "
+                          "outage=T0:T1 (sensor messages dropped, the clock kept)")
+    hil.add_argument("--fault-seed", type=SEED, default=0, help="seed of the fault draws (default 0)")
+    hil.add_argument("--out", default="results/hil", help="output folder (default results/hil)")
+    hil.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+
     sub.add_parser("scenarios", help="list the scenario files")
     args = ap.parse_args(argv)
     if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
@@ -227,6 +245,18 @@ def main(argv=None) -> int:
         elif args.cmd == "pil":
             from mbd.app.pil import run as pil
             return pil.main()
+        elif args.cmd == "hil":
+            from mbd.app.hil.faults import LinkFaults
+            from mbd.app.hil.run import run_hil
+            faults = LinkFaults.parse(args.faults, args.fault_seed)
+            names = tuple(s for s in args.scenario.split(",") if s)
+            try:
+                run_hil(names, _controllers(args.controller), args.seed, Path(args.out), faults, args.seconds,
+                        not args.no_plots)
+            except RuntimeError as exc:   # a tool missing (ToolMissing: exit 2, as make pil) or a check failed
+                from mbd.codegen.target.toolchain import ToolMissing
+                print(f"mbd hil: {exc}", file=sys.stderr)
+                return 2 if isinstance(exc, ToolMissing) else 1
         elif args.cmd == "scenarios":
             from mbd.sim.scenario import load_scenario
             for n in list_scenarios():

@@ -145,9 +145,11 @@ def fly(progs: Programs, run: FlightRun, workdir: Path, faults: LinkFaults = Lin
             plant.advance(k, k2, cmds, held[log_cols].astype(np.float64), log)
             if progress and step % 200 == 0:
                 progress(k * ctrl.tick_s, n * ctrl.tick_s)
-        end = inj.step(len(due), [])   # frames still delayed are dropped with the end: counted as sent late
-        del end
-        link.send(mod.MAVLink_mbd_tick_message(n * w.tick_us, TICK_FLAGS["END"]).pack(packer.mav))
+        # frames still delayed at the end are not sent (counted as delayed); the end goes out intact
+        end = mod.MAVLink_mbd_tick_message(n * w.tick_us, TICK_FLAGS["END"]).pack(packer.mav)
+        if any(kind == EV_TICK for _, kind, _ in shadow.feed(end)):
+            raise FirmwareError("the end-of-flight message would run a tick")
+        link.send(end)
         rep = link.receive(lambda m: m.get_type() == "MBD_REPORT")[-1]
         f.report = {k_: getattr(rep, k_) for k_ in rep.fieldnames}
         f.qemu_exit = link.close()
