@@ -1,4 +1,4 @@
-"""Comparisons shared by the back-to-back tests, and running the command line."""
+"""Comparisons shared by the back-to-back tests, running the command line, and tools that may be missing."""
 import os
 import subprocess
 import sys
@@ -35,3 +35,12 @@ def max_rel_diff(a: np.ndarray, b: np.ndarray) -> tuple[float, int]:
     rel = np.max(np.abs(a - b), axis=0) / np.maximum(np.max(np.abs(a), axis=0), 1e-300)
     worst = int(np.argmax(rel))
     return float(rel[worst]), worst
+
+
+def missing_tool(what: str, ci_hint: str = "see .ci/run") -> None:
+    """A tool the test needs is not installed: skip, except in CI (CI=true), where it is a failure."""
+    import pytest
+
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"{what} (CI must have it: {ci_hint})")
+    pytest.skip(what)

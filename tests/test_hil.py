@@ -11,12 +11,12 @@ bit for bit with the simulator's closed loop built with the target's libm; link 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from helpers import missing_tool
 
 from mbd.app.hil import run as hil
 from mbd.app.hil.faults import KINDS, LinkFaults
@@ -26,20 +26,12 @@ from mbd.codegen.target.hil.build import FAILSAFE_AFTER_S, FAILSAFE_THRUST_N
 from mbd.codegen.target.hil.wire import wire
 from mbd.core.errors import ModelError
 
-IN_CI = os.environ.get("CI") == "true"
-
-
-def _missing(what: str) -> None:
-    if IN_CI:
-        pytest.fail(f"{what} (CI must have the cross toolchain and QEMU: see .ci/run)")
-    pytest.skip(what)
-
 
 @pytest.fixture(scope="module")
 def toolchain():
     miss = tools.missing_packages()
     if miss or tools.newlib_tarball() is None:
-        _missing(f"HIL tests need {', '.join(miss) or tools.NEWLIB_SOURCE_PACKAGE}: "
+        missing_tool(f"HIL tests need {', '.join(miss) or tools.NEWLIB_SOURCE_PACKAGE}: "
                  f"apt-get install {' '.join(tools.PIL_PACKAGES)} {tools.NEWLIB_SOURCE_PACKAGE}")
 
 

@@ -151,6 +151,45 @@ def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print, bas
     if extras:
         out["cosim"] = cosim_speed(echo=echo)
         out["steps"] = step_costs(repeats, echo=echo)
+        out["hil"] = hil_speed(echo=echo)
+    return out
+
+
+def hil_speed(scenario: str = "hover_gusts", seconds: float = 2.0, repeats: int = 3, echo=print) -> dict | None:
+    """Real-time factor of the HIL closed loop (firmware on QEMU, lockstep over MAVLink 2), medians of
+    ``repeats`` flights of the first ``seconds`` of ``scenario``; None without the PIL toolchain."""
+    from mbd.app.hil.lockstep import fly
+    from mbd.app.hil.run import BUILD, HilRun, shortened
+    from mbd.codegen.generate import committed
+    from mbd.codegen.target.hil.build import build
+    from mbd.codegen.target.toolchain import ToolMissing
+
+    sc = shortened(load_scenario(scenario), seconds)
+    values = controller_values(tuple(CONTROLLERS))
+    tree = committed()
+    echo("")
+    try:
+        progs = {c: build(tree, tree.desc.controller(c, "refined", "f32").prefix, BUILD) for c in CONTROLLERS}
+    except ToolMissing as e:
+        echo(f"  HIL: skipped ({e})")
+        return None
+    echo(f"  HIL closed loop (firmware on QEMU netduinoplus2, MAVLink 2 lockstep) of {scenario}, first {seconds:g} s, "
+         f"medians of {repeats} (spread):")
+    out = {}
+    for ctrl in CONTROLLERS:
+        rtfs, steps = [], []
+        for _ in range(repeats):
+            run = HilRun(sc, ctrl, values[ctrl], None, progs[ctrl], BUILD / "bench", None, None)
+            f = fly(progs[ctrl], run, BUILD / "bench" / ctrl)
+            rtfs.append(seconds / f.wall_s)
+            steps.append(1e3 * f.wall_s / f.steps)
+        med = statistics.median(rtfs)
+        out[ctrl] = {"rtf_median": med, "rtf_min": min(rtfs), "rtf_max": max(rtfs),
+                     "ms_per_step_median": statistics.median(steps), "steps": f.steps,
+                     "bytes_per_step": (f.bytes_out + f.bytes_in) / f.steps}
+        echo(f"  {ctrl:4s} HIL {med:5.2f}x real time ({min(rtfs):.2f}-{max(rtfs):.2f}), "
+             f"{out[ctrl]['ms_per_step_median']:.2f} ms per lockstep step ({f.steps} steps, "
+             f"{out[ctrl]['bytes_per_step']:.0f} bytes each over the emulated UART)")
     return out
 
 

@@ -252,7 +252,7 @@ def main(argv=None) -> int:
             names = tuple(s for s in args.scenario.split(",") if s)
             try:
                 run_hil(names, _controllers(args.controller), args.seed, Path(args.out), faults, args.seconds,
-                        not args.no_plots)
+                        not args.no_plots, echo=lambda *a: print(*a, flush=True))   # minutes per flight: show each
             except RuntimeError as exc:   # a tool missing (ToolMissing: exit 2, as make pil) or a check failed
                 from mbd.codegen.target.toolchain import ToolMissing
                 print(f"mbd hil: {exc}", file=sys.stderr)
