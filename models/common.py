@@ -7,7 +7,7 @@ import casadi as ca
 
 from mbd.core.blocks import Signal, vec3
 from mbd.core.params import model_ref, switch
-from mbd.models.math3d import lowpass_alpha, wrap_angle
+from mbd.models.math3d import lowpass_alpha, quat_canonical, quat_conj, quat_mul, wrap_angle
 from mbd.models.vehicle import ACTUATOR_INPUTS, VEHICLE
 
 
@@ -50,6 +50,8 @@ SETPOINT = (Signal("sp_thrust", "N", "collective thrust set-point"),
             Signal("sp_psid", "rad/s", "yaw-rate set-point"))
 SETPOINT_QUAT = SETPOINT + ((Signal("sp_q_w", "1", "attitude set-point quaternion, scalar"),)
                              + vec3("sp_q", "1", "attitude set-point quaternion, vector"))
+# the set-point's own angular rate, in its axes, from successive quaternion set-points (design page 8)
+SETPOINT_BODY_RATES = vec3("sp_w", "rad/s", "angular rate of the attitude set-point, in its axes")
 MOTOR_COMMANDS = ACTUATOR_INPUTS
 
 # Switch values shared by several blocks: the index of each name is its value in the law.
@@ -92,6 +94,18 @@ def setpoint_rates(prev, now, rate_prev, mode, L, tau_sp, first):
     d = now - prev
     d[2] = wrap_angle(d[2])
     raw = ca.if_else(first, ca.DM.zeros(3), d / L)
+    alpha = lowpass_alpha(L, tau_sp)
+    filt = rate_prev + alpha * (raw - rate_prev)
+    return ca.if_else(mode == SP_RATE_ZERO, ca.DM.zeros(3),
+                      ca.if_else(mode == SP_RATE_HELD, raw, filt))
+
+
+def setpoint_body_rates(q_prev, q_now, rate_prev, mode, L, tau_sp, first):
+    """The set-point's angular rate in its own axes, ``2 vec(q_prev^-1 q_now) / L`` (the shorter way;
+    first order in the turn of one period: 0.02 rad at 5 rad/s, where it is 1e-4 short), differenced
+    when the position loop updates and held or filtered like the Euler set-point rates."""
+    d = quat_canonical(quat_mul(quat_conj(q_prev), q_now))
+    raw = ca.if_else(first, ca.DM.zeros(3), 2 * ca.vertcat(d[1], d[2], d[3]) / L)
     alpha = lowpass_alpha(L, tau_sp)
     filt = rate_prev + alpha * (raw - rate_prev)
     return ca.if_else(mode == SP_RATE_ZERO, ca.DM.zeros(3),

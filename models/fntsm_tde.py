@@ -6,12 +6,16 @@ Per axis j: nonsingular terminal surface ``s = e + beta_a sig(ed)^gamma_a``
     w_cmd = Thetadd_d + sig(ed)^(2-gamma_a) / (beta_a gamma_a) + k1 s + k2 sig(s)^rho_a
 
 (Thetadd_d = 0: the set-point accelerations are not differenced) and the
-time-delay estimate in one of three forms (switch ``att_form``):
+time-delay estimate in one of four forms (switch ``att_form``):
 
 0. per-axis Euler (paper-literal Eq. 27 with W = I):
    ``tau = J_bar w_cmd + lowpass(tau_mem - J_bar Thetadd_meas)``
 1. Euler vector form: ``tau = J_bar W (w_cmd - Thetadd_meas) + tau_mem`` (section 4)
 2. body rates (4a): ``tau = J_bar (W w_cmd + Wdot Thetad - wdot_meas) + tau_mem``
+3. quaternion (design page section 8, README "The quaternion attitude loop"): the same surface and
+   reaching law per *body* axis on the rotation vector ``e`` of ``q^-1 q_d`` (q_d with roll/pitch
+   priority, PX4's reduced attitude and yaw weight ``yaw_w``) and ``ed = R(q_e) w_d - w``; the TDE on
+   body rates as in 2. No Euler angle is used.
 
 ``tau_mem`` is the achievable torque of the last motor commands after the
 mixer, optionally through the motor-lag model, and the estimate
@@ -26,7 +30,8 @@ from mbd.core.params import gain, limit, switch
 from mbd.models.common import (
     MEAS_ATT_EULER,
     MOTOR_COMMANDS,
-    SETPOINT,
+    SETPOINT_BODY_RATES,
+    SETPOINT_QUAT,
     counter_state,
     lag_model_switch,
     lag_response,
@@ -38,8 +43,13 @@ from mbd.models.math3d import (
     euler_rate_matrix_dot,
     euler_rates_from_body,
     lowpass_alpha,
+    quat_conj,
     quat_euler_trig,
+    quat_mul,
     quat_normalised,
+    quat_rotate,
+    reduced_attitude_setpoint,
+    rotation_vector,
     sig_pow,
     wrap_angle,
 )
@@ -47,8 +57,8 @@ from mbd.models.mixer import MIXERS, mix
 from mbd.models.vehicle import arm_moment, motor_torques
 
 PERIOD_S = 0.0025
-ATT_FORMS = ("euler_axis", "euler_vector", "body_rates")
-FORM_EULER_AXIS, FORM_EULER_VECTOR, FORM_BODY_RATES = range(3)
+ATT_FORMS = ("euler_axis", "euler_vector", "body_rates", "quaternion")
+FORM_EULER_AXIS, FORM_EULER_VECTOR, FORM_BODY_RATES, FORM_QUATERNION = range(4)
 
 PARAMS = (
     gain("beta_a_rp", "s^gamma", 1e-4, 10.0, "surface gain beta_a, roll and pitch", (0.01, 1.0, "log")),
@@ -59,15 +69,19 @@ PARAMS = (
     gain("k2_rp", "rad^(1-rho)/s^2", 0.0, 1e4, "power reaching gain, roll and pitch", (1.0, 1000.0, "log")),
     gain("k2_y", "rad^(1-rho)/s^2", 0.0, 1e4, "power reaching gain, yaw", (0.5, 300.0, "log")),
     gain("rho_a", "1", 0.05, 0.99, "reaching-law exponent, 0 < rho_a < 1", (0.3, 0.95, "lin")),
+    # 0 < J_bar < 2 J; tuned below 2 x 0.7 J (a lighter, smaller vehicle as in models/tuning.py MASS_RANGE):
+    # 0.0078 (Jxx 0.0056) and 0.0146 kg m^2 (Jzz 0.0104)
     gain("J_bar_rp", "kg*m^2", 1e-6, 10.0, "TDE inertia gain, roll and pitch (0 < J_bar < 2 J)",
-         (0.002, 0.008, "lin")),
-    gain("J_bar_y", "kg*m^2", 1e-6, 10.0, "TDE inertia gain, yaw", (0.004, 0.015, "lin")),
+         (0.002, 0.0075, "lin")),
+    gain("J_bar_y", "kg*m^2", 1e-6, 10.0, "TDE inertia gain, yaw", (0.004, 0.014, "lin")),
     gain("tau_tde_a", "s", 0.0, 0.5, "low-pass time constant of the estimate (0: none)", (0.0005, 0.3, "log")),
     limit("wcmd_max", "rad/s^2", 1.0, 1e5, "clamp of the commanded angular acceleration"),
     gain("That_max", "N*m", 0.0, 100.0, "clamp of the torque estimate (bounds its growth while the motors "
          "cannot respond, e.g. shut down)", (0.02, 1.0, "log")),
-    switch("att_form", ATT_FORMS, "body_rates", "TDE form: per-axis Euler (Eq. 27, W = I), Euler vector "
-           "(section 4) or body rates (4a)"),
+    gain("yaw_w", "1", 0.0, 1.0, "quaternion form: weight of the yaw error against roll/pitch (PX4's yaw_w)",
+         (0.05, 1.0, "lin")),
+    switch("att_form", ATT_FORMS, "quaternion", "error and TDE form: per-axis Euler (Eq. 27, W = I), Euler "
+           "vector (section 4), body rates (4a) or quaternion (body-axis errors from quaternions, section 8)"),
     lag_model_switch("torques"),
     switch("mixer", MIXERS, "priorities", "mixer: plain clipping or PX4-like priorities (4a)"),
 ) + nominal("l", "c_tau", "F_max", "tau_motor")
@@ -80,8 +94,9 @@ STATES = ((counter_state(),) + MOTOR_MEMORY
              Signal("thd_prev_theta", "rad/s", "Euler pitch rate measured at the last step"),
              Signal("thd_prev_psi", "rad/s", "Euler yaw rate measured at the last step"))
           + vec3("That", "N*m", "filtered TDE estimate"))
-OUTPUTS = (MOTOR_COMMANDS + (Signal("s_phi", "rad", "surface, roll"), Signal("s_theta", "rad", "surface, pitch"),
-                             Signal("s_psi", "rad", "surface, yaw"))
+OUTPUTS = (MOTOR_COMMANDS + (Signal("s_phi", "rad", "surface, roll (quaternion form: body x)"),
+                             Signal("s_theta", "rad", "surface, pitch (quaternion form: body y)"),
+                             Signal("s_psi", "rad", "surface, yaw (quaternion form: body z)"))
            + vec3("tau", "N*m", "achievable torque after the mixer") + (Signal("mix_sat", "1", "mixer saturated"),))
 
 
@@ -101,17 +116,27 @@ def motor_memory_next(X, P, L, first, F_now):
 
 
 def fntsm_tde_attitude() -> DiscreteBlock:
-    X, U, P = Symbols("x", STATES), Symbols("u", SETPOINT + MEAS_ATT_EULER), Symbols("p", PARAMS)
+    X, U, P = Symbols("x", STATES), Symbols("u", SETPOINT_QUAT + SETPOINT_BODY_RATES + MEAS_ATT_EULER), \
+        Symbols("p", PARAMS)
     L = PERIOD_S
     first = X["k"] == 0
     th = U.v("meas_phi", "meas_theta", "meas_psi")
     # sines and cosines of roll and pitch from the measured quaternion: no trigonometric call
-    trig = quat_euler_trig(quat_normalised(U.v("meas_q_w", "meas_q_x", "meas_q_y", "meas_q_z")))
+    q = quat_normalised(U.v("meas_q_w", "meas_q_x", "meas_q_y", "meas_q_z"))
+    trig = quat_euler_trig(q)
     w = U.v("meas_gyro_x", "meas_gyro_y", "meas_gyro_z")
     thd = euler_rates_from_body(trig, w)
-    e = U.v("sp_phi", "sp_theta", "sp_psi") - th
-    e[2] = wrap_angle(e[2])
-    ed = U.v("sp_phid", "sp_thetad", "sp_psid") - thd
+    form = P["att_form"]
+    quat = form == FORM_QUATERNION
+    e_eul = U.v("sp_phi", "sp_theta", "sp_psi") - th
+    e_eul[2] = wrap_angle(e_eul[2])
+    ed_eul = U.v("sp_phid", "sp_thetad", "sp_psid") - thd
+    # quaternion form: body-axis errors, the set-point's rate turned into the body axes
+    q_d = reduced_attitude_setpoint(q, quat_normalised(U.v("sp_q_w", "sp_q_x", "sp_q_y", "sp_q_z")), P["yaw_w"])
+    q_e = quat_mul(quat_conj(q), q_d)
+    e_q = rotation_vector(q_e)
+    ed_q = quat_rotate(q_e, U.v("sp_w_x", "sp_w_y", "sp_w_z")) - w
+    e, ed = ca.if_else(quat, e_q, e_eul), ca.if_else(quat, ed_q, ed_eul)
     beta, gam = _axis(P["beta_a_rp"], P["beta_a_y"]), P["gamma_a"]
     k1, k2 = _axis(P["k1_rp"], P["k1_y"]), _axis(P["k2_rp"], P["k2_y"])
     # |ed|^gamma and |ed|^(2 - gamma) from one logarithm (sig(x)^r = sign(x) |x|^r)
@@ -124,11 +149,10 @@ def fntsm_tde_attitude() -> DiscreteBlock:
     W = euler_rate_matrix(trig)
     thdd_meas = (thd - X.v("thd_prev_phi", "thd_prev_theta", "thd_prev_psi")) / L
     wdot_meas = (w - X.v("w_prev_x", "w_prev_y", "w_prev_z")) / L
-    form = P["att_form"]
-    # command and measured acceleration, both mapped to torque axes
+    # command and measured acceleration, both mapped to torque axes (the quaternion form is in them)
     cmd_body = ca.if_else(form == FORM_EULER_AXIS, w_cmd,
                           ca.if_else(form == FORM_EULER_VECTOR, W @ w_cmd,
-                                     W @ w_cmd + euler_rate_matrix_dot(trig, thd) @ thd))
+                                     ca.if_else(quat, w_cmd, W @ w_cmd + euler_rate_matrix_dot(trig, thd) @ thd)))
     acc_body = ca.if_else(form == FORM_EULER_AXIS, thdd_meas,
                           ca.if_else(form == FORM_EULER_VECTOR, W @ thdd_meas, wdot_meas))
 

@@ -20,12 +20,14 @@ from mbd.models.common import (
     ACC_IMU,
     MEAS_NAV,
     REFERENCE,
-    SETPOINT,
+    SETPOINT_BODY_RATES,
+    SETPOINT_QUAT,
     acc_source_switch,
     counter_state,
     lag_model_switch,
     lag_response,
     nominal,
+    setpoint_body_rates,
     setpoint_rates,
     sp_rate_switch,
 )
@@ -46,7 +48,9 @@ PARAMS = (
     gain("beta_p_xy", "m^(1-rho)/s^(2-rho)", 0.0, 100.0, "power reaching gain, x and y", (0.01, 10.0, "log")),
     gain("beta_p_z", "m^(1-rho)/s^(2-rho)", 0.0, 100.0, "power reaching gain, z", (0.01, 10.0, "log")),
     gain("rho_p", "1", 0.05, 0.99, "reaching-law exponent, 0 < rho_p < 1", (0.3, 0.95, "lin")),
-    gain("m_bar", "kg", 0.01, 100.0, "TDE gain (0 < m_bar < 2 m)", (0.3, 1.1, "lin")),
+    # stability needs 0 < m_bar < 2 m; tuned below 2 x 0.7 x 0.752 kg = 1.05 kg, the lightest vehicle of
+    # the tuning flights (models/tuning.py MASS_RANGE)
+    gain("m_bar", "kg", 0.01, 100.0, "TDE gain (0 < m_bar < 2 m)", (0.3, 1.0, "lin")),
     gain("tau_tde_p", "s", 0.0, 1.0, "low-pass time constant of the estimate (0: none)", (0.002, 0.2, "log")),
     gain("Ie_max", "m/s", 0.0, 1e3, "clamp of the surface integral term |KI I_e|", (0.1, 5.0, "log")),
     limit("tilt_max", "rad", 0.1, 1.45, "tilt limit of the force set-point"),
@@ -73,8 +77,11 @@ STATES = (
        Signal("sp_prev_psi", "rad", "last yaw set-point"))
     + (Signal("spd_phi", "rad/s", "roll-rate set-point"), Signal("spd_theta", "rad/s", "pitch-rate set-point"),
        Signal("spd_psi", "rad/s", "yaw-rate set-point"))
+    + (Signal("sp_prev_q_w", "1", "last attitude set-point quaternion, scalar", 1.0),)
+    + vec3("sp_prev_q", "1", "last attitude set-point quaternion, vector")
+    + vec3("spw", "rad/s", "set-point angular rate, in its axes")
 )
-OUTPUTS = SETPOINT + vec3("s_pos", "m/s", "PID-type sliding surface") + vec3("Phat_out", "N", "TDE estimate") + (
+OUTPUTS = SETPOINT_QUAT + SETPOINT_BODY_RATES + vec3("s_pos", "m/s", "PID-type sliding surface") + vec3("Phat_out", "N", "TDE estimate") + (
     Signal("pos_limited", "1", "1 when thrust or tilt limit acted"),)
 
 
@@ -120,7 +127,8 @@ def fpid_tde_position() -> DiscreteBlock:
 
     T_cap = 4 * P["F_max"]
     F_lim, limited = limit_force(F_raw, P["T_min_frac"] * T_cap, P["T_max_frac"] * T_cap, P["tilt_max"])
-    T, phi_d, theta_d = attitude_from_force(F_lim, U["ref_psi"], quat_yaw(q), P["m"], g, P["attitude_map"])
+    T, phi_d, theta_d, q_d = attitude_from_force(F_lim, U["ref_psi"], quat_yaw(q), P["m"], g, P["attitude_map"],
+                                                 quaternion=True)
     T = clamp(T, 0, T_cap)
     # integrate only while no limit acts, and keep |KI I_e| inside its clamp
     Ie_new = Ie + L * e * (1 - limited)
@@ -131,6 +139,8 @@ def fpid_tde_position() -> DiscreteBlock:
     sp_prev = X.v("sp_prev_phi", "sp_prev_theta", "sp_prev_psi")
     spd = setpoint_rates(sp_prev, sp_now, X.v("spd_phi", "spd_theta", "spd_psi"), P["sp_rate"], L, P["tau_sp"],
                          first)
+    q_prev = X.v("sp_prev_q_w", "sp_prev_q_x", "sp_prev_q_y", "sp_prev_q_z")
+    spw = setpoint_body_rates(q_prev, q_d, X.v("spw_x", "spw_y", "spw_z"), P["sp_rate"], L, P["tau_sp"], first)
 
     x_next = pack(STATES, {
         "k": X["k"] + 1,
@@ -141,10 +151,14 @@ def fpid_tde_position() -> DiscreteBlock:
         "Phat_x": Phat[0], "Phat_y": Phat[1], "Phat_z": Phat[2],
         "sp_prev_phi": phi_d, "sp_prev_theta": theta_d, "sp_prev_psi": U["ref_psi"],
         "spd_phi": spd[0], "spd_theta": spd[1], "spd_psi": spd[2],
+        "sp_prev_q_w": q_d[0], "sp_prev_q_x": q_d[1], "sp_prev_q_y": q_d[2], "sp_prev_q_z": q_d[3],
+        "spw_x": spw[0], "spw_y": spw[1], "spw_z": spw[2],
     }, "fpid_tde states")
     y = pack(OUTPUTS, {
         "sp_thrust": T, "sp_phi": phi_d, "sp_theta": theta_d, "sp_psi": U["ref_psi"],
         "sp_phid": spd[0], "sp_thetad": spd[1], "sp_psid": spd[2],
+        "sp_q_w": q_d[0], "sp_q_x": q_d[1], "sp_q_y": q_d[2], "sp_q_z": q_d[3],
+        "sp_w_x": spw[0], "sp_w_y": spw[1], "sp_w_z": spw[2],
         "s_pos_x": s[0], "s_pos_y": s[1], "s_pos_z": s[2],
         "Phat_out_x": Phat[0], "Phat_out_y": Phat[1], "Phat_out_z": Phat[2],
         "pos_limited": limited,

@@ -167,3 +167,50 @@ def quat_from_euler(e):
     cp, sp = ca.cos(e[2] / 2), ca.sin(e[2] / 2)
     return ca.vertcat(cf * ct * cp + sf * st * sp, sf * ct * cp - cf * st * sp,
                       cf * st * cp + sf * ct * sp, cf * ct * sp - sf * st * cp)
+
+
+def quat_conj(q):
+    """The inverse of a unit quaternion."""
+    return ca.vertcat(q[0], -q[1], -q[2], -q[3])
+
+
+def quat_canonical(q):
+    """``q`` or ``-q``, whichever has ``w >= 0``: the same rotation, the shorter way round."""
+    return ca.if_else(q[0] >= 0, 1, -1) * q
+
+
+def rotation_vector(q, n_min=1e-6):
+    """The rotation vector (axis times angle, |.| <= pi) of a unit quaternion, taken the short way:
+    ``2 atan2(|q_v|, |w|) q_v / |q_v|`` with the sign of ``w``; ``2 q_v / w`` near the identity, where
+    the two agree to third order (one ``atan2`` in all)."""
+    qc = quat_canonical(q)
+    v = ca.vertcat(qc[1], qc[2], qc[3])
+    n = ca.norm_2(v)
+    k = ca.if_else(n > n_min, 2 * ca.atan2(n, qc[0]) / ca.fmax(n, n_min), 2 / ca.fmax(qc[0], n_min))
+    return k * v
+
+
+def shortest_rotation(a, b, eps=1e-6):
+    """The unit quaternion turning unit vector ``a`` onto unit vector ``b`` about ``a x b`` (the shorter
+    way), and whether it is defined: it is not for ``b = -a`` (``1 + a.b < eps``)."""
+    c = ca.cross(a, b)
+    w = 1 + ca.dot(a, b)
+    n = ca.sqrt(w * w + ca.dot(c, c))
+    return ca.vertcat(w, c) / ca.fmax(n, eps), w > eps
+
+
+def reduced_attitude_setpoint(q, q_d, yaw_w):
+    """PX4's attitude set-point with roll/pitch priority (``AttitudeControl::update``).
+
+    First the reduced set-point: the rotation (in earth axes) that turns the measured thrust axis
+    ``R(q) e3`` onto the set-point's ``R(q_d) e3`` by the shortest way, applied to ``q``; then the yaw
+    that remains between it and ``q_d`` (a rotation about the set-point thrust axis), scaled by
+    ``yaw_w`` in [0, 1]: with 1 the full ``q_d``, with 0 only the thrust axis is controlled. When the
+    two thrust axes are opposite the reduced rotation is undefined and ``q_d`` is taken whole.
+    """
+    e3 = ca.DM([0, 0, 1])
+    q_red, ok = shortest_rotation(quat_rotate(q, e3), quat_rotate(q_d, e3))
+    q_red = ca.if_else(ok, quat_mul(q_red, q), q_d)
+    q_mix = quat_canonical(quat_mul(quat_conj(q_red), q_d))     # about e3 of q_red
+    half = yaw_w * ca.atan2(q_mix[3], q_mix[0])                  # half the remaining yaw angle, weighted
+    return quat_mul(q_red, ca.vertcat(ca.cos(half), 0, 0, ca.sin(half)))

@@ -27,6 +27,9 @@ ROWS = [
     RMSE_ATT + RMSE_POS, (13.3329, 14.2063, 22.9684, 0.6517, 0.8959, 0.2458),
     (4.2964, 3.7032, 13.9116, 0.3278, 0.2932, 0.1375))] + [
     ("spiral", "HIL spiral maneuver (4.1.3)", "peak_speed", "m/s", None, 25.87),
+    # ours only: the tilt of the thrust axis against the set-point's (yaw does not enter)
+    ("spiral", "HIL spiral maneuver (4.1.3)", "rmse_thrust_axis", "deg", None, None),
+    ("hover_gusts", "HIL hover with gusts (4.1.1)", "rmse_thrust_axis", "deg", None, None),
 ] + [("spiral", "flight spiral (4.2.3)", k, u, p, q) for (k, u), p, q in zip(
     RMSE_ATT + RMSE_POS, (10.4032, 9.8000, 19.9750, 1.0539, 0.7705, 0.2263),
     (4.9413, 6.8863, 13.2600, 0.8319, 0.4035, 0.1375))] + [

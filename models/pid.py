@@ -35,6 +35,7 @@ from mbd.models.math3d import (
     quat_normalised,
     quat_rotate,
     quat_yaw,
+    reduced_attitude_setpoint,
 )
 from mbd.models.mixer import MIXERS, mix
 from mbd.models.setpoint import ATTITUDE_MAPS, attitude_from_force, limit_force
@@ -126,6 +127,7 @@ def pid_position() -> DiscreteBlock:
 ATT_PARAMS = (
     gain("K_att_rp", "1/s", 0.0, 50.0, "attitude P, roll and pitch", (1.0, 20.0, "log")),
     gain("K_att_y", "1/s", 0.0, 50.0, "attitude P, yaw", (0.5, 10.0, "log")),
+    gain("yaw_w", "1", 0.0, 1.0, "weight of the yaw error against roll/pitch (PX4's MC_YAW_WEIGHT)", (0.05, 1.0, "lin")),
     # PX4 tunes its rate limits with the gains (MC_ROLLRATE_MAX ...); so does make tune
     gain("rate_max_rp", "rad/s", 0.1, 50.0, "body-rate set-point limit, roll and pitch", (1.0, 15.0, "log")),
     gain("rate_max_y", "rad/s", 0.1, 50.0, "body-rate set-point limit, yaw", (0.5, 8.0, "log")),
@@ -156,8 +158,10 @@ def pid_attitude() -> DiscreteBlock:
     w = U.v("meas_gyro_x", "meas_gyro_y", "meas_gyro_z")
     q = quat_normalised(U.v("meas_q_w", "meas_q_x", "meas_q_y", "meas_q_z"))
     q_sp = U.v("sp_q_w", "sp_q_x", "sp_q_y", "sp_q_z")   # from the position loop: no trigonometry here
+    # PX4's reduced attitude: roll/pitch first, yaw_w of the yaw (AttitudeControl::update)
+    q_d = reduced_attitude_setpoint(q, quat_normalised(q_sp), P["yaw_w"])
     q_inv = ca.vertcat(q[0], -q[1], -q[2], -q[3])
-    qe = quat_mul(q_inv, q_sp)
+    qe = quat_mul(q_inv, q_d)
     sgn = ca.if_else(qe[0] >= 0, 1, -1)
     K_att = _axis(P["K_att_rp"], P["K_att_y"])
     w_ff = euler_rate_matrix(quat_euler_trig(q)) @ U.v("sp_phid", "sp_thetad", "sp_psid")

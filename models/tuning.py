@@ -8,6 +8,12 @@ are tuned with the rate gains. The tuning flights are not the reported experimen
 """
 from __future__ import annotations
 
-TUNING_FLIGHTS = ("tune_steps", "tune_circle", "tune_fast_circle", "tune_drop")
-BUDGET_EVALS = 960          # evaluations per controller (population 24 x 40 generations)
+# nominal vehicle: steps, circles up to 64 deg of tilt, a shutdown; off nominal (the truth plant only:
+# the controllers keep their nominal model): light with slow motors, heavy, a payload step; and the
+# regime of the spiral's end on another path (over 70 deg of tilt), where the yaw weight is chosen
+TUNING_FLIGHTS = ("tune_steps", "tune_circle", "tune_fast_circle", "tune_drop",
+                  "tune_light_slow", "tune_heavy", "tune_payload", "tune_steep_circle")
+BUDGET_EVALS = 1920         # evaluations per controller (population 24 x 80 generations)
 POPULATION = 24
+# the mass range the tuning flights span: the TDE gains keep the theory's bound over it
+MASS_RANGE = (0.7, 1.3)

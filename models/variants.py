@@ -10,6 +10,8 @@ from __future__ import annotations
 
 VARIANTS: dict[str, dict[str, float | str]] = {
     "refined": {},
+    # the refined laws with the Euler body-rate attitude loop they had before the quaternion form
+    "euler_attitude": {"fntsm_tde.att_form": "body_rates"},
     "literal": {
         "fpid_tde.mem_mode": "requested",      # memory: the requested force, not thrust along the measured axis
         "fpid_tde.lag_model": "off",           # no motor-lag model in the memory
@@ -27,6 +29,7 @@ VARIANTS: dict[str, dict[str, float | str]] = {
 }
 
 VARIANT_DOCS = {
-    "refined": "section 4a refinements on (default)",
+    "refined": "section 4a refinements on, quaternion attitude loop (default)",
+    "euler_attitude": "refined, with the Euler body-rate attitude loop (section 4a) instead of the quaternion one",
     "literal": "paper-literal laws: every section 4a refinement off",
 }

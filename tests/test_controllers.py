@@ -472,7 +472,7 @@ def test_fntsm_tde_yaw_error_wraps(fntsm, sp_psi, meas_psi):
     """Set-point 3.1 rad, measured -3.1 rad: the yaw error is 3.1 - (-3.1) - 2 pi = -0.083 rad
     (the short way round), not +6.2 rad; and the mirror case gives +0.083 rad."""
     xn, y = fntsm.step(fntsm.x(k=5), fntsm_u(fntsm, (0, 0, sp_psi), (0, 0, 0), (0, 0, meas_psi), (0, 0, 0)),
-                       fntsm.p())
+                       fntsm.p(att_form=2))
     want = sp_psi - meas_psi - math.copysign(2 * math.pi, sp_psi - meas_psi)
     assert abs(want) == pytest.approx(2 * math.pi - 6.2, rel=1e-12)
     assert y["s_psi"] == pytest.approx(want, rel=1e-10)  # ed_psi = 0, so s_psi = e_psi

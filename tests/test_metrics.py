@@ -46,6 +46,10 @@ def whole_metrics(res, sc) -> dict:
         m[f"rmse_{a}"] = _rmse(err[win, i])
     for i, a in enumerate(("roll", "pitch", "yaw")):
         m[f"rmse_{a}"] = math.degrees(_rmse(att_err[win, i]))
+    # thrust axis: body z against the set-point's, as the rotation of one onto the other
+    zb = geo_rot(res, "q")[:, :, 2]
+    zd = geo_rot(res, "sp_q")[:, :, 2]
+    m["rmse_thrust_axis"] = math.degrees(_rmse(np.arccos(np.clip(np.sum(zb * zd, axis=1), -1, 1))[win]))
     dt_log = t[1] - t[0] if t.size > 1 else 1.0
     acc = np.gradient(vel, dt_log, axis=0)
     m["peak_speed"] = float(np.max(np.linalg.norm(vel, axis=1)))
@@ -114,6 +118,14 @@ def _fault_metrics(sc, t, pos, vel, err, ref) -> dict:
     }
 
 
+def geo_rot(res, prefix):
+    """Rotation matrices (n, 3, 3) of the logged quaternions ``prefix_w..z``."""
+    w, x, y, z = (res[f"{prefix}_{k}"] for k in "wxyz")
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
+
+
 EXACT = {"peak_speed", "peak_speed_x", "peak_speed_y", "peak_speed_z", "peak_acc_x", "peak_acc_y", "peak_acc_z",
          "peak_acc_h", "peak_roll", "peak_tilt", "max_error", "track_loss_s", "min_z", "finite", "crashed", "crash_s",
          "fault_start_s", "fault_duration_s", "descent", "peak_down_speed", "excursion_x", "excursion_y",
@@ -127,7 +139,9 @@ def _same(a: dict, b: dict):
         if k in EXACT or x is None or isinstance(x, bool):
             assert (x == y) or (isinstance(x, float) and math.isnan(x) and math.isnan(y)), (k, x, y)
         else:          # sums of squares and of increments: summation order differs by chunk
-            assert x == pytest.approx(y, rel=1e-12, nan_ok=True), (k, x, y)
+            # (the oracle's thrust-axis angle is an arccos, which rounds more than the atan2 at small angles)
+            rel = 1e-7 if k == "rmse_thrust_axis" else 1e-12
+            assert x == pytest.approx(y, rel=rel, nan_ok=True), (k, x, y)
 
 
 def _chunked(res, sc, sizes):
@@ -140,20 +154,22 @@ def _chunked(res, sc, sizes):
     return acc.result()
 
 
-FLIGHTS = [("crash_recovery", "tde", None), ("crash_recovery", "pid", None), ("spiral", "tde", None),
-           ("hover_gusts", "pid", 8.0), ("motor_off_sweep", "tde", None)]
+# the last: the Euler attitude loop loses the spiral's track (a flight with a track loss)
+FLIGHTS = [("crash_recovery", "tde", None, {}), ("crash_recovery", "pid", None, {}), ("spiral", "tde", None, {}),
+           ("hover_gusts", "pid", 8.0, {}), ("motor_off_sweep", "tde", None, {}),
+           ("spiral", "tde", None, {"fntsm_tde.att_form": 2})]
 
 
 @pytest.fixture(scope="module")
 def flights():
     out = []
-    for name, ctrl, dur in FLIGHTS:
+    for name, ctrl, dur, extra in FLIGHTS:
         sc = load_scenario(name)
         if sc.sweep_values:
             sc = sc.with_fault_duration(max(sc.sweep_values))     # the longest shutdown: ground contact
         if dur:
             sc = dataclasses.replace(sc, duration_s=dur)
-        out.append((sc, fly(sc, ctrl, controller_values((ctrl,))[ctrl])))
+        out.append((sc, fly(sc, ctrl, {**controller_values((ctrl,))[ctrl], **extra})))
     return out
 
 

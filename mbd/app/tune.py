@@ -1,17 +1,19 @@
 """`make tune`: both controllers tuned by one optimiser, one cost, one budget.
 
-The optimiser is a seeded cross-entropy search in the normalised gain space:
-every parameter of kind ``gain`` is searched over the interval and scale
-declared beside it in the law (log or linear); limits are not tuned. Each
-generation samples a population around the current mean, keeps the best
-quarter, and moves the mean and spread toward them. The cost is the same
-function of the same tuning flights (models/tuning.py: TUNING_FLIGHTS, never
-the reported experiments) for both controllers:
+The optimiser is CMA-ES (the ``cma`` package, seeded) in the normalised gain
+space: every parameter of kind ``gain`` is searched over the interval and
+scale declared beside it in the law (log or linear; the unit cube is the
+bounds), limits are not tuned; it starts from the committed gains with a step
+of 0.15 of each interval and the same population and budget for both
+controllers. The cost is the same function of the same tuning flights
+(models/tuning.py: TUNING_FLIGHTS, nominal and mismatched vehicles, never the
+reported experiments) for both controllers:
 
     sum over flights of  |RMSE position| [m] + 0.01 * mean RMSE attitude [deg]
                        + 1.0 * mean motor-command increment [N]
                        + 1.0 * share of attitude steps with the mixer saturated
-                       + 0.2 * descent + overshoot [m] (shutdown flight)
+                       + 0.2 * descent + overshoot [m] + 0.2 * recovery time [s]
+                         (shutdown flight; 5 if it does not recover)
                        + 20 per flight that loses the track (> 3 m) or touches the ground;
     a flight that goes non-finite costs 1000 instead.
 """
@@ -50,6 +52,7 @@ def flight_cost(m: dict) -> float:
     c += 1.0 * m["mixer_saturated_share"]
     if "descent" in m:
         c += 0.2 * m["descent"] + m["overshoot"]
+        c += 0.2 * m["recovery_s"] if m.get("recovery_s") is not None else 5.0
     if m["max_error"] > 3.0 or m["min_z"] <= 0.0:
         c += FAIL_PENALTY
     return float(c)
@@ -96,26 +99,32 @@ def _from_unit(space, u):
 
 def optimise(controller: str, evals: int = BUDGET_EVALS, seed: int = 0, echo=print,
              objective: Objective | None = None) -> tuple[dict, float, float]:
-    """(best gains, cost of the start, cost of the best) after ``evals`` evaluations."""
+    """(best gains, cost of the start, cost of the best) after ``evals`` evaluations (the start included)."""
+    import cma
+
     space = search_space(controller)
     obj = objective or Objective(controller)
-    rng = np.random.Generator(np.random.PCG64(seed))
-    mean = _to_unit(space, obj.values)
-    sigma = np.full(mean.size, 0.15)
-    start_cost = obj(_from_unit(space, mean))
-    best_u, best_c = mean.copy(), start_cost
-    n_elite = max(2, POPULATION // 4)
+    x0 = _to_unit(space, obj.values)
+    start_cost = obj(_from_unit(space, x0))
+    best_u, best_c = x0.copy(), start_cost
+    # cma's seed 0 means "from the clock": shift by one so every seed is reproducible
+    es = cma.CMAEvolutionStrategy(x0, 0.15, {"bounds": [0.0, 1.0], "popsize": POPULATION, "seed": seed + 1,
+                                             "verbose": -9, "tolfun": 0.0, "tolx": 0.0, "tolstagnation": 10**9,
+                                             "tolflatfitness": 10**9})
     gen = 0
     while obj.evals < evals:
-        n = min(POPULATION, evals - obj.evals)
-        cand = np.clip(mean + sigma * rng.standard_normal((n, mean.size)), 0, 1)
-        costs = np.array([obj(_from_unit(space, c)) for c in cand])
-        order = np.argsort(costs)
-        if costs[order[0]] < best_c:
-            best_c, best_u = float(costs[order[0]]), cand[order[0]].copy()
-        elite = cand[order[:n_elite]]
-        mean = 0.3 * mean + 0.7 * elite.mean(axis=0)
-        sigma = np.maximum(0.3 * sigma + 0.7 * elite.std(axis=0), 0.01)
+        cand = es.ask()
+        n = min(len(cand), evals - obj.evals)
+        costs = [obj(_from_unit(space, np.asarray(c))) for c in cand[:n]]
+        if n < len(cand):               # the budget ends inside a generation: no update from a partial one
+            i = int(np.argmin(costs))
+            if costs[i] < best_c:
+                best_c, best_u = float(costs[i]), np.asarray(cand[i]).copy()
+            break
+        es.tell(cand, costs)
+        i = int(np.argmin(costs))
+        if costs[i] < best_c:
+            best_c, best_u = float(costs[i]), np.asarray(cand[i]).copy()
         gen += 1
         echo(f"  {controller}: generation {gen:2d}, {obj.evals:4d} evaluations, best cost {best_c:.4f}")
     return _from_unit(space, best_u), start_cost, best_c
@@ -137,7 +146,7 @@ def run_tune(controllers=("pid", "tde"), evals=None, seed=0, write=True, echo=pr
             old = {k: v.get("source", "") for k, v in _entries(ctrl).items()}
             sources = {k: (f"make tune (seed {seed}, {evals} evaluations, cost {c1:.4f})" if k in best
                            else old.get(k, "fixed")) for k in gains}
-            header = (f"{kind.label} gains. Written by `make tune` (mbd/app/tune.py): cross-entropy search, "
+            header = (f"{kind.label} gains. Written by `make tune` (mbd/app/tune.py): CMA-ES, "
                       f"{evals} evaluations,\nseed {seed}, on the tuning flights {', '.join(TUNING_FLIGHTS)}. "
                       f"Entries not tuned keep their source.")
             write_params(gains_file(ctrl), gain_table(ctrl), gains, sources, header)

@@ -177,10 +177,20 @@ class DiscreteBlock(Block):
         it = iter(ca.vertsplit(pf)) if free else iter(())
         full = ca.vertcat(*[ca.SX(fixed[p.name]) if p.kind == "switch" else next(it) for p in self.params])
         x_next, y = self.step(x, u, full)
+        # an input that only a branch not taken read is no input of the folded block: it is neither
+        # wired, validated nor sent (e.g. the Euler angles for the quaternion attitude loop)
+        out = ca.vertcat(x_next, y)
+        used = [i for i in range(self.nu) if ca.depends_on(out, u[i])]
+        if len(used) < self.nu:
+            u = ca.SX.sym("u", len(used))
+            u_full = [ca.SX(0)] * self.nu
+            for j, i in enumerate(used):
+                u_full[i] = u[j]
+            x_next, y = self.step(x, ca.vertcat(*u_full), full)
         step = ca.Function(self.step.name(), [x, u, pf], [x_next, y], ["x", "u", "p"], ["x_next", "y"],
                            {"cse": True})
-        return DiscreteBlock(self.name, self.inputs, self.outputs, self.states, free, self.doc,
-                             period_s=self.period_s, step=step,
+        return DiscreteBlock(self.name, tuple(self.inputs[i] for i in used), self.outputs, self.states, free,
+                             self.doc, period_s=self.period_s, step=step,
                              folded=self.folded + tuple(sorted(fixed.items())))
 
 

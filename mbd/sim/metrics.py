@@ -4,7 +4,9 @@ Definitions (also in the README):
 
 - RMSE per axis over the scenario's metrics window: position against the
   reference [m]; roll and pitch against the position loop's attitude
-  set-point, yaw against the reference yaw (wrapped) [deg].
+  set-point, yaw against the reference yaw (wrapped) [deg]; thrust axis: the
+  angle between the body z axis and the set-point's (``sp_q``; from the
+  Euler set-point where a log has none) [deg], which yaw does not enter.
 - Fault metrics (scenarios with ``metrics.fault_metrics``), t_f = first motor
   shutdown, t_on = motors back on:
   descent = z(t_f) - min z after t_f [m]; peak downward speed = max -v_z
@@ -52,6 +54,20 @@ def true_euler(res: SimResult) -> np.ndarray:
 
 
 
+def thrust_axis_error(c) -> np.ndarray:
+    """Angle [rad] between the true body z axis and the attitude set-point's, per sample."""
+    w, x, y, z = (c[f"q_{k}"] for k in "wxyz")
+    zb = np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+    if c.has("sp_q_w"):
+        w, x, y, z = (c[f"sp_q_{k}"] for k in "wxyz")
+        zd = np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+    else:
+        f, t, p = c["sp_phi"], c["sp_theta"], c["sp_psi"]
+        zd = np.column_stack([np.cos(f) * np.sin(t) * np.cos(p) + np.sin(f) * np.sin(p),
+                              np.cos(f) * np.sin(t) * np.sin(p) - np.sin(f) * np.cos(p), np.cos(f) * np.cos(t)])
+    return np.arctan2(np.linalg.norm(np.cross(zb, zd), axis=1), np.sum(zb * zd, axis=1))
+
+
 class _Columns:
     """A chunk's named columns (the SimResult interface that true_euler reads)."""
 
@@ -81,7 +97,7 @@ class FlightMetrics:
         self.lo, self.hi = sc.get("metrics", "window_s", [0.0, sc.duration_s])
         self.loss = float(sc.get("metrics", "track_loss_m", 1.0))
         self.n = 0
-        self.sq = np.zeros(6)              # window sums of squared position [m^2] and attitude [rad^2] errors
+        self.sq = np.zeros(7)              # window sums of squared position [m^2], attitude and thrust-axis [rad^2] errors
         self.n_win = 0
         self.peak = {k: -math.inf for k in ("speed", "speed_x", "speed_y", "speed_z", "acc_x", "acc_y", "acc_z",
                                             "acc_h", "roll", "tilt", "error")}
@@ -123,7 +139,9 @@ class FlightMetrics:
         att_err = eul - np.column_stack([c["sp_phi"], c["sp_theta"], ref["psi"]])
         att_err[:, 2] = np.arctan2(np.sin(att_err[:, 2]), np.cos(att_err[:, 2]))
         self.sq[:3] += np.sum(err[win] ** 2, axis=0)
-        self.sq[3:] += np.sum(att_err[win] ** 2, axis=0)
+        self.sq[3:6] += np.sum(att_err[win] ** 2, axis=0)
+        if c.has("q_w"):
+            self.sq[6] += float(np.sum(thrust_axis_error(c)[win] ** 2))
         self.n_win += int(np.count_nonzero(win))
         if self.dt_log is None:                                # t[1] - t[0] of the flight
             if self.n == 0:
@@ -218,6 +236,8 @@ class FlightMetrics:
             m[f"rmse_{a}"] = math.sqrt(self.sq[i] / self.n_win) if self.n_win else float("nan")
         for i, a in enumerate(("roll", "pitch", "yaw")):
             m[f"rmse_{a}"] = math.degrees(math.sqrt(self.sq[3 + i] / self.n_win)) if self.n_win else float("nan")
+        if "q_w" in self.names:
+            m["rmse_thrust_axis"] = math.degrees(math.sqrt(self.sq[6] / self.n_win)) if self.n_win else float("nan")
         if self.n < 2:                                        # np.gradient of one sample is undefined
             raise ValueError("metrics need at least two log samples")
         v = self.v_tail                                       # the last sample: backward difference
