@@ -77,13 +77,31 @@ def euler_rate_W(phi, theta):
                      [0, -math.sin(phi), math.cos(phi) * math.cos(theta)]])
 
 
+def quat_conj(q):
+    return np.array([q[0], -q[1], -q[2], -q[3]])
+
+
+def reduced_attitude(q, q_d, yaw_w):
+    """PX4 AttitudeControl::update: the shortest earth-frame turn of the thrust axis, then yaw_w of the yaw."""
+    zb, zd = quat_rot(q)[:, 2], quat_rot(q_d)[:, 2]
+    axis = np.cross(zb, zd)
+    angle = math.atan2(np.linalg.norm(axis), zb @ zd)
+    q_red = qmul(quat_axis(axis, angle), q) if np.linalg.norm(axis) > 0 else np.array(q, float)
+    q_mix = qmul(quat_conj(q_red), q_d)
+    q_mix = q_mix if q_mix[0] >= 0 else -q_mix
+    yaw = 2 * math.atan2(q_mix[3], q_mix[0])          # q_mix is a turn about z (x, y ~ 0)
+    assert abs(q_mix[1]) < 1e-12 and abs(q_mix[2]) < 1e-12
+    return qmul(q_red, quat_axis((0, 0, 1), yaw_w * yaw))
+
+
 def sig(a, r):
     a = np.asarray(a, float)
     return np.sign(a) * np.abs(a) ** r
 
 
 GEOMETRY = SimpleNamespace(rot_x=rot_x, rot_y=rot_y, rot_z=rot_z, rot_zyx=rot_zyx, qmul=qmul, quat_axis=quat_axis,
-                           quat_zyx=quat_zyx, quat_rot=quat_rot, W=euler_rate_W, sig=sig)
+                           quat_zyx=quat_zyx, quat_rot=quat_rot, W=euler_rate_W, sig=sig, conj=quat_conj,
+                           reduced=reduced_attitude)
 
 
 @pytest.fixture(scope="session")

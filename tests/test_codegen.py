@@ -149,7 +149,7 @@ def test_double_c_backend_matches_on_the_euler_plant_and_literal_laws():
         a, b = until_ground_contact(ra, ra.log, rc.log)
         assert len(a) > 1000
         assert max_rel_diff(a, b)[0] <= 1e-9, (plant, variant)
-        assert rc.meta["switches"]["fntsm_tde.att_form"] == ("euler_axis" if variant == "literal" else "body_rates")
+        assert rc.meta["switches"]["fntsm_tde.att_form"] == ("euler_axis" if variant == "literal" else "quaternion")
 
 
 def _close(a, b, abs_tol, rel_tol):

@@ -549,7 +549,8 @@ def test_pid_position_step_by_hand(blockkit, geo):
                                      ((0.0, 0.0, 0.0), (0.1, -0.05, 0.08)),
                                      ((0.1, 0.05, -0.3), (0.2, -0.1, -0.25))])
 def test_pid_attitude_step_by_hand(blockkit, geo, vehicle, arm, meas, sp):
-    """Quaternion attitude P: rate_sp = 2 K sgn(qe_w) qe_vec + W sp_rates, qe = q^-1 q_sp; then the rate
+    """Quaternion attitude P: rate_sp = 2 K sgn(qe_w) qe_vec + W sp_rates, qe = q^-1 q_sp' with q_sp' PX4's
+    reduced attitude (roll/pitch first, yaw_w of the yaw); then the rate
     PID with D on the filtered differenced gyro, torque = J acc_cmd, through the mixer."""
     kit = blockkit(pid_attitude, "pid")
     v = kit.values()
@@ -566,7 +567,7 @@ def test_pid_attitude_step_by_hand(blockkit, geo, vehicle, arm, meas, sp):
               meas_psi=meas[2], **named("meas_gyro", w))
     xn, y = kit.step(x, u, kit.p())
     q, q_sp = geo.quat_zyx(*meas), geo.quat_zyx(*sp)
-    qe = geo.qmul(q * [1, -1, -1, -1], q_sp)
+    qe = geo.qmul(q * [1, -1, -1, -1], geo.reduced(q, q_sp, v["yaw_w"]))
     rate_sp = 2 * ax("K_att_rp", "K_att_y") * np.sign(qe[0]) * qe[1:] + geo.W(meas[0], meas[1]) @ sp_rates
     assert np.all(np.abs(rate_sp) < ax("rate_max_rp", "rate_max_y"))  # not clamped in this case
     er = rate_sp - w

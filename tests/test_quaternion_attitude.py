@@ -27,16 +27,7 @@ def rotvec(q):
 
 
 def reduced(geo, q, q_d, yaw_w):
-    """PX4 AttitudeControl::update: the shortest earth-frame turn of the thrust axis, then yaw_w of the yaw."""
-    zb, zd = geo.quat_rot(q)[:, 2], geo.quat_rot(q_d)[:, 2]
-    axis = np.cross(zb, zd)
-    angle = math.atan2(np.linalg.norm(axis), zb @ zd)
-    q_red = geo.qmul(geo.quat_axis(axis, angle), q) if np.linalg.norm(axis) > 0 else q.copy()
-    q_mix = geo.qmul(conj(q_red), q_d)
-    q_mix = q_mix if q_mix[0] >= 0 else -q_mix
-    yaw = 2 * math.atan2(q_mix[3], q_mix[0])          # q_mix is a turn about z (x, y ~ 0)
-    assert abs(q_mix[1]) < 1e-12 and abs(q_mix[2]) < 1e-12
-    return geo.qmul(q_red, geo.quat_axis((0, 0, 1), yaw_w * yaw))
+    return geo.reduced(q, q_d, yaw_w)
 
 
 def same_rotation(a, b, tol=1e-12):

@@ -306,7 +306,7 @@ def test_hover_reads_as_px4_would(flights):
 def test_parameters_info_and_messages(flights):
     npz, meta, u = flights["crash_recovery_tde"]
     p = u.initial_parameters
-    assert p["fntsm_tde.att_form"] == 2 and isinstance(p["fntsm_tde.att_form"], int)
+    assert p["fntsm_tde.att_form"] == 3 and isinstance(p["fntsm_tde.att_form"], int)   # quaternion
     assert p["truth.m"] == pytest.approx(meta["model"]["truth"]["m"]) and "nominal.F_max" in p
     values = default_values("tde", "refined")
     assert set(p) == set(values)           # every value of the flight, nothing else
