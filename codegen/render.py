@@ -156,7 +156,10 @@ def render_all(sysdesc: SystemDesc, models) -> dict[str, str]:
         files.update(render_model(e, m.desc, m.math))
     rollouts = [rollout_context(lp, sysdesc.controllers[lp.controller], sysdesc.plants[lp.plant])
                 for _, lp in sorted(sysdesc.loops.items())]
-    benches = [dict(ctrl=c.prefix, real=c.real, steps=[st.block for st in c.steps])
+    # a hover input for the step timings: only the fields a controller has (a folded law reads fewer)
+    hover = {"ref_pos_z": 5, "meas_pos_z": 5, "meas_acc_z": 9.8, "meas_q_w": 1}
+    benches = [dict(ctrl=c.prefix, real=c.real, steps=[st.block for st in c.steps],
+                    hover=[(s.name, v) for s in c.inputs for n, v in hover.items() if s.name == n])
                for _, c in sorted(sysdesc.controllers.items())]
     for r in rollouts:
         files[f"host/rollout_{r['name']}.c"] = e.get_template("rollout.c.j2").render(

@@ -43,8 +43,8 @@ MBD_EXPORT int mbd_bench_pid(long n, double* ns)
     memset(&in, 0, sizeof in);
     in.ref_pos_z = (double)5;
     in.meas_pos_z = (double)5;
-    in.meas_acc_z = (double)9.8;
     in.meas_q_w = (double)1;
+    in.meas_acc_z = (double)9.8;
     t0 = mbd_now_ns();
     for (k = 0; k < n; ++k) pid_step_pid_pos(&fc, &in);
     ns[0] = (mbd_now_ns() - t0) / (double)n;
@@ -67,8 +67,8 @@ MBD_EXPORT int mbd_bench_pid_f32(long n, double* ns)
     memset(&in, 0, sizeof in);
     in.ref_pos_z = (float)5;
     in.meas_pos_z = (float)5;
-    in.meas_acc_z = (float)9.8;
     in.meas_q_w = (float)1;
+    in.meas_acc_z = (float)9.8;
     t0 = mbd_now_ns();
     for (k = 0; k < n; ++k) pid_f32_step_pid_pos(&fc, &in);
     ns[0] = (mbd_now_ns() - t0) / (double)n;
@@ -91,8 +91,8 @@ MBD_EXPORT int mbd_bench_tde(long n, double* ns)
     memset(&in, 0, sizeof in);
     in.ref_pos_z = (double)5;
     in.meas_pos_z = (double)5;
-    in.meas_acc_z = (double)9.8;
     in.meas_q_w = (double)1;
+    in.meas_acc_z = (double)9.8;
     t0 = mbd_now_ns();
     for (k = 0; k < n; ++k) tde_step_fpid_tde(&fc, &in);
     ns[0] = (mbd_now_ns() - t0) / (double)n;
@@ -115,8 +115,8 @@ MBD_EXPORT int mbd_bench_tde_f32(long n, double* ns)
     memset(&in, 0, sizeof in);
     in.ref_pos_z = (float)5;
     in.meas_pos_z = (float)5;
-    in.meas_acc_z = (float)9.8;
     in.meas_q_w = (float)1;
+    in.meas_acc_z = (float)9.8;
     t0 = mbd_now_ns();
     for (k = 0; k < n; ++k) tde_f32_step_fpid_tde(&fc, &in);
     ns[0] = (mbd_now_ns() - t0) / (double)n;
