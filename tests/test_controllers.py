@@ -472,7 +472,7 @@ def test_fntsm_tde_yaw_error_wraps(fntsm, sp_psi, meas_psi):
     """Set-point 3.1 rad, measured -3.1 rad: the yaw error is 3.1 - (-3.1) - 2 pi = -0.083 rad
     (the short way round), not +6.2 rad; and the mirror case gives +0.083 rad."""
     xn, y = fntsm.step(fntsm.x(k=5), fntsm_u(fntsm, (0, 0, sp_psi), (0, 0, 0), (0, 0, meas_psi), (0, 0, 0)),
-                       fntsm.p())
+                       fntsm.p(att_form=2))
     want = sp_psi - meas_psi - math.copysign(2 * math.pi, sp_psi - meas_psi)
     assert abs(want) == pytest.approx(2 * math.pi - 6.2, rel=1e-12)
     assert y["s_psi"] == pytest.approx(want, rel=1e-10)  # ed_psi = 0, so s_psi = e_psi
@@ -549,7 +549,8 @@ def test_pid_position_step_by_hand(blockkit, geo):
                                      ((0.0, 0.0, 0.0), (0.1, -0.05, 0.08)),
                                      ((0.1, 0.05, -0.3), (0.2, -0.1, -0.25))])
 def test_pid_attitude_step_by_hand(blockkit, geo, vehicle, arm, meas, sp):
-    """Quaternion attitude P: rate_sp = 2 K sgn(qe_w) qe_vec + W sp_rates, qe = q^-1 q_sp; then the rate
+    """Quaternion attitude P: rate_sp = 2 K sgn(qe_w) qe_vec + W sp_rates, qe = q^-1 q_sp' with q_sp' PX4's
+    reduced attitude (roll/pitch first, yaw_w of the yaw); then the rate
     PID with D on the filtered differenced gyro, torque = J acc_cmd, through the mixer."""
     kit = blockkit(pid_attitude, "pid")
     v = kit.values()
@@ -566,7 +567,7 @@ def test_pid_attitude_step_by_hand(blockkit, geo, vehicle, arm, meas, sp):
               meas_psi=meas[2], **named("meas_gyro", w))
     xn, y = kit.step(x, u, kit.p())
     q, q_sp = geo.quat_zyx(*meas), geo.quat_zyx(*sp)
-    qe = geo.qmul(q * [1, -1, -1, -1], q_sp)
+    qe = geo.qmul(q * [1, -1, -1, -1], geo.reduced(q, q_sp, v["yaw_w"]))
     rate_sp = 2 * ax("K_att_rp", "K_att_y") * np.sign(qe[0]) * qe[1:] + geo.W(meas[0], meas[1]) @ sp_rates
     assert np.all(np.abs(rate_sp) < ax("rate_max_rp", "rate_max_y"))  # not clamped in this case
     er = rate_sp - w
