@@ -6,6 +6,8 @@ shift=0`, semihosting for the exit code and the console), USART1 on that socket 
 """
 from __future__ import annotations
 
+import contextlib
+import os
 import socket
 import subprocess
 import time
@@ -14,6 +16,26 @@ from pathlib import Path
 from mbd.codegen.target.toolchain import QEMU, QEMU_ARGS
 
 ANSWER_TIMEOUT_S = 60.0    # no answer for this long: the firmware hangs (a lockstep step takes milliseconds)
+
+
+def link_cpu() -> int:
+    """The one CPU that QEMU's threads and the host's lockstep thread share (the last this process may use).
+
+    QEMU's STM32 USART holds one received byte, so every byte is handed from QEMU's I/O thread to its vCPU
+    thread and back. On one core each hand-over is a direct switch; across cores it is a wake-up through the
+    scheduler: pinned, a lockstep step took 3.5-4x less wall time on this 2-core VM (README, "Speed")."""
+    return max(os.sched_getaffinity(0))
+
+
+@contextlib.contextmanager
+def pinned(cpu: int):
+    """Run the calling thread on ``cpu`` only (Linux: affinity is per thread), as before afterwards."""
+    before = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {cpu})
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, before)
 
 
 class FirmwareError(RuntimeError):
@@ -38,8 +60,9 @@ class Link:
         ls.settimeout(ANSWER_TIMEOUT_S)
         self._console = open(workdir / "qemu_console.txt", "wb")
         self.cmd = [QEMU, *qemu_args(ls.getsockname()[1]), "-kernel", str(elf.resolve())]
+        cpu = link_cpu()
         self.proc = subprocess.Popen(self.cmd, cwd=workdir, stdout=self._console, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL)
+                                     stdin=subprocess.DEVNULL, preexec_fn=lambda: os.sched_setaffinity(0, {cpu}))
         try:
             self.sock, _ = ls.accept()
         except OSError as e:

@@ -17,7 +17,7 @@ import numpy as np
 
 from mbd.app.hil.faults import Injector, LinkFaults
 from mbd.app.hil.hostlib import Plant, Shadow
-from mbd.app.hil.link import FirmwareError, Link, wall
+from mbd.app.hil.link import FirmwareError, Link, link_cpu, pinned, wall
 from mbd.codegen.target.hil.build import Programs
 from mbd.codegen.target.hil.wire import TICK_FLAGS, fixed_value
 from mbd.sim.flights import FlightRun
@@ -118,44 +118,45 @@ def fly(progs: Programs, run: FlightRun, workdir: Path, faults: LinkFaults = Lin
     due = [k for k in range(n) if due_blocks(ctrl, k)]
     f = Flight(log, *(np.zeros(0) for _ in range(6)), faults=faults.to_dict(), n_ticks=n)
     rows: list = []
-    t0 = wall()
-    link = Link(progs.elf, workdir, mod)
-    try:
-        for step, k in enumerate(due):
-            k2 = due[step + 1] if step + 1 < len(due) else n
-            cin = plant.sense(k)
-            f.sent[k] = cin
-            logs_here = any(j % loop.log_every == 0 for j in range(k, k2))
-            frames = packer.frames(k, cin, due_blocks(ctrl, k), TICK_FLAGS["SEND_OUT"] if logs_here else 0)
-            data = inj.step(step, frames, k * ctrl.tick_s)
-            events = shadow.feed(data)
-            link.send(data)
-            for tick, kind, inputs in events:
-                if kind == EV_END:
-                    raise FirmwareError("an injected fault made an end-of-flight message")
-                f.inputs[tick] = inputs
-                msgs = link.receive(lambda m, t=tick: m.get_type() == "MBD_STATUS"
-                                    and m.time_usec == t * w.tick_us)
-                row = _answer(msgs, tick, w, f, len(w.motors))
-                rows.append(row)
-                cmds = np.asarray(row["controls"], dtype=np.float64)
-                held[motor_i] = cmds
-                if tick in f.outputs:
-                    held[other_i] = f.outputs[tick]
-            plant.advance(k, k2, cmds, held[log_cols].astype(np.float64), log)
-            if progress and step % 200 == 0:
-                progress(k * ctrl.tick_s, n * ctrl.tick_s)
-        # frames still delayed at the end are not sent (counted as delayed); the end goes out intact
-        end = mod.MAVLink_mbd_tick_message(n * w.tick_us, TICK_FLAGS["END"]).pack(packer.mav)
-        if any(kind == EV_TICK for _, kind, _ in shadow.feed(end)):
-            raise FirmwareError("the end-of-flight message would run a tick")
-        link.send(end)
-        rep = link.receive(lambda m: m.get_type() == "MBD_REPORT")[-1]
-        f.report = {k_: getattr(rep, k_) for k_ in rep.fieldnames}
-        f.qemu_exit = link.close()
-    except BaseException:
-        link.kill()
-        raise
+    with pinned(link_cpu()):   # QEMU's threads and this one on one core: see link_cpu
+        t0 = wall()
+        link = Link(progs.elf, workdir, mod)
+        try:
+            for step, k in enumerate(due):
+                k2 = due[step + 1] if step + 1 < len(due) else n
+                cin = plant.sense(k)
+                f.sent[k] = cin
+                logs_here = any(j % loop.log_every == 0 for j in range(k, k2))
+                frames = packer.frames(k, cin, due_blocks(ctrl, k), TICK_FLAGS["SEND_OUT"] if logs_here else 0)
+                data = inj.step(step, frames, k * ctrl.tick_s)
+                events = shadow.feed(data)
+                link.send(data)
+                for tick, kind, inputs in events:
+                    if kind == EV_END:
+                        raise FirmwareError("an injected fault made an end-of-flight message")
+                    f.inputs[tick] = inputs
+                    msgs = link.receive(lambda m, t=tick: m.get_type() == "MBD_STATUS"
+                                        and m.time_usec == t * w.tick_us)
+                    row = _answer(msgs, tick, w, f, len(w.motors))
+                    rows.append(row)
+                    cmds = np.asarray(row["controls"], dtype=np.float64)
+                    held[motor_i] = cmds
+                    if tick in f.outputs:
+                        held[other_i] = f.outputs[tick]
+                plant.advance(k, k2, cmds, held[log_cols].astype(np.float64), log)
+                if progress and step % 200 == 0:
+                    progress(k * ctrl.tick_s, n * ctrl.tick_s)
+            # frames still delayed at the end are not sent (counted as delayed); the end goes out intact
+            end = mod.MAVLink_mbd_tick_message(n * w.tick_us, TICK_FLAGS["END"]).pack(packer.mav)
+            if any(kind == EV_TICK for _, kind, _ in shadow.feed(end)):
+                raise FirmwareError("the end-of-flight message would run a tick")
+            link.send(end)
+            rep = link.receive(lambda m: m.get_type() == "MBD_REPORT")[-1]
+            f.report = {k_: getattr(rep, k_) for k_ in rep.fieldnames}
+            f.qemu_exit = link.close()
+        except BaseException:
+            link.kill()
+            raise
     f.wall_s = wall() - t0
     f.steps = len(due)
     f.bytes_out, f.bytes_in = link.bytes_out, link.bytes_in
