@@ -9,11 +9,11 @@ on the target) is shared by the tests; they check the arrays it returns, not onl
 """
 from __future__ import annotations
 
-import os
 import subprocess
 
 import numpy as np
 import pytest
+from helpers import missing_tool
 
 from mbd.app.pil import compare as cmp
 from mbd.app.pil import report as pilrep
@@ -22,21 +22,14 @@ from mbd.codegen import cross
 from mbd.codegen.generate import committed
 from mbd.codegen.target import toolchain as tools
 
-IN_CI = os.environ.get("CI") == "true"
 CONTROLLERS = ("tde", "pid")
-
-
-def _missing(what: str) -> None:
-    if IN_CI:
-        pytest.fail(f"{what} (CI must have the cross toolchain: see .ci/run)")
-    pytest.skip(what)
 
 
 @pytest.fixture(scope="module")
 def toolchain():
     miss = tools.missing_packages()
     if miss:
-        _missing(f"cross/PIL tests need {', '.join(miss)}: "
+        missing_tool(f"cross/PIL tests need {', '.join(miss)}: "
                  f"apt-get install {' '.join(tools.PIL_PACKAGES)} {tools.NEWLIB_SOURCE_PACKAGE}")
 
 
@@ -137,7 +130,7 @@ def _within(y, ref, rel=None, fs=None):
 def test_pil_equals_host_float_build_with_the_same_libm_within_4_ulp(session):
     """Criterion: every output within 4 ulp or 1e-6 relative at every tick (measured: bit-identical)."""
     if session["report"]["newlib_host"] is None:
-        _missing(session["report"]["newlib_host_missing"])
+        missing_tool(session["report"]["newlib_host_missing"])
     for name, rec, d in _runs(session):
         t, h = d["target"], d["host"]["newlib"]
         ok, u = _within(t.y, h.y, rel=pil.TOL_REL)

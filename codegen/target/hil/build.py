@@ -27,11 +27,12 @@ from mbd.codegen.target.hil import cmap
 from mbd.codegen.target.hil.wire import Wire, dialect_xml, wire
 from mbd.codegen.target.program import NEWLIB_HOST_FLAGS, TARGET_SRC, newlib_host
 from mbd.codegen.target.toolchain import TARGET_FLAGS, compiler_version, require, run
+from mbd.core.cbuild import DEFAULT_CFLAGS
 
 HIL_SRC = Path(__file__).resolve().parent
 FIRMWARE_SRC = ("usart.c", "hil_link.c", "hil_main.c")
 SHARED_SRC = ("startup.c", "semihost.c", "counter.c")
-HOST_CFLAGS = ("-O2", "-fPIC", "-fno-fast-math")   # as the simulator's host library (mbd.core.cbuild)
+HOST_CFLAGS = tuple(f for f in DEFAULT_CFLAGS if f != "-shared")   # as the simulator's host library: same bits
 WARN = ("-std=c99", "-Wall", "-Wextra", "-Werror")
 FAILSAFE_AFTER_S = 0.05       # without fresh sensor data for this long: failsafe
 FAILSAFE_THRUST_N = 0.0       # every motor's thrust in failsafe (motors stopped)

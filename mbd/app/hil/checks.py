@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mbd.app.pil.compare import CPU_HZ
+from mbd.app.pil.compare import budgets, kinds_of
 
 KINDS = ("attitude", "position", "both")
 
@@ -66,24 +66,11 @@ def vs_replay(flight, out, motors_idx) -> dict:
             "outputs_checked": len(outs)}
 
 
-def budgets(ctrl) -> dict:
-    sch = ctrl.schedule
-    per = dict(zip(sch.blocks, sch.every))
-    return {"attitude": int(CPU_HZ * per[sch.fastest] * ctrl.tick_s + 0.5),
-            "position": int(CPU_HZ * per[sch.slowest] * ctrl.tick_s + 0.5),
-            "tick": int(CPU_HZ * ctrl.tick_s + 0.5)}
-
-
 def instruction_stats(flight, ctrl) -> dict:
     """Per answered tick: receiving and decoding its messages, the controller tick, encoding and sending
     the answer; by the loops due on it; the worst against the 400 Hz (attitude) and 250 Hz budgets."""
-    sch = ctrl.schedule
-    b = budgets(ctrl)
-    per = dict(zip(sch.blocks, sch.every))
-    ph = flight.ticks % sch.frame_ticks
-    att = ph % per[sch.fastest] == 0
-    pos = ph % per[sch.slowest] == 0
-    kinds = {"attitude": att & ~pos, "position": pos & ~att, "both": att & pos}
+    b = budgets(ctrl.schedule)
+    kinds = kinds_of(flight.ticks, ctrl.schedule)
     total = flight.instr[:, :3].sum(axis=1)
     out = {"budget_cycles": b, "per_kind": {}}
     for kind, m in kinds.items():

@@ -13,7 +13,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from mbd.core.errors import ModelError
+from mbd.core.errors import ModelError, unknown_key
 
 KINDS = ("drop", "delay", "corrupt", "truncate", "duplicate", "garbage")
 
@@ -42,7 +42,7 @@ class LinkFaults:
             key, _, v = part.partition("=")
             key = key.strip()
             if key not in KINDS + ("all", "delay_max", "outage"):
-                raise ModelError(f"--faults: '{key}'; allowed: {', '.join(KINDS + ('all', 'delay_max', 'outage'))}")
+                raise unknown_key("--faults", key, KINDS + ("all", "delay_max", "outage"))
             if key == "outage":
                 try:
                     t0, t1 = (float(x) for x in v.split(":"))

@@ -58,9 +58,7 @@ def flight_exo(run: FlightRun, n: int) -> np.ndarray:
 
 
 def due_blocks(ctrl, k: int) -> set[str]:
-    sch = ctrl.schedule
-    ph = k % sch.frame_ticks
-    return {b for b, e in zip(sch.blocks, sch.every) if ph % e == 0}
+    return set(ctrl.schedule.due(k))
 
 
 class Packer:
@@ -75,13 +73,13 @@ class Packer:
         for m in self.w.inputs:
             cls = getattr(mod, f"MAVLink_{m.name.lower()}_message")
             idx = [names.index(s) for s in m.signals]
-            self.plan.append((m, cls, idx, cls.fieldnames))
+            self.plan.append((m, frozenset(m.readers), cls, idx, cls.fieldnames))
 
     def frames(self, k: int, cin: np.ndarray, blocks: set[str], flags: int) -> list[bytes]:
         t_us = k * self.w.tick_us
         out = []
-        for m, cls, idx, fieldnames in self.plan:
-            if not blocks & set(m.readers):
+        for m, readers, cls, idx, fieldnames in self.plan:
+            if not blocks & readers:
                 continue
             vals = {m.stamp: t_us}
             vals.update({k_: fixed_value(v) for k_, v in m.fixed})

@@ -19,6 +19,7 @@ from mbd.app.hil.faults import LinkFaults
 from mbd.app.hil.hostlib import reference_flight
 from mbd.app.hil.lockstep import flight_exo, fly
 from mbd.app.jsonio import dumps
+from mbd.app.pil.compare import budgets
 from mbd.app.record import LogSpec, record
 from mbd.codegen.generate import committed
 from mbd.codegen.render import ROOT
@@ -194,7 +195,7 @@ def run_hil(scenarios=SCENARIOS, controllers=("tde", "pid"), seed: int | None = 
                         "seconds": seconds, "faults": faults.to_dict(), "failsafe_after_s": FAILSAFE_AFTER_S,
                         "failsafe_thrust_N": FAILSAFE_THRUST_N, "wall_s": time.perf_counter() - t0,
                         "transport": "QEMU -chardev socket (loopback TCP) on USART1, MAVLink 2",
-                        "budget_cycles": checks.budgets(first.wire.ctrl), "complete": not bad, "failures": bad},
+                        "budget_cycles": budgets(first.wire.ctrl.schedule), "complete": not bad, "failures": bad},
                "flights": flights_doc}
         (tmp / "summary.json").write_text(dumps(doc))
         for c, p in progs.items():

@@ -5,16 +5,17 @@ import numpy as np
 
 from mbd.app.pil.records import Controller, Record
 from mbd.codegen.target.replay import Output
+from mbd.core.schedule import Schedule
 
 CPU_HZ = 168_000_000
 TOL_ULP = 4
 
 
-def budgets(tick_s: float, ctrl: Controller) -> dict:
-    """Cycles per period of each loop and per tick at 168 MHz."""
-    return {"attitude": int(CPU_HZ * ctrl.loops[ctrl.attitude] * tick_s + 0.5),
-            "position": int(CPU_HZ * ctrl.loops[ctrl.position] * tick_s + 0.5),
-            "tick": int(CPU_HZ * tick_s + 0.5)}
+def budgets(sch: Schedule) -> dict:
+    """Cycles per period of each loop (attitude: the fastest, position: the slowest) and per tick at 168 MHz."""
+    return {"attitude": int(CPU_HZ * sch.every_of(sch.fastest) * sch.tick_s + 0.5),
+            "position": int(CPU_HZ * sch.every_of(sch.slowest) * sch.tick_s + 0.5),
+            "tick": int(CPU_HZ * sch.tick_s + 0.5)}
 
 
 def ulp_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -58,16 +59,20 @@ def compare(y: np.ndarray, ref: np.ndarray, names: list[str], rel=None, fs=None,
             "per_output": per}
 
 
-def tick_kinds(n: int, ctrl: Controller) -> dict:
-    k = np.arange(n) % ctrl.frame
-    att = k % ctrl.loops[ctrl.attitude] == 0
-    pos = k % ctrl.loops[ctrl.position] == 0
+def kinds_of(ticks: np.ndarray, sch: Schedule) -> dict:
+    """Masks of ``ticks`` (counted from the start) by the loops due on them."""
+    att = ticks % sch.every_of(sch.fastest) == 0
+    pos = ticks % sch.every_of(sch.slowest) == 0
     return {"idle": ~att & ~pos, "attitude": att & ~pos, "position": pos & ~att, "both": att & pos}
+
+
+def tick_kinds(n: int, ctrl: Controller) -> dict:
+    return kinds_of(np.arange(n), ctrl.desc.schedule)
 
 
 def count_stats(count: np.ndarray, ctrl: Controller) -> dict:
     tick_s = ctrl.desc.tick_s
-    budget = budgets(tick_s, ctrl)
+    budget = budgets(ctrl.desc.schedule)
     kinds = tick_kinds(len(count), ctrl)
     st = {}
     for kind, m in kinds.items():

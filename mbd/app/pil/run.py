@@ -78,7 +78,7 @@ def session(out: Path | str = BUILD, controllers=("tde", "pid"), records=RECORDS
         log(f"pil: {e}; the comparison with the same libm on the host is skipped")
     tree = committed()
     ctrls = {name: Controller.of(tree, name) for name in controllers}
-    b = budgets(next(iter(ctrls.values())).desc.tick_s, next(iter(ctrls.values())))
+    b = budgets(next(iter(ctrls.values())).desc.schedule)
     rep = {"qemu": run([QEMU, "--version"]).stdout.splitlines()[0], "qemu_args": list(QEMU_ARGS),
            "compiler": compiler_version(), "cpu_hz": CPU_HZ,
            "budget_cycles": {"attitude": b["attitude"], "position": b["position"]},
