@@ -277,6 +277,15 @@ class SystemDesc:
                 return c
         raise ModelError(f"the description has no {precision} '{variant}' controller '{key}'")
 
+    def controller_with(self, key: str, switches: dict[str, int], precision: str = "f64") -> ControllerDesc | None:
+        """The controller ``key`` generated with exactly these switches (``block.name`` -> index), or None
+        when this tree does not hold that switch set."""
+        for c in self.controllers.values():
+            if (c.key, c.precision) == (key, precision) and switches == {
+                    f"{st.block}.{sw.name}": sw.index for st in c.steps for sw in st.switches}:
+                return c
+        return None
+
     def plant(self, key: str, precision: str = "f64") -> PlantDesc:
         for p in self.plants.values():
             if (p.key, p.precision) == (key, precision):

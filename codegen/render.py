@@ -9,10 +9,8 @@ from pathlib import Path
 import jinja2
 
 from mbd.codegen.description import ControllerDesc, LoopDesc, PlantDesc, SystemDesc
+from mbd.core.paths import TEMPLATES
 from mbd.models.controllers import CONTROLLERS
-
-ROOT = Path(__file__).resolve().parent.parent
-TEMPLATES = ROOT / "templates"
 
 
 def lit(real: str):

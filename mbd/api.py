@@ -8,8 +8,8 @@
     f.plot()                      # matplotlib figure: position vs reference, attitude vs set-point
     f.to_ulog("f.ulg"); f.save("f.npz"); mbd.load("f.npz")
 
-Everything is the command line's own path (mbd.sim.flights.fly, mbd.sim.metrics, mbd.app.plots,
-mbd.app.ulog): a flight here equals the same flight of `mbd sil` bit for bit. Keys of ``overrides``
+Everything is the command line's own path (mbd.sim.flights.FlightRun, mbd.sim.metrics, mbd.app.writers.plots,
+mbd.app.writers.ulog): a flight here equals the same flight of `mbd sil` bit for bit. Keys of ``overrides``
 are the qualified keys of ``--set`` (``fpid_tde.m_bar``, ``truth.m``, ``nominal.m``, a switch by its
 name); unknown keys raise ``mbd.ModelError`` naming the nearest known keys.
 """
@@ -23,13 +23,14 @@ from typing import Mapping
 
 import numpy as np
 
+from mbd import backends
 from mbd.core.errors import ModelError
 from mbd.models.controllers import CONTROLLERS
-from mbd.sim.flights import controller_values, scenario_values
-from mbd.sim.flights import fly as _fly
+from mbd.sim.flights import FlightRun
 from mbd.sim.metrics import flight_metrics, true_euler
 from mbd.sim.result import SimResult
 from mbd.sim.scenario import Scenario, list_scenarios, load_scenario, reference
+from mbd.sim.values import controller_values
 
 __all__ = ["Flight", "ModelError", "compare", "controllers", "fly", "load", "scenarios"]
 
@@ -128,7 +129,7 @@ class Flight:
     def plot(self, *others: "Flight", attitude: bool = True):
         """Position per axis against the reference and attitude against the set-point, this flight and
         ``others`` (other controllers, same scenario) in one matplotlib Figure (returned, not saved)."""
-        from mbd.app import plots
+        from mbd.app.writers import plots
         runs = {}
         for f in (self, *others):
             if f.controller in runs:
@@ -138,15 +139,15 @@ class Flight:
 
     def save(self, path: str | Path) -> Path:
         """The flight as an NPZ like `mbd sil` writes (t, log, names, units, meta)."""
-        from mbd.app.record import write_npz
+        from mbd.app.writers.npz import write_npz
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         write_npz(path, self.result)
         return path
 
     def to_ulog(self, path: str | Path) -> Path:
-        """The flight as a ULog file for PX4's tools (mbd.app.ulog: PX4's topics in NED / FRD)."""
-        from mbd.app.ulog import write_flight_ulog
+        """The flight as a ULog file for PX4's tools (mbd.app.writers.ulog: PX4's topics in NED / FRD)."""
+        from mbd.app.writers.ulog import write_flight_ulog
         return write_flight_ulog(Path(path), self.result, self.scenario, self.values or None)
 
     def __repr__(self) -> str:
@@ -166,9 +167,10 @@ def fly(scenario: str | Path | Scenario = "hover_gusts", controller: str = "tde"
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     values = controller_values((controller,), variant, Path(nominal) if nominal else None,
                                {k: v for k, v in (overrides or {}).items()})[controller]
-    res = _fly(sc, controller, values, plant, backend, seed)
+    run = FlightRun(sc, controller, values, plant, backends.get(backend), seed)
+    res = run.result()
     res.meta["variant"] = variant
-    return Flight(res, sc, scenario_values(sc, values, controller))
+    return Flight(res, sc, run.values)
 
 
 def compare(scenario: str | Path | Scenario = "hover_gusts", controllers=("pid", "tde"), **kw) -> dict[str, Flight]:

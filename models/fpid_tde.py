@@ -15,7 +15,7 @@ from __future__ import annotations
 import casadi as ca
 
 from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
-from mbd.core.params import gain, limit, switch
+from mbd.core.params import gain, switch
 from mbd.models.common import (
     ACC_IMU,
     MEAS_NAV,
@@ -32,7 +32,7 @@ from mbd.models.common import (
     sp_rate_switch,
 )
 from mbd.models.math3d import clamp, lowpass_alpha, quat_normalised, quat_to_rot, quat_yaw, sig_pow
-from mbd.models.setpoint import ATTITUDE_MAPS, attitude_from_force, limit_force
+from mbd.models.setpoint import ATTITUDE_MAPS, SETPOINT_PARAMS, attitude_from_force, limit_force
 
 PERIOD_S = 0.004
 MEM_MODES = ("requested", "measured_axis")
@@ -53,10 +53,7 @@ PARAMS = (
     gain("m_bar", "kg", 0.01, 100.0, "TDE gain (0 < m_bar < 2 m)", (0.3, 1.0, "lin")),
     gain("tau_tde_p", "s", 0.0, 1.0, "low-pass time constant of the estimate (0: none)", (0.002, 0.2, "log")),
     gain("Ie_max", "m/s", 0.0, 1e3, "clamp of the surface integral term |KI I_e|", (0.1, 5.0, "log")),
-    limit("tilt_max", "rad", 0.1, 1.45, "tilt limit of the force set-point"),
-    limit("T_min_frac", "1", 0.0, 0.5, "lowest collective thrust as a share of 4 F_max"),
-    limit("T_max_frac", "1", 0.5, 1.0, "highest collective thrust as a share of 4 F_max"),
-    gain("tau_sp", "s", 0.0, 1.0, "filter of the differenced attitude set-point", (0.005, 0.5, "log")),
+    *SETPOINT_PARAMS,
     switch("mem_mode", MEM_MODES, "measured_axis",
            "TDE memory: the requested force, or the thrust along the measured body z axis (4a)"),
     lag_model_switch("thrust"),

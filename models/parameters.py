@@ -10,6 +10,7 @@
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 
 from mbd.core.errors import ModelError
@@ -52,8 +53,10 @@ def load_gains(controller: str, path: Path | None = None) -> dict[str, float]:
     return load_params(path or gains_file(controller), gain_table(controller))
 
 
+@lru_cache(maxsize=None)
 def space(controller: str) -> ParamSpace:
-    """Every key a flight of ``controller`` accepts (truth.*, nominal.*, its blocks')."""
+    """Every key a flight of ``controller`` accepts (truth.*, nominal.*, its blocks'); built once per process
+    (building it builds the controller's CasADi blocks). Shared: read it, never change it."""
     return ParamSpace.of(VEHICLE_PARAMS, NOMINAL_PARAMS, CONTROLLERS[controller].blocks())
 
 

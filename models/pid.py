@@ -38,7 +38,7 @@ from mbd.models.math3d import (
     reduced_attitude_setpoint,
 )
 from mbd.models.mixer import MIXERS, mix
-from mbd.models.setpoint import ATTITUDE_MAPS, attitude_from_force, limit_force
+from mbd.models.setpoint import ATTITUDE_MAPS, SETPOINT_PARAMS, attitude_from_force, limit_force
 from mbd.models.vehicle import arm_moment
 
 POS_PERIOD_S = 0.004
@@ -57,10 +57,7 @@ POS_PARAMS = (
     limit("vel_max_z", "m/s", 0.1, 100.0, "vertical velocity set-point limit (around the reference)"),
     gain("int_max", "m/s^2", 0.0, 100.0, "clamp of the velocity integrator's contribution", (0.5, 10.0, "log")),
     gain("tau_d", "s", 0.0, 1.0, "low-pass of the measured acceleration for the D term", (0.002, 0.2, "log")),
-    limit("tilt_max", "rad", 0.1, 1.45, "tilt limit of the force set-point"),
-    limit("T_min_frac", "1", 0.0, 0.5, "lowest collective thrust as a share of 4 F_max"),
-    limit("T_max_frac", "1", 0.5, 1.0, "highest collective thrust as a share of 4 F_max"),
-    gain("tau_sp", "s", 0.0, 1.0, "filter of the differenced attitude set-point", (0.005, 0.5, "log")),
+    *SETPOINT_PARAMS,
     acc_source_switch("the D term"),
     switch("attitude_map", ATTITUDE_MAPS, "exact", "set-point mapping: exact, or paper-literal Eq. 19"),
     sp_rate_switch(),

@@ -7,12 +7,22 @@ from __future__ import annotations
 
 import casadi as ca
 
+from mbd.core.params import gain, limit
 from mbd.models.math3d import clamp, quat_from_euler
 
 # exact: T = |F|, exact inversion of F = T R(Theta) e3 (default);
 # literal: paper Eq. 19 (corrected): small angles, u1 = Fz
 ATTITUDE_MAPS = ("exact", "literal")
 ATTITUDE_MAP_EXACT, ATTITUDE_MAP_LITERAL = range(2)
+
+# the limits of the mapping and the filter of the differenced attitude set-point, declared once for
+# every position loop that flies this mapping
+SETPOINT_PARAMS = (
+    limit("tilt_max", "rad", 0.1, 1.45, "tilt limit of the force set-point"),
+    limit("T_min_frac", "1", 0.0, 0.5, "lowest collective thrust as a share of 4 F_max"),
+    limit("T_max_frac", "1", 0.5, 1.0, "highest collective thrust as a share of 4 F_max"),
+    gain("tau_sp", "s", 0.0, 1.0, "filter of the differenced attitude set-point", (0.005, 0.5, "log")),
+)
 
 
 def limit_force(F, T_min, T_max, tilt_max):

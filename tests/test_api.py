@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import mbd
-from mbd.sim.flights import controller_values
 from mbd.sim.flights import fly as sim_fly
 from mbd.sim.scenario import load_scenario
+from mbd.sim.values import controller_values
 
 ROOT = Path(__file__).resolve().parent.parent
 

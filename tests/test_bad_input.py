@@ -141,7 +141,8 @@ def _free_fall(tmp_path):
 
 
 def test_a_crash_is_flagged_without_fault_metrics(tmp_path):
-    from mbd.sim.flights import controller_values, fly
+    from mbd.sim.flights import fly
+    from mbd.sim.values import controller_values
     sc = _free_fall(tmp_path)
     res = fly(sc, "pid", controller_values(("pid",))["pid"])
     m = flight_metrics(res, sc)
@@ -279,7 +280,7 @@ def test_keys_holding_a_newline_still_give_one_line(tmp_path):
     from mbd.core.paramfile import load_params
     from mbd.core.paramset import parse_assignments
     from mbd.models.vehicle import VEHICLE
-    from mbd.sim.flights import apply_overrides, controller_values
+    from mbd.sim.values import apply_overrides, controller_values
     p = tmp_path / "p.toml"
     p.write_text('"a\\nb" = 1\n')
     cases = [lambda: apply_overrides(controller_values(("pid",)), parse_assignments(["0\n0=0"])),

@@ -86,7 +86,8 @@ def test_a_killed_compile_leaves_nothing_for_long(cache, capsys):
 
 def test_the_real_rollout_survives_a_truncated_library(cache):
     """`truncate -s 4096 build/cache/rollout_truth_tde-*.so` gave a Bus error on every later run."""
-    code = ("from mbd.sim.flights import controller_values, fly; from mbd.sim.scenario import load_scenario;"
+    code = ("from mbd.sim.flights import fly; from mbd.sim.values import controller_values; "
+            "from mbd.sim.scenario import load_scenario;"
             "sc = load_scenario('crash_recovery'); print(fly(sc, 'pid', controller_values(('pid',))['pid']).t[-1])")
     first = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert first.returncode == 0, first.stderr

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 from helpers import max_rel_diff, until_ground_contact
 
+from mbd import backends
 from mbd.app.sil import PAPER_EXPERIMENTS
 from mbd.codegen import describe as describe_mod
 from mbd.codegen import generate as gen
@@ -19,9 +20,11 @@ from mbd.codegen.cmath import MATH_FUNCTIONS
 from mbd.codegen.description import validate
 from mbd.core.errors import ModelError
 from mbd.core.fsutil import MARKER
-from mbd.sim.flights import controller_values, fly
+from mbd.sim.flights import fly
 from mbd.sim.metrics import flight_metrics
+from mbd.sim.rollout import CASADI
 from mbd.sim.scenario import load_scenario
+from mbd.sim.values import controller_values
 
 ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated"
@@ -133,8 +136,8 @@ def test_double_c_backend_matches_the_simulation(controller):
     on every logged signal (up to ground contact, for the shutdowns that end on the ground)."""
     values = controller_values((controller,))[controller]
     for sc in _flights():
-        ra = fly(sc, controller, values, backend="casadi")
-        a, b = until_ground_contact(ra, ra.log, fly(sc, controller, values, backend="c").log)
+        ra = fly(sc, controller, values, backend=CASADI)
+        a, b = until_ground_contact(ra, ra.log, fly(sc, controller, values, backend=backends.get("c")).log)
         rel, worst = max_rel_diff(a, b)
         assert rel <= 1e-9, f"{sc.name}: {ra.names[worst]} differs by {rel:.3g}"
 
@@ -144,7 +147,7 @@ def test_double_c_backend_matches_on_the_euler_plant_and_literal_laws():
     sc = load_scenario("crash_recovery")
     for plant, variant in (("euler", "refined"), ("truth", "literal")):
         values = controller_values(("tde",), variant)["tde"]
-        ra = fly(sc, "tde", values, plant, "casadi")
+        ra = fly(sc, "tde", values, plant, CASADI)
         rc = fly(sc, "tde", values, plant, "c")
         a, b = until_ground_contact(ra, ra.log, rc.log)
         assert len(a) > 1000
@@ -160,7 +163,7 @@ def _close(a, b, abs_tol, rel_tol):
 def test_float_backend_metrics_stay_within_tolerances(controller):
     values = controller_values((controller,))[controller]
     for sc in _flights():
-        md, mf = (flight_metrics(fly(sc, controller, values, backend=b), sc) for b in ("c", "c-float"))
+        md, mf = (flight_metrics(fly(sc, controller, values, backend=backends.get(b)), sc) for b in ("c", "c-float"))
         for k in ("rmse_x", "rmse_y", "rmse_z"):
             assert _close(md[k], mf[k], *FLOAT_TOL["position_rmse_m"]), (sc.name, k, md[k], mf[k])
         for k in ("rmse_roll", "rmse_pitch", "rmse_yaw"):

@@ -18,9 +18,9 @@ from helpers import missing_tool
 from mbd.app.pil import compare as cmp
 from mbd.app.pil import report as pilrep
 from mbd.app.pil import run as pil
-from mbd.codegen import cross
+from mbd.codegen.firmware import cross
+from mbd.codegen.firmware import toolchain as tools
 from mbd.codegen.generate import committed
-from mbd.codegen.target import toolchain as tools
 
 CONTROLLERS = ("tde", "pid")
 

@@ -16,6 +16,7 @@ from mbd.codegen.fmu.build import build_fmus
 from mbd.codegen.generate import GENERATED, committed
 from mbd.core.errors import ModelError
 from mbd.sim.flights import simulator
+from mbd.sim.rollout import CASADI
 
 
 @pytest.fixture(scope="module")
@@ -115,5 +116,5 @@ def test_the_pil_program_reads_its_interface_from_the_description(desc):
 def test_every_loop_of_the_description_is_the_simulators(desc):
     for lp in desc.loops.values():
         c = desc.controllers[lp.controller]
-        sim = simulator(desc.plants[lp.plant].key, c.key, "casadi")
+        sim = simulator(desc.plants[lp.plant].key, c.key, CASADI)
         assert sim.loop.layout == lp.layout, lp.name

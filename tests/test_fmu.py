@@ -21,18 +21,20 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 from helpers import max_rel_diff, until_ground_contact
 
+from mbd import backends
 from mbd.codegen.fmu.build import FMU_MODELS, SHELL_HEADERS, SHELL_SOURCES, build_fmus
 from mbd.codegen.generate import committed
 from mbd.models.vehicle import truth_plant
-from mbd.sim.flights import controller_values, scenario_values, simulator
+from mbd.sim.flights import simulator
 from mbd.sim.scenario import load_scenario
 from mbd.sim.signals import signals
+from mbd.sim.values import controller_values, flight_values
 
 
 def _setup(controller, sc, backend="casadi"):
     """(simulator, exo, parameter vector, initial state) of ``sc`` flown by ``controller``."""
-    vals = scenario_values(sc, controller_values((controller,))[controller], controller)
-    sim = simulator("truth", controller, backend, vals)
+    vals = flight_values(controller_values((controller,))[controller], sc)
+    sim = simulator("truth", controller, backends.get(backend), vals)
     exo = signals(sc, sim.loop.exo.names, sim.loop.dt)
     return sim, exo, sim.param_vector(vals), sim.initial_state(vals, sc.start_position, sc.start_yaw)
 
@@ -149,7 +151,7 @@ def test_source_only_fmus_rebuilt_by_fmpy_simulate_the_same(fmus, tmp_path, vers
         assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
         assert any(n.startswith("binaries/") for n in zipfile.ZipFile(target).namelist())
         rebuilt[key] = target
-    from mbd.sim.backends.fmi import run_master
+    from mbd.backends.fmi import run_master
     sim, exo, p, x0 = _setup("tde", load_scenario("crash_recovery"))
     exo = exo[:14000]
     plant = committed().desc.plant("truth")
@@ -515,7 +517,7 @@ def test_random_call_sequences_under_sanitizers(fmus, tmp_path, key, version):
 def test_ssp_runs_the_loop_with_one_step_of_delay(tmp_path):
     """fmpy.ssp's Jacobi master: the same system with one 0.5 ms step of delay in the loop, outside inputs a
     step late and a first step on zero inputs (tests/test_ssp.py); figures close, not equal."""
-    from mbd.app.cosim import run_ssp
+    from mbd.backends.ssp import run_ssp
     from mbd.codegen.fmu.ssp import parameters, write_ssp
     sim, exo, p, x0 = _setup("tde", load_scenario("hover_gusts"))
     exo = exo[:4000]

@@ -19,11 +19,14 @@ import numpy as np
 import pytest
 from helpers import max_rel_diff, until_ground_contact
 
+from mbd import backends
 from mbd.codegen.fmu.build import build_fmus
 from mbd.codegen.generate import committed
-from mbd.sim.flights import controller_values, scenario_values, simulator
+from mbd.sim.flights import simulator
+from mbd.sim.rollout import CASADI
 from mbd.sim.scenario import load_scenario
 from mbd.sim.signals import signals
+from mbd.sim.values import controller_values, flight_values
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.skipif(platform.system() != "Linux" or platform.machine() not in ("x86_64", "AMD64"),
@@ -54,8 +57,8 @@ def _unpack(fmu: Path, where: Path):
 
 def _fly(importer, controller: str, sc, seconds=None):
     exe, fmus, tmp = importer
-    vals = scenario_values(sc, controller_values((controller,))[controller], controller)
-    sim = simulator("truth", controller, "casadi", vals)
+    vals = flight_values(controller_values((controller,))[controller], sc)
+    sim = simulator("truth", controller, CASADI, vals)
     exo = signals(sc, sim.loop.exo.names, sim.loop.dt)
     if seconds:
         exo = exo[:round(seconds / sim.loop.dt)]
@@ -113,7 +116,7 @@ def test_an_importer_sharing_no_code_with_fmpy_flies_the_sil(importer, controlle
 def test_the_importer_and_our_master_agree_bit_for_bit(importer):
     sc = load_scenario("hover_gusts")
     sim, exo, p, x0, log = _fly(importer, "tde", sc, 2.0)
-    co = simulator("truth", "tde", "fmi2", scenario_values(sc, controller_values(("tde",))["tde"], "tde"))
+    co = simulator("truth", "tde", backends.get("fmi2"), flight_values(controller_values(("tde",))["tde"], sc))
     assert np.array_equal(log, co.run(exo, p, x0).log)
 
 

@@ -20,10 +20,10 @@ from helpers import missing_tool
 
 from mbd.app.hil import run as hil
 from mbd.app.hil.faults import KINDS, LinkFaults
+from mbd.codegen.firmware import toolchain as tools
+from mbd.codegen.firmware.hil.build import FAILSAFE_AFTER_S, FAILSAFE_THRUST_N
+from mbd.codegen.firmware.hil.wire import wire
 from mbd.codegen.generate import committed
-from mbd.codegen.target import toolchain as tools
-from mbd.codegen.target.hil.build import FAILSAFE_AFTER_S, FAILSAFE_THRUST_N
-from mbd.codegen.target.hil.wire import wire
 from mbd.core.errors import ModelError
 
 

@@ -1,13 +1,18 @@
 """The package's layers point one way and no module imports itself back through others.
 
-    mbd.core (blocks, composition, schedule, parameters, C build path, files)
+    mbd.core (blocks, composition, schedule, parameters, paths, C build path, files)
       <- mbd.models (the laws and the vehicle)
-      <- mbd.codegen (the description and everything emitted from it: C, FMU, SSP, cross, target)
-      <- mbd.sim (the simulator, its backends, scenarios, metrics)
-      <- mbd.app (command line, sil, tune, bench, cosim, pil, report, plots)
+      <- mbd.sim (the simulator, its backend interface and CasADi rollout, scenarios, values, metrics,
+                  campaigns)          } siblings: neither imports the other
+      <- mbd.codegen (the description and everything emitted from it: C, FMU, SSP, firmware and its
+                      cross build)    }
+      <- mbd.backends (what runs generated code in the simulator: c, c-float, fmi2, fmi3, SSP)
+      <- mbd.app (commands, writers, campaign engine, PIL, HIL)
+      <- mbd, mbd.api (the package root and the Python API)
 
-Read from the sources (every import statement, also inside functions), not from what happens to be
-imported at run time.
+Read from the sources (every import statement, also inside functions, and every
+``importlib.import_module`` / ``__import__`` of a literal name), not from what happens to be imported at
+run time.
 """
 from __future__ import annotations
 
@@ -18,7 +23,26 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = {"mbd": ROOT / "mbd", "mbd.models": ROOT / "models", "mbd.codegen": ROOT / "codegen"}
-LAYERS = ("mbd.core", "mbd.models", "mbd.codegen", "mbd.sim", "mbd.app")
+# each layer and the layers it may import (besides itself)
+ALLOWED = {
+    "mbd.core": set(),
+    "mbd.models": {"mbd.core"},
+    "mbd.sim": {"mbd.core", "mbd.models"},
+    "mbd.codegen": {"mbd.core", "mbd.models"},
+    "mbd.backends": {"mbd.core", "mbd.models", "mbd.sim", "mbd.codegen"},
+    "mbd.app": {"mbd.core", "mbd.models", "mbd.sim", "mbd.codegen", "mbd.backends"},
+    "mbd": {"mbd.core", "mbd.models", "mbd.sim", "mbd.codegen", "mbd.backends", "mbd.app"},
+}
+# the arrows that must never exist, each with why (checked apart, so that the failure says it)
+NEVER = {
+    ("mbd.sim", "mbd.codegen"): "the simulator runs no code generator (generated code runs in mbd.backends)",
+    ("mbd.codegen", "mbd.sim"): "the generator does not fly (it reads the models and the core only)",
+    ("mbd.sim", "mbd.backends"): "the simulator knows only the backend interface; the application chooses",
+    ("mbd.core", "mbd.models"): "the framework knows no law",
+    ("mbd.models", "mbd.sim"): "a law does not know the simulator",
+    ("mbd.sim", "mbd.app"): "the simulator writes no output files of a command",
+    ("mbd.codegen", "mbd.app"): "the generator is not a command",
+}
 
 
 def _modules() -> dict[str, Path]:
@@ -34,19 +58,30 @@ def _modules() -> dict[str, Path]:
     return mods
 
 
+def _dynamic(node: ast.AST) -> list[str]:
+    """``importlib.import_module("a.b")``, ``import_module("a.b")`` and ``__import__("a.b")`` of a literal."""
+    if not isinstance(node, ast.Call) or not node.args or not isinstance(node.args[0], ast.Constant):
+        return []
+    f = node.func
+    name = f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else ""
+    arg = node.args[0].value
+    return [arg] if name in ("import_module", "__import__") and isinstance(arg, str) else []
+
+
 def _imports(path: Path, name: str, known: set[str]) -> set[str]:
     tree = ast.parse(path.read_text())
     out = set()
     pkg = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
     for node in ast.walk(tree):
-        targets = []
+        targets = _dynamic(node)
         if isinstance(node, ast.Import):
             targets = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
             base = node.module or ""
             if node.level:
                 base = ".".join(pkg.split(".")[:len(pkg.split(".")) - node.level + 1] + ([base] if base else []))
-            targets = [f"{base}.{a.name}" for a in node.names] + [base]
+            # `from a import b`: the module a.b when there is one (the package a is only its folder), else a
+            targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in known else base for a in node.names]
         for t in targets:
             while t and t not in known:   # `from a.b import c`: c may be a module or a name in a.b
                 t = t.rsplit(".", 1)[0] if "." in t else ""
@@ -61,22 +96,76 @@ def graph() -> dict[str, set[str]]:
     return {m: _imports(p, m, set(mods)) for m, p in mods.items()}
 
 
-def _layer(module: str) -> int:
-    for i, prefix in enumerate(LAYERS):
-        if module == prefix or module.startswith(prefix + "."):
-            return i
-    return len(LAYERS)   # the package root (mbd, mbd.__main__) sits on top
+def _layer(module: str) -> str:
+    """The layer a module belongs to: the longest layer name it starts with (the package root: ``mbd``)."""
+    return max((lay for lay in ALLOWED if module == lay or module.startswith(lay + ".")), key=len)
+
+
+def violations(graph: dict[str, set[str]]) -> list[str]:
+    """Every import against the picture: an arrow to a layer not allowed, or one of the named "never"s."""
+    bad = []
+    for a, deps in graph.items():
+        for b in deps:
+            la, lb = _layer(a), _layer(b)
+            if (la, lb) in NEVER:
+                bad.append(f"{a} -> {b}: never {la} -> {lb} ({NEVER[(la, lb)]})")
+            elif la != lb and lb not in ALLOWED[la]:
+                bad.append(f"{a} -> {b}: {la} may import only {', '.join(sorted(ALLOWED[la])) or 'itself'}")
+    return sorted(bad)
 
 
 def test_the_graph_covers_the_package(graph):
-    assert {"mbd.core.blocks", "mbd.models.fpid_tde", "mbd.codegen.description", "mbd.sim.simulator",
-            "mbd.app.cli"} <= set(graph)
+    assert {"mbd.core.blocks", "mbd.core.paths", "mbd.models.fpid_tde", "mbd.codegen.description",
+            "mbd.codegen.firmware.cross", "mbd.sim.simulator", "mbd.sim.backend", "mbd.backends.generated_c",
+            "mbd.app.cli", "mbd.app.commands.sil", "mbd.app.writers.ulog", "mbd.api"} <= set(graph)
     assert "mbd.core.blocks" in graph["mbd.models.fpid_tde"]   # imports are found
+    assert "mbd.codegen.generate" in graph["mbd.backends.generated_c"]
+    assert {_layer(m) for m in graph} == set(ALLOWED)
 
 
-def test_layers_point_one_way(graph):
-    bad = sorted(f"{a} -> {b}" for a, deps in graph.items() for b in deps if _layer(b) > _layer(a))
+def test_the_never_arrows_are_forbidden_by_the_picture_too():
+    for a, b in NEVER:
+        assert b not in ALLOWED[a]
+
+
+def test_layers_point_the_intended_way(graph):
+    bad = violations(graph)
     assert not bad, "imports against the layering:\n  " + "\n  ".join(bad)
+
+
+def test_the_simulator_names_no_generator():
+    """`grep -rn codegen mbd/sim`: nothing, not even a comment."""
+    hits = [f"{p.relative_to(ROOT)}:{i}" for p in sorted((ROOT / "mbd" / "sim").rglob("*.py"))
+            for i, line in enumerate(p.read_text().splitlines(), 1) if "codegen" in line]
+    assert not hits, hits
+
+
+@pytest.mark.parametrize("source", [
+    "from mbd.codegen.generate import tree\n",
+    "def f():\n    import mbd.codegen.describe\n",
+    "from mbd.codegen import fmu\n",
+    "import importlib\n\ndef f():\n    return importlib.import_module('mbd.codegen.generate')\n",
+    "from importlib import import_module\n\nM = import_module('mbd.codegen.describe')\n",
+    "def f():\n    return __import__('mbd.codegen.generate')\n",
+])
+def test_a_sim_module_importing_codegen_fails_the_check(graph, tmp_path, source):
+    """The check can fail: a temporary module placed in mbd.sim that imports codegen (statically or through
+    importlib) is reported as a never-arrow."""
+    probe = tmp_path / "probe.py"
+    probe.write_text(source)
+    known = set(graph) | {"mbd.sim.probe"}
+    deps = _imports(probe, "mbd.sim.probe", known)
+    assert any(d.startswith("mbd.codegen") for d in deps), deps
+    bad = violations({**graph, "mbd.sim.probe": deps})
+    assert [b for b in bad if b.startswith("mbd.sim.probe -> mbd.codegen")], bad
+    assert all("never mbd.sim -> mbd.codegen" in b for b in bad if b.startswith("mbd.sim.probe")), bad
+
+
+def test_an_allowed_import_passes_the_check(graph, tmp_path):
+    probe = tmp_path / "probe.py"
+    probe.write_text("from mbd.sim.flights import FlightRun\nfrom mbd.codegen.generate import tree\n")
+    deps = _imports(probe, "mbd.backends.probe", set(graph) | {"mbd.backends.probe"})
+    assert not [b for b in violations({**graph, "mbd.backends.probe": deps}) if b.startswith("mbd.backends.probe")]
 
 
 def test_no_import_cycle(graph):

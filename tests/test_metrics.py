@@ -12,9 +12,10 @@ import math
 import numpy as np
 import pytest
 
-from mbd.sim.flights import controller_values, fly
+from mbd.sim.flights import fly
 from mbd.sim.metrics import FlightMetrics, flight_metrics, true_euler
 from mbd.sim.scenario import load_scenario, reference
+from mbd.sim.values import controller_values
 
 
 def _rmse(a: np.ndarray) -> float:

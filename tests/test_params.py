@@ -11,8 +11,10 @@ from mbd.core.errors import ModelError
 from mbd.core.params import gain, limit, switch
 from mbd.core.paramset import parse_assignments
 from mbd.models.parameters import space
-from mbd.sim.flights import controller_values, fly, scenario_values, simulator
+from mbd.sim.flights import fly, simulator
+from mbd.sim.rollout import CASADI
 from mbd.sim.scenario import parse_scenario
+from mbd.sim.values import controller_values, flight_values
 
 
 def test_a_switch_takes_its_names_or_integers_and_nothing_else():
@@ -59,7 +61,7 @@ MISMATCHED = {"name": "mismatched_hover", "duration_s": 2.0, "start": {"position
 
 
 def _vector(controller, values):
-    sim = simulator("truth", controller, "casadi", values)
+    sim = simulator("truth", controller, CASADI, values)
     return dict(zip(sim.loop.params.names, sim.param_vector(values)))
 
 
@@ -67,7 +69,7 @@ def _vector(controller, values):
 def test_plant_overrides_change_the_truth_plant_only(controller):
     base = controller_values((controller,))[controller]
     sc = parse_scenario(MISMATCHED, "test")
-    vals = scenario_values(sc, base, controller)
+    vals = flight_values(base, sc)
     vec = _vector(controller, vals)
     assert (vec["truth.m"], vec["truth.F_max"], vec["truth.tau_motor"]) == (1.1, 5.0, 0.05)
     model_keys = [k for k in vec if not k.startswith("truth.") and k.split(".")[1] in ("m", "F_max", "tau_motor")]

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from mbd.app import plots
-from mbd.sim.flights import controller_values, fly
+from mbd.app.writers import plots
+from mbd.sim.flights import fly
 from mbd.sim.scenario import load_scenario
+from mbd.sim.values import controller_values
 
 
 @pytest.fixture(scope="module")

@@ -13,14 +13,14 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mbd.app.record import LogSpec
+from mbd.app.writers.npz import LogSpec
 from mbd.core.errors import ModelError
 from mbd.core.paramfile import load_params
 from mbd.core.paramset import parse_assignments, vector
 from mbd.models.common import REFERENCE
 from mbd.models.parameters import gain_table, space
 from mbd.models.vehicle import DISTURBANCE_INPUTS, NOISE_INPUTS, VEHICLE
-from mbd.sim.flights import apply_overrides, check_setups, controller_values
+from mbd.sim.flights import check_setups
 from mbd.sim.scenario import (
     FAULT_KEYS,
     NAME_RE,
@@ -34,6 +34,7 @@ from mbd.sim.scenario import (
     truth_values,
 )
 from mbd.sim.signals import signals
+from mbd.sim.values import apply_overrides, controller_values
 
 SETTINGS = dict(derandomize=True, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much,

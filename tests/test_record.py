@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 from helpers import mbd, one_line_exit_2
 
-from mbd.sim.flights import controller_values, fly
+from mbd.sim.flights import fly
 from mbd.sim.metrics import flight_metrics
 from mbd.sim.scenario import load_scenario, parse_scenario
+from mbd.sim.values import controller_values
 
 SHORT = """name = "short"
 duration_s = 3.0

@@ -6,8 +6,8 @@ import sys
 import numpy as np
 import pytest
 
-from mbd.app.report import compare
 from mbd.app.sil import PAPER_EXPERIMENTS, run_sil
+from mbd.app.writers.report import compare
 from mbd.models.paper_results import HIGHER_IS_BETTER, NOT_RANKED, ROWS
 
 

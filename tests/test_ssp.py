@@ -11,13 +11,15 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from mbd.app.cosim import run_ssp
+from mbd.backends.ssp import run_ssp
 from mbd.codegen.fmu.build import build_fmus
 from mbd.codegen.fmu.ssp import OMS_NS, parameters, write_ssp
 from mbd.codegen.generate import committed
-from mbd.sim.flights import controller_values, scenario_values, simulator
+from mbd.sim.flights import simulator
+from mbd.sim.rollout import CASADI
 from mbd.sim.scenario import load_scenario
 from mbd.sim.signals import signals
+from mbd.sim.values import controller_values, flight_values
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon", "oms": OMS_NS}
@@ -29,8 +31,8 @@ def loop(tmp_path_factory):
     """The hover of the proposed law as an SSP, with its inputs, parameters and FMUs."""
     tmp = tmp_path_factory.mktemp("ssp")
     sc = load_scenario("hover_gusts")
-    vals = scenario_values(sc, controller_values(("tde",))["tde"], "tde")
-    sim = simulator("truth", "tde", "casadi", vals)
+    vals = flight_values(controller_values(("tde",))["tde"], sc)
+    sim = simulator("truth", "tde", CASADI, vals)
     exo = signals(sc, sim.loop.exo.names, sim.loop.dt)[:N_TICKS]
     p, x0 = sim.param_vector(vals), sim.initial_state(vals, sc.start_position, sc.start_yaw)
     desc = committed().desc

@@ -6,9 +6,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from mbd.sim.flights import FlightRun, controller_values
+from mbd import backends
+from mbd.sim.flights import FlightRun
 from mbd.sim.scenario import load_scenario
 from mbd.sim.signals import signals
+from mbd.sim.values import controller_values
 
 
 @pytest.mark.parametrize("backend", ["casadi", "c"])
@@ -17,7 +19,7 @@ def test_streamed_flight_equals_the_whole_flight(backend, controller):
     # 12.3 s: two whole chunks of 5 s and a partial one that ends inside a frame
     sc = dataclasses.replace(load_scenario("crash_recovery"), duration_s=12.3)
     values = controller_values((controller,))[controller]
-    run = FlightRun(sc, controller, values, backend=backend)
+    run = FlightRun(sc, controller, values, backend=backends.get(backend))
     assert getattr(run.sim.backend, "chunk_ticks") < run.signals.n_ticks / 2   # really more than one chunk
     streamed = run.result()
     exo = signals(sc, run.sim.loop.exo.names, run.sim.loop.dt)

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from mbd.app.sil import run_sil
-from mbd.app.ulog import frd, ned, px4_motor_order, quat_ned_frd, quat_zyx
+from mbd.app.writers.ulog import frd, ned, px4_motor_order, quat_ned_frd, quat_zyx
 from mbd.core.ulogfile import ULogWriter
 from mbd.models.parameters import default_values
 from mbd.models.vehicle import motor_torques

@@ -23,13 +23,13 @@ import jinja2
 
 from mbd.codegen.description import ControllerDesc, PlantDesc
 from mbd.codegen.generate import Tree, committed
-from mbd.codegen.render import ROOT, TEMPLATES
 from mbd.core import cbuild
 from mbd.core.fsutil import atomic_write_bytes, output_dir
+from mbd.core.paths import TEMPLATES, build_dir
 
 FMU_TEMPLATES = TEMPLATES / "fmu"
 FMI_HEADERS = Path(fmpy.__file__).parent / "c-code"
-OUT_DIR = ROOT / "build" / "fmu"
+OUT_DIR = build_dir("fmu")
 FMU_MODELS = ("tde", "pid", "truth")     # prefixes of the committed tree: controllers and the truth plant
 HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
            3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}

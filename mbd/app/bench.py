@@ -11,12 +11,13 @@ import statistics
 import tempfile
 import time
 
+from mbd import backends
 from mbd.core.errors import ModelError
 from mbd.models.controllers import CONTROLLERS
-from mbd.sim.flights import controller_values, scenario_values
+from mbd.sim.flights import FlightRun
 from mbd.sim.scenario import load_scenario, load_scenarios
-from mbd.sim.signals import signals
 from mbd.sim.simulator import Simulator
+from mbd.sim.values import controller_values
 
 
 def _compile_times(plant: str, controller: str) -> tuple[float, float, Simulator]:
@@ -80,6 +81,12 @@ def step_costs(repeats: int = 5, n_steps: int = 20000, echo=print) -> dict:
     return out
 
 
+def prepare_flights(flights, ctrl: str, values: dict, sim: Simulator) -> list[tuple]:
+    """(exogenous inputs, parameter vector, initial state) of each flight on ``sim``, made before the timing."""
+    runs = [FlightRun(f, ctrl, values, sim=sim) for f in flights]
+    return [(run.exo(), run.params, run.x0) for run in runs]
+
+
 def _spread(rtfs) -> str:
     return f"{min(rtfs):.0f}-{max(rtfs):.0f}"
 
@@ -116,11 +123,7 @@ def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print, bas
             flights = [sc.with_fault_duration(v) for v in sc.sweep_values] if sc.sweep_values else [sc]
             sim_s = sum(f.duration_s for f in flights)
             for ctrl, sim in sims.items():
-                prepared = []
-                for f in flights:
-                    vals = scenario_values(f, values[ctrl], ctrl)
-                    prepared.append((signals(f, sim.loop.exo.names, sim.loop.dt), sim.param_vector(vals),
-                                     sim.initial_state(vals, f.start_position, f.start_yaw)))
+                prepared = prepare_flights(flights, ctrl, values[ctrl], sim)
                 for exo, p, x0 in prepared:     # warm-up: page faults and caches outside the timed region
                     sim.run(exo, p, x0)
                 walls, base_walls = [], []
@@ -160,9 +163,9 @@ def hil_speed(scenario: str = "hover_gusts", seconds: float = 2.0, repeats: int 
     ``repeats`` flights of the first ``seconds`` of ``scenario``; None without the PIL toolchain."""
     from mbd.app.hil.lockstep import fly
     from mbd.app.hil.run import BUILD, HilRun, shortened
+    from mbd.codegen.firmware.hil.build import build
+    from mbd.codegen.firmware.toolchain import ToolMissing
     from mbd.codegen.generate import committed
-    from mbd.codegen.target.hil.build import build
-    from mbd.codegen.target.toolchain import ToolMissing
 
     sc = shortened(load_scenario(scenario), seconds)
     values = controller_values(tuple(CONTROLLERS))
@@ -203,11 +206,8 @@ def cosim_speed(scenario: str = "hover_gusts", repeats: int = 3, echo=print) -> 
     for ctrl in CONTROLLERS:
         row = {}
         for backend in ("casadi", "fmi2", "fmi3"):
-            sim = Simulator(plant="truth", controller=ctrl, backend=backend)
-            vals = scenario_values(sc, values[ctrl], ctrl)
-            exo = signals(sc, sim.loop.exo.names, sim.loop.dt)
-            p = sim.param_vector(vals)
-            x0 = sim.initial_state(vals, sc.start_position, sc.start_yaw)
+            sim = Simulator(plant="truth", controller=ctrl, backend=backends.get(backend))
+            [(exo, p, x0)] = prepare_flights([sc], ctrl, values[ctrl], sim)
             walls = [sim.run(exo, p, x0).run_s for _ in range(repeats)]
             med = statistics.median(walls)
             row[backend] = {"wall_median_s": med, "rtf": sc.duration_s / med}

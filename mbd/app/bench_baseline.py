@@ -6,8 +6,9 @@ under the same load. The older revision is checked out once (``git worktree``, d
 bench alternates one timed repeat here and one there, so a burst of load hits both alike.
 
 The worker speaks one JSON line per request on stdin/stdout and uses only the API every revision since
-the layered packages has (``mbd.sim.flights``: controller_values, scenario_values, simulator;
-``signals`` from ``mbd.sim.signals`` or, before the signals were streamed, ``mbd.sim.scenario``).
+the layered packages has: ``mbd.sim.flights.simulator`` and the flight's values (``mbd.sim.values``:
+controller_values, flight_values; before them ``mbd.sim.flights``: controller_values, scenario_values),
+``signals`` from ``mbd.sim.signals`` or, before the signals were streamed, ``mbd.sim.scenario``.
 """
 from __future__ import annotations
 
@@ -16,8 +17,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from mbd.codegen.render import ROOT
 from mbd.core.errors import ModelError
+from mbd.core.paths import BUILD, ROOT
 
 # Runs under the baseline's code: imports resolve to the checkout given as argv[1], never to this tree.
 WORKER = r'''
@@ -33,8 +34,16 @@ for sub in ("models", "codegen"):        # the package-dir mapping of pyproject.
     sys.modules[f"mbd.{sub}"] = mod
     setattr(mbd, sub, mod)
     spec.loader.exec_module(mod)
-from mbd.sim.flights import controller_values, scenario_values, simulator
+from mbd.sim.flights import simulator
 from mbd.sim.scenario import load_scenario
+try:
+    from mbd.sim.values import controller_values, flight_values
+    from mbd.sim.rollout import CASADI as backend
+except ImportError:                       # before the one assembly of a flight's values
+    from mbd.sim.flights import controller_values, scenario_values
+    backend = "casadi"
+    def flight_values(vals, sc):
+        return scenario_values(sc, vals, ctrl)
 try:
     from mbd.sim.signals import signals
 except ImportError:
@@ -50,8 +59,8 @@ for line in sys.stdin:
         flights = [sc0.with_fault_duration(v) for v in req["faults"]] if req["faults"] else [sc0]
         runs = []
         for f in flights:
-            vals = scenario_values(f, vals0, ctrl)
-            sim = simulator("truth", ctrl, "casadi", vals)
+            vals = flight_values(vals0, f)
+            sim = simulator("truth", ctrl, backend, vals)
             runs.append((sim, signals(f, sim.loop.exo.names, sim.loop.dt), sim.param_vector(vals),
                          sim.initial_state(vals, f.start_position, f.start_yaw)))
         for sim, exo, p, x0 in runs:      # compile and warm up outside the timed region
@@ -72,7 +81,7 @@ def checkout(rev: str) -> tuple[str, Path]:
     except (subprocess.CalledProcessError, OSError):
         raise ModelError(f"--baseline {rev}: not a commit of this repository (allowed: a git revision, "
                          f"e.g. a commit hash, a tag or HEAD~3)") from None
-    path = ROOT / "build" / "bench" / sha[:12]
+    path = BUILD / "bench" / sha[:12]
     if not (path / "mbd" / "sim" / "flights.py").exists():
         path.parent.mkdir(parents=True, exist_ok=True)
         res = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "--force", str(path), sha],

@@ -5,14 +5,18 @@ import sys
 import time
 from pathlib import Path
 
-from mbd.app import plots, report
-from mbd.app.jsonio import dumps
-from mbd.app.record import LogSpec, record
-from mbd.app.ulog import write_flight_ulog
+from mbd.app.writers import plots, report
+from mbd.app.writers.jsonio import dumps
+from mbd.app.writers.npz import LogSpec, record
+from mbd.app.writers.ulog import write_flight_ulog
 from mbd.core.fsutil import discard, swap_in, temp_dir_beside
+from mbd.core.paths import results_dir
 from mbd.models.controllers import CONTROLLERS
-from mbd.sim.flights import FlightRun, check_setups, controller_values, simulator
+from mbd.sim.backend import BackendKind
+from mbd.sim.flights import FlightRun, check_setups, simulator
+from mbd.sim.rollout import CASADI
 from mbd.sim.scenario import PAPER_EXPERIMENTS, load_scenarios
+from mbd.sim.values import controller_values
 
 
 def _progress(label):
@@ -41,22 +45,68 @@ def sweep_summary(runs: dict[float, dict]) -> dict:
     return out
 
 
-def _record(sc, ctrl, values, plant, backend, seed, variant, npz, spec, progress):
-    """Fly one flight, streamed: (metrics, the kept copy for plots and ULog, the flight's values); the NPZ
-    written as it flies."""
-    run = FlightRun(sc, ctrl, values, plant, backend, seed)
-    run.meta["variant"] = variant
-    m, res = record(run, npz, spec, spec.where(sc, False), progress)
-    return m, res, run.values
+class _Run:
+    """What every flight of one `mbd sil` run shares: the choices, the values, where it writes, its tallies."""
+
+    def __init__(self, tmp: Path, values: dict, plant: str, backend: BackendKind, seed, variant: str,
+                 specs: dict, ulog: bool, echo):
+        self.tmp, self.values, self.plant, self.backend, self.seed = tmp, values, plant, backend, seed
+        self.variant, self.specs, self.ulog, self.echo = variant, specs, ulog, echo
+        self.non_finite: list[str] = []
+        self.timing: dict = {}
+
+    def fly(self, sc, ctrl: str, stem: str, spec: LogSpec, progress=None):
+        """Fly one flight, streamed: (metrics, the kept copy for plots and ULog); the NPZ written as it
+        flies, the ULog after it."""
+        run = FlightRun(sc, ctrl, self.values[ctrl], self.plant, self.backend, self.seed)
+        run.meta["variant"] = self.variant
+        m, res = record(run, self.tmp / f"{stem}.npz", spec, spec.where(sc, False), progress)
+        if not m["finite"]:
+            self.non_finite.append(f"{sc.name}/{ctrl}")
+        if self.ulog:
+            write_flight_ulog(self.tmp / "ulog" / f"{stem}.ulg", res, sc, run.values)
+        return m, res
+
+    def scenario(self, sc, ctrl: str):
+        """One scenario with one controller: (its summary, what the plots take)."""
+        name = sc.name
+        if not sc.sweep_values:
+            m, res = self.fly(sc, ctrl, f"{name}_{ctrl}", self.specs[name], _progress(f"{name}/{ctrl}"))
+            self.timing.setdefault(name, {})[ctrl] = res.run_s
+            self.echo(f"  {name:16s} {ctrl:4s} {sc.duration_s:6.1f} s simulated in {res.run_s:6.3f} s "
+                      f"({sc.duration_s / res.run_s:7.0f} x real time); RMSE x/y/z "
+                      f"{m['rmse_x']:.3f}/{m['rmse_y']:.3f}/{m['rmse_z']:.3f} m")
+            return m, res, res.meta
+        runs, results = {}, {}
+        for off in sc.sweep_values:
+            runs[off], results[off] = self.fly(sc.with_fault_duration(off), ctrl, f"{name}_{ctrl}_off{off:g}",
+                                               self.specs[name])
+            self.timing.setdefault(name, {}).setdefault(ctrl, 0.0)
+            self.timing[name][ctrl] += results[off].run_s
+        summary = sweep_summary(runs)
+        self.echo(f"  {name:16s} {ctrl:4s} {len(runs)} flights of {sc.duration_s:g} s; longest recovered "
+                  f"shutdown {summary['longest_recovered_off_s']:g} s")
+        return summary, results, results[sc.sweep_values[-1]].meta
+
+
+def _log_specs(flights, controllers, plant, backend, values, log_rate_hz, log_signals) -> dict:
+    """Each scenario's LogSpec, its rate and names checked against each loop's log before the first flight."""
+    cli = log_rate_hz is not None or log_signals is not None
+    specs = {sc.name: LogSpec.of(sc, log_rate_hz, log_signals) for sc in flights}
+    for sc in flights:
+        for ctrl in controllers:
+            loop = simulator(plant, ctrl, backend, values[ctrl]).loop
+            specs[sc.name].resolve(loop.log.names, 1.0 / (loop.log_every * loop.dt), specs[sc.name].where(sc, cli))
+    return specs
 
 
 def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="truth", variant="refined",
-            seed=None, out: Path = Path("results/sil"), overrides=None, make_plots=True,
-            echo=print, backend: str = "casadi", nominal_file: Path | None = None, into: Path | None = None,
+            seed=None, out: Path = results_dir("sil"), overrides=None, make_plots=True,
+            echo=print, backend: BackendKind = CASADI, nominal_file: Path | None = None, into: Path | None = None,
             ulog: bool = False, log_rate_hz: float | None = None, log_signals: tuple[str, ...] | None = None) -> dict:
     """Fly ``scenarios`` with ``controllers``; ``overrides``: ``key=value`` text by qualified key;
-    ``ulog``: also write each flight as ``ulog/<flight>.ulg`` (mbd.app.ulog); ``log_rate_hz``,
-    ``log_signals``: what the NPZ files keep, over each scenario's ``[log]`` (mbd.app.record).
+    ``ulog``: also write each flight as ``ulog/<flight>.ulg`` (mbd.app.writers.ulog); ``log_rate_hz``,
+    ``log_signals``: what the NPZ files keep, over each scenario's ``[log]`` (mbd.app.writers.npz).
     Each flight streams: its log goes to disk chunk by chunk, memory stays bounded whatever its length.
 
     Every input is checked before the first flight; the output folder is swapped in whole (or, with
@@ -66,74 +116,29 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
     values = controller_values(controllers, variant, nominal_file, overrides)
     flights = load_scenarios(scenarios)
     check_setups(flights, values)
-    cli = log_rate_hz is not None or log_signals is not None
-    specs = {sc.name: LogSpec.of(sc, log_rate_hz, log_signals) for sc in flights}
-    for sc in flights:              # rate and names against each loop's log, before the first flight
-        for ctrl in controllers:
-            loop = simulator(plant, ctrl, backend, values[ctrl]).loop
-            specs[sc.name].resolve(loop.log.names, 1.0 / (loop.log_every * loop.dt), specs[sc.name].where(sc, cli))
+    specs = _log_specs(flights, controllers, plant, backend, values, log_rate_hz, log_signals)
     tmp = into if into is not None else temp_dir_beside(out, "sil")
-    non_finite: list[str] = []
     t_start = time.perf_counter()
+    run = _Run(tmp, values, plant, backend, seed, variant, specs, ulog, echo)
     summary: dict = {}
     models: dict = {}
-    timing: dict = {}
     try:
         for sc in flights:
-            name = sc.name
-            summary[name], models[name] = {}, {}
-            runs_for_plot: dict = {}
+            summary[sc.name], models[sc.name], runs_for_plot = {}, {}, {}
             for ctrl in controllers:
-                if sc.sweep_values:
-                    runs, results = {}, {}
-                    for off in sc.sweep_values:
-                        sc_off = sc.with_fault_duration(off)
-                        runs[off], res, vals = _record(sc_off, ctrl, values[ctrl], plant, backend, seed, variant,
-                                                       tmp / f"{name}_{ctrl}_off{off:g}.npz", specs[name], None)
-                        if not runs[off]["finite"]:
-                            non_finite.append(f"{sc_off.name}/{ctrl}")
-                        results[off] = res
-                        if ulog:
-                            write_flight_ulog(tmp / "ulog" / f"{name}_{ctrl}_off{off:g}.ulg", res, sc_off, vals)
-                        timing.setdefault(name, {}).setdefault(ctrl, 0.0)
-                        timing[name][ctrl] += res.run_s
-                    summary[name][ctrl] = sweep_summary(runs)
-                    runs_for_plot[ctrl] = results
-                    echo(f"  {name:16s} {ctrl:4s} {len(runs)} flights of {sc.duration_s:g} s; longest recovered "
-                         f"shutdown {summary[name][ctrl]['longest_recovered_off_s']:g} s")
-                else:
-                    m, res, vals = _record(sc, ctrl, values[ctrl], plant, backend, seed, variant,
-                                           tmp / f"{name}_{ctrl}.npz", specs[name], _progress(f"{name}/{ctrl}"))
-                    if not m["finite"]:
-                        non_finite.append(f"{name}/{ctrl}")
-                    summary[name][ctrl] = m
-                    runs_for_plot[ctrl] = res
-                    timing.setdefault(name, {})[ctrl] = res.run_s
-                    if ulog:
-                        write_flight_ulog(tmp / "ulog" / f"{name}_{ctrl}.ulg", res, sc, vals)
-                    echo(f"  {name:16s} {ctrl:4s} {sc.duration_s:6.1f} s simulated in {res.run_s:6.3f} s "
-                         f"({sc.duration_s / res.run_s:7.0f} x real time); RMSE x/y/z "
-                         f"{m['rmse_x']:.3f}/{m['rmse_y']:.3f}/{m['rmse_z']:.3f} m")
-                models[name][ctrl] = res.meta["model"] | {"switches": res.meta["switches"]}
+                summary[sc.name][ctrl], runs_for_plot[ctrl], meta = run.scenario(sc, ctrl)
+                models[sc.name][ctrl] = meta["model"] | {"switches": meta["switches"]}
             if make_plots:
                 if sc.sweep_values:
-                    plots.sweep_figure(sc, runs_for_plot, tmp / "plots" / f"{name}.png")
+                    plots.sweep_figure(sc, runs_for_plot, tmp / "plots" / f"{sc.name}.png")
                 else:
-                    plots.experiment_figures(sc, runs_for_plot, tmp / "plots", attitude=name != "hover_gusts")
-        rows = report.table_rows(summary)
-        table = report.markdown_table(rows)
-        sweep = report.sweep_table(summary)
-        meta = {"plant": plant, "variant": variant, "seed": seed, "backend": backend, "controllers": list(controllers),
-                "labels": {c: CONTROLLERS[c].label for c in controllers}, "overrides": dict(overrides or {}),
-                "nominal_file": str(nominal_file) if nominal_file else None,
-                "wall_s": time.perf_counter() - t_start, "rollout_s": timing,
-                "complete": not non_finite, "non_finite": non_finite}
-        doc = {"meta": meta, "experiments": summary, "models": models, "table": rows}
-        (tmp / "summary.json").write_text(dumps(doc))
-        md = [f"# SIL results ({plant} plant, {variant} laws, {backend} backend)", "", table, ""]
-        if sweep:
-            md += ["## Motor-off sweep from 5 m (paper 4.2.2)", "", sweep, ""]
-        (tmp / "table.md").write_text("\n".join(md))
+                    plots.experiment_figures(sc, runs_for_plot, tmp / "plots", attitude=sc.name != "hover_gusts")
+        meta = {"plant": plant, "variant": variant, "seed": seed, "backend": backend.name,
+                "controllers": list(controllers), "labels": {c: CONTROLLERS[c].label for c in controllers},
+                "overrides": dict(overrides or {}), "nominal_file": str(nominal_file) if nominal_file else None,
+                "wall_s": time.perf_counter() - t_start, "rollout_s": run.timing,
+                "complete": not run.non_finite, "non_finite": run.non_finite}
+        doc, table, sweep = _write_tables(tmp, meta, summary, models)
         if into is None:
             swap_in(tmp, out)
     except BaseException:
@@ -147,3 +152,17 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
         echo(sweep)
     echo(f"\nwrote {out}/summary.json, table.md, *.npz, plots/*.png" + (", ulog/*.ulg" if ulog else ""))
     return doc
+
+
+def _write_tables(tmp: Path, meta: dict, summary: dict, models: dict) -> tuple[dict, str, str]:
+    """summary.json and table.md: (the summary document, the comparison table, the sweep table)."""
+    rows = report.table_rows(summary)
+    table = report.markdown_table(rows)
+    sweep = report.sweep_table(summary)
+    doc = {"meta": meta, "experiments": summary, "models": models, "table": rows}
+    (tmp / "summary.json").write_text(dumps(doc))
+    md = [f"# SIL results ({meta['plant']} plant, {meta['variant']} laws, {meta['backend']} backend)", "", table, ""]
+    if sweep:
+        md += ["## Motor-off sweep from 5 m (paper 4.2.2)", "", sweep, ""]
+    (tmp / "table.md").write_text("\n".join(md))
+    return doc, table, sweep

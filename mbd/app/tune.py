@@ -29,10 +29,10 @@ from mbd.core.paramfile import read_toml, write_params
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.parameters import gain_table, gains_file, load_gains
 from mbd.models.tuning import BUDGET_EVALS, POPULATION, TUNING_FLIGHTS
-from mbd.sim.flights import controller_values, scenario_values, simulator
+from mbd.sim.flights import FlightRun
 from mbd.sim.metrics import flight_metrics
 from mbd.sim.scenario import load_scenario
-from mbd.sim.signals import signals
+from mbd.sim.values import controller_values
 
 FAIL_PENALTY = 20.0
 NON_FINITE_COST = 1e3
@@ -59,18 +59,16 @@ def flight_cost(m: dict) -> float:
 
 
 class Objective:
-    """Cost of a gain set on the tuning flights; signals computed once."""
+    """Cost of a gain set on the tuning flights (``flights``: scenario names or Scenarios, with the run's
+    ``values``, default the committed files); signals computed once."""
 
-    def __init__(self, controller: str):
-        self.values = controller_values((controller,))[controller]
-        self.sim = simulator("truth", controller, "casadi", self.values)
+    def __init__(self, controller: str, flights=TUNING_FLIGHTS, values: dict | None = None):
+        self.values = values if values is not None else controller_values((controller,))[controller]
         self.flights = []
-        for name in TUNING_FLIGHTS:
-            sc = load_scenario(name)
-            vals = scenario_values(sc, self.values, controller)
-            exo = signals(sc, self.sim.loop.exo.names, self.sim.loop.dt)
-            x0 = self.sim.initial_state(vals, sc.start_position, sc.start_yaw)
-            self.flights.append((sc, vals, exo, x0))
+        for name in flights:
+            run = FlightRun(load_scenario(name) if isinstance(name, str) else name, controller, self.values)
+            self.sim = run.sim
+            self.flights.append((run.sc, run.values, run.exo(), run.x0))
         self.evals = 0
 
     def __call__(self, gains: dict[str, float]) -> float:

@@ -33,13 +33,9 @@ import numpy as np
 
 from mbd.core.errors import ModelError
 from mbd.core.fsutil import atomic_write_text, pid_alive
+from mbd.core.paths import cache_dir
 
 DEFAULT_CFLAGS = ("-O2", "-fPIC", "-shared", "-fno-fast-math")
-
-
-def cache_dir() -> Path:
-    root = os.environ.get("MBD_CACHE_DIR")
-    return Path(root) if root else Path(__file__).resolve().parents[2] / "build" / "cache"
 
 
 def emit_c(functions: list[ca.Function], name: str, opts: dict | None = None) -> str:

@@ -45,6 +45,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from mbd.core.errors import ModelError
+from mbd.core.paths import BUILD, ROOT
 
 try:                    # POSIX; without it leftovers are recognised by their dead PID alone
     import fcntl
@@ -53,7 +54,6 @@ except ImportError:     # pragma: no cover
 
 MARKER = ".mbd-output"
 _SIGNATURE = "mbd output folder"
-_REPO_ROOT = Path(__file__).resolve().parents[2]
 _LOCKS: dict[str, object] = {}          # temporary folder -> open, flock'ed marker file
 _LEFTOVER = re.compile(r"^\.(?P<name>.+)\.(?P<what>tmp|old)-(?P<pid>\d+)-[0-9a-f]+$")
 
@@ -136,7 +136,7 @@ def marker_text(kind: str) -> str:
 
 
 def _protected() -> list[Path]:
-    out = [Path("/"), Path.cwd().resolve(), _REPO_ROOT]
+    out = [Path("/"), Path.cwd().resolve(), ROOT]
     try:
         out.append(Path.home().resolve())
     except (KeyError, RuntimeError):   # no home directory known
@@ -153,7 +153,7 @@ def check_out(out: Path, kind: str) -> Path:
     target = absolute.parent.resolve() / absolute.name
     for p in _protected():
         if p == target or p.is_relative_to(target):
-            what = {Path("/"): "the file-system root", _REPO_ROOT: "the repository root",
+            what = {Path("/"): "the file-system root", ROOT: "the repository root",
                     Path.cwd().resolve(): "the current folder"}.get(p, "the home folder")
             raise ModelError(f"--out {text!r}: refusing to replace {target}: it is or contains {what} "
                              f"(allowed: a new folder, or one made by mbd)")
@@ -172,7 +172,7 @@ def check_out(out: Path, kind: str) -> Path:
             raise ModelError(f"--out {text!r}: cannot read it ({exc.strerror})") from None
         # the repository's build/ is the tool's own (ignored by git, removed by `make clean`): its folders
         # from before the markers are replaced; anywhere else a folder without the marker is the user's
-        if not empty and not target.is_relative_to(_REPO_ROOT / "build"):
+        if not empty and not target.is_relative_to(BUILD):
             raise ModelError(f"--out {text!r}: exists and was not made by mbd (no {MARKER} marker); refusing to "
                              f"replace it (allowed: a new or empty folder, or one made by mbd; an output of an "
                              f"mbd older than the markers has to be removed once by hand)")

@@ -17,7 +17,7 @@ Each topic's samples are given as columns; the records are assembled with numpy
 (one structured array per topic, topics of the same instants side by side, merged
 in time order as runs of memory slices), so a flight of some 10^5 samples is
 written in a few tens of milliseconds. The module
-knows nothing of PX4's topics or frames (mbd.app.ulog maps a flight onto them).
+knows nothing of PX4's topics or frames (mbd.app.writers.ulog maps a flight onto them).
 """
 from __future__ import annotations
 

@@ -1,9 +1,11 @@
-"""Fly one scenario with one controller: the shared path of sil, tune, bench and campaigns.
+"""Fly one scenario with one controller: the shared path of sil, tune, bench, cosim, the PIL and the API.
 
 Parameter values are flat and qualified (mbd.core.paramset): ``truth.*`` for
 the plant, ``nominal.*`` for what the controllers believe, ``<block>.*`` for
-gains, limits and switches. A scenario's ``plant_overrides`` change only
-``truth.*``; the controllers keep their nominal model unless told otherwise.
+gains, limits and switches. A flight's values are assembled by
+mbd.sim.values.flight_values (files < variant < --set < scenario < draw); the
+compiled simulators are kept here, one per plant, controller, backend and
+switch set per process (campaign workers share them too).
 """
 from __future__ import annotations
 
@@ -12,37 +14,30 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
-from mbd.core.errors import ModelError, unknown_key
+from mbd.core.errors import ModelError
 from mbd.core.paramset import NOMINAL, TRUTH, mismatch, section
-from mbd.models.controllers import CONTROLLERS
-from mbd.models.parameters import default_values, load_nominal, load_vehicle, space
+from mbd.models.parameters import space
+from mbd.sim.backend import BackendKind
 from mbd.sim.result import SimResult
+from mbd.sim.rollout import CASADI
 from mbd.sim.scenario import Scenario, check_mass
-from mbd.sim.signals import Signals
+from mbd.sim.signals import Signals, signals
 from mbd.sim.simulator import Simulator
+from mbd.sim.values import flight_values
 
 
 @lru_cache(maxsize=None)
-def _simulator(plant: str, controller: str, backend: str, switches: tuple) -> Simulator:
+def _simulator(plant: str, controller: str, backend: BackendKind, switches: tuple) -> Simulator:
     return Simulator(plant, controller, dict(switches), backend=backend)
 
 
-def simulator(plant: str = "truth", controller: str = "tde", backend: str = "casadi",
+def simulator(plant: str = "truth", controller: str = "tde", backend: BackendKind = CASADI,
               values: Mapping[str, float] | None = None) -> Simulator:
-    """One compiled simulator per (plant, controller, backend, switch set), built on first use."""
+    """One compiled simulator per (plant, controller, backend, switch set of ``values``), built on first use."""
     sp = space(controller)
     sw = tuple(sorted((k, int(v)) for k, v in (values or {}).items()
                       if k in sp.table and sp.table[k].kind == "switch"))
     return _simulator(plant, controller, backend, sw)
-
-
-def scenario_values(sc: Scenario, values: Mapping[str, float], controller: str) -> dict[str, float]:
-    """``values`` with the scenario's ``plant_overrides`` applied to the truth plant (and checked)."""
-    out = dict(values)
-    sp = space(controller)
-    for k, v in sc.data.get("plant_overrides", {}).items():
-        out[f"{TRUTH}.{k}"] = sp.parse(f"{TRUTH}.{k}", v, f"scenario '{sc.name}' plant_overrides")
-    return out
 
 
 def check_setups(flights: Iterable[Scenario], values: Mapping[str, Mapping[str, float]]) -> None:
@@ -50,38 +45,9 @@ def check_setups(flights: Iterable[Scenario], values: Mapping[str, Mapping[str, 
     that is valid with the vehicle file can still be impossible with ``--set truth.m`` (total mass)."""
     for sc in flights:
         where = str(sc.path) if sc.path else f"scenario '{sc.name}'"
-        for c, vals in values.items():
-            m = scenario_values(sc, vals, c)[f"{TRUTH}.m"]
+        for vals in values.values():
+            m = flight_values(vals, sc)[f"{TRUTH}.m"]
             check_mass(sc, m, f"{where} (with truth.m = {m:g} kg)")
-
-
-def apply_overrides(values: dict[str, dict[str, float]], assignments: Mapping[str, str],
-                    where: str = "--set") -> None:
-    """Apply ``key=value`` text to the values of each controller that has the key (truth.* and
-    nominal.* go to all); a key no controller has is an error naming the nearest known keys."""
-    spaces = {c: space(c) for c in values}
-    for key, text in assignments.items():
-        takers = [c for c, sp in spaces.items() if key in sp.table]
-        if not takers:
-            for sp in spaces.values():
-                if key in sp.model_refs:
-                    sp.param(key, where)   # raises, naming the nominal key to set instead
-            raise unknown_key(where, key, {k for sp in spaces.values() for k in sp.table})
-        for c in takers:
-            values[c][key] = spaces[c].parse(key, text, where)
-
-
-def controller_values(controllers: Iterable[str], variant: str = "refined", nominal_file=None,
-                      overrides: Mapping[str, str] | None = None) -> dict[str, dict[str, float]]:
-    """Every controller's values: files, variant, then ``overrides`` (``--set``)."""
-    vehicle = load_vehicle()
-    nominal = load_nominal(nominal_file, vehicle)
-    out = {c: default_values(c, variant, vehicle, nominal) for c in controllers}
-    for c in out:
-        if c not in CONTROLLERS:
-            raise unknown_key("--controller", c, CONTROLLERS)
-    apply_overrides(out, overrides or {})
-    return out
 
 
 def model_record(values: Mapping[str, float]) -> dict:
@@ -99,10 +65,13 @@ class FlightRun:
     """
 
     def __init__(self, sc: Scenario, controller: str, values: Mapping[str, float], plant: str = "truth",
-                 backend: str = "casadi", seed: int | None = None):
+                 backend: BackendKind = CASADI, seed: int | None = None, sim: Simulator | None = None):
+        """``values``: the run's values of ``controller`` (mbd.sim.values.controller_values); the flight
+        flies ``flight_values(values, sc)`` on the cached simulator of its switch set, or on ``sim``."""
         self.sc, self.controller = sc, controller
-        self.values = scenario_values(sc, values, controller)
-        self.sim = sim = simulator(plant, controller, backend, self.values)
+        self.seed = sc.seed if seed is None else seed
+        self.values = flight_values(values, sc)
+        self.sim = sim = sim or simulator(plant, controller, backend, self.values)
         self.signals = Signals(sc, sim.loop.exo.names, sim.loop.dt, seed)
         self.params = sim.param_vector(self.values)
         self.x0 = sim.initial_state(self.values, sc.start_position, sc.start_yaw)
@@ -112,9 +81,14 @@ class FlightRun:
         if self.n_samples == 0:
             raise ModelError(f"scenario '{sc.name}' is shorter than one log interval")
         self.final_state, self.run_s = None, 0.0
-        self.meta = dict(scenario=sc.name, controller=controller, plant=plant, backend=backend,
-                         seed=sc.seed if seed is None else seed, model=model_record(self.values),
+        self.meta = dict(scenario=sc.name, controller=controller, plant=sim.plant_kind, backend=sim.backend.name,
+                         seed=self.seed, model=model_record(self.values),
                          switches={k: sim.space.table[k].choice(v) for k, v in sim.switches.items()})
+
+    def exo(self) -> np.ndarray:
+        """The whole flight's exogenous inputs at once (for flights flown in one call), made afresh: the
+        same rows ``chunks()`` flies."""
+        return signals(self.sc, self.signals.names, self.signals.dt, self.seed)
 
     def chunks(self, progress=None):
         sim, loop, gen = self.sim, self.sim.loop, self.signals
@@ -144,7 +118,7 @@ class FlightRun:
         return res
 
 
-def fly(sc: Scenario, controller: str, values: Mapping[str, float], plant: str = "truth", backend: str = "casadi",
-        seed: int | None = None, progress=None) -> SimResult:
+def fly(sc: Scenario, controller: str, values: Mapping[str, float], plant: str = "truth",
+        backend: BackendKind = CASADI, seed: int | None = None, progress=None) -> SimResult:
     """Fly one scenario, the whole log in memory (``FlightRun`` streams it)."""
     return FlightRun(sc, controller, values, plant, backend, seed).result(progress)

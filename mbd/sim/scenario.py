@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -20,7 +20,7 @@ import numpy as np
 import mbd.models
 from mbd.core.errors import ModelError, shown
 from mbd.core.paramfile import read_toml
-from mbd.core.paramset import TRUTH, ParamSpace
+from mbd.core.paramset import TRUTH, ParamSpace, section
 from mbd.models.common import ACC_RANGE_M_S2, POS_RANGE_M, VEL_RANGE_M_S
 from mbd.models.parameters import load_vehicle
 from mbd.models.vehicle import VEHICLE, VEHICLE_PARAMS
@@ -75,7 +75,7 @@ SCHEMA: dict[str, Any] = {
     "metrics": {"window_s": _vec(2, 0.0, 3600.0, "s"), "fault_metrics": bool, "track_loss_m": ("num", 0.01, 1000.0),
                 "settle_pos_m": ("num", 0.001, 100.0), "settle_vel_m_s": ("num", 0.001, 100.0)},
     "sweep": {"motor_off_s": "numlist"},
-    # what is written of the flight (mbd.app.record.LogSpec); rate and names are checked against the loop's log
+    # what is written of the flight (mbd.app.writers.npz.LogSpec); rate and names are checked against the loop's log
     "log": {"rate_hz": ("num", 0.001, 400.0), "signals": "names"},
 }
 
@@ -201,6 +201,14 @@ class Scenario:
     path: Path | None = None
     duration_s: float = 10.0
     seed: int = 0
+    # the truth plant's values of [plant_overrides] by qualified key (truth.<p>), parsed and checked once
+    # at load (parse_scenario); a flight's values take them over the run's (mbd.sim.values)
+    plant_overrides: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.data.get("plant_overrides") and not self.plant_overrides:
+            raise ValueError(f"scenario '{self.name}': made without its parsed plant_overrides (use parse_scenario "
+                             f"or dataclasses.replace of a loaded scenario)")
 
     def get(self, section: str, key: str, default=None):
         return self.data.get(section, {}).get(key, default)
@@ -227,7 +235,7 @@ class Scenario:
         if not self.faults:
             raise ModelError(f"scenario '{self.name}': a sweep needs a [[motor_fault]] to vary")
         data["motor_fault"] = [dict(self.faults[0], duration_s=float(off_s))] + self.faults[1:]
-        return Scenario(f"{self.name}@{off_s:g}s", self.title, data, self.path, self.duration_s, self.seed)
+        return replace(self, name=f"{self.name}@{off_s:g}s", data=data)
 
 
 def parse_scenario(data: dict, where: str) -> Scenario:
@@ -242,16 +250,18 @@ def parse_scenario(data: dict, where: str) -> Scenario:
             _bad(where, f"missing key '{req}'")
     for k, v in data.items():
         _check_value(f"{where}: {k}", SCHEMA[k], v)
+    overrides = {f"{TRUTH}.{k}": _TRUTH_SPACE.parse(f"{TRUTH}.{k}", v, f"{where}: plant_overrides")
+                 for k, v in data.get("plant_overrides", {}).items()}     # checked: known key, unit range
     sc = Scenario(data["name"], data.get("title", data["name"]), data, None,
-                  float(data["duration_s"]), int(data.get("seed", 0)))
+                  float(data["duration_s"]), int(data.get("seed", 0)), overrides)
     _check_setup(sc, where)
     return sc
 
 
 def _check_setup(sc: Scenario, where: str) -> None:
     """What the schema cannot see: events inside the flight, a metrics window that holds samples, a
-    sweep with a fault to vary, a reference the controllers accept, a truth plant that exists, a
-    positive total mass at every instant."""
+    sweep with a fault to vary, a reference the controllers accept, a positive total mass at every
+    instant."""
     data, T = sc.data, sc.duration_s
     ref = data.get("reference", {})
     if ref.get("kind") == "steps" and not ref.get("steps"):
@@ -273,8 +283,7 @@ def _check_setup(sc: Scenario, where: str) -> None:
     if "sweep" in data and not sc.faults:
         _bad(f"{where}: sweep", "a sweep varies the first [[motor_fault]]'s duration_s: add a [[motor_fault]]")
     _check_reference(sc, where)
-    truth = truth_values(sc, where)
-    check_mass(sc, truth["m"], where)
+    check_mass(sc, truth_values(sc)["m"], where)
 
 
 def _check_reference(sc: Scenario, where: str) -> None:
@@ -297,14 +306,9 @@ def _vehicle() -> tuple:
     return tuple(sorted(load_vehicle().items()))
 
 
-def truth_values(sc: Scenario, where: str | None = None) -> dict[str, float]:
-    """The truth plant of ``sc`` by plain name: the vehicle file with the scenario's ``plant_overrides``
-    (each checked against the truth-plant table: known key, unit range)."""
-    where = where or (str(sc.path) if sc.path else f"scenario '{sc.name}'")
-    out = dict(_vehicle())
-    for k, v in sc.data.get("plant_overrides", {}).items():
-        out[k] = _TRUTH_SPACE.parse(f"{TRUTH}.{k}", v, f"{where}: plant_overrides")
-    return out
+def truth_values(sc: Scenario) -> dict[str, float]:
+    """The truth plant of ``sc`` by plain name: the vehicle file with the scenario's ``plant_overrides``."""
+    return dict(_vehicle()) | section(sc.plant_overrides, TRUTH)
 
 
 def check_mass(sc: Scenario, m_kg: float, where: str) -> None:

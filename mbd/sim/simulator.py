@@ -2,7 +2,8 @@
 
 ``Simulator`` folds the controller's switches (they are fixed per simulator:
 a new switch set is a new, cached, compiled model), composes the loop, and
-hands it to a backend (mbd.sim.backends) by name. Gains, limits, the nominal
+hands it to the backend it is given (mbd.sim.backend: the interface; the
+caller chooses, the CasADi rollout by default). Gains, limits, the nominal
 model and the truth plant's values are a runtime input (the parameter
 vector), so tuning and campaigns never recompile. The simulator holds no
 physics of its own: the initial trim comes from the plant model.
@@ -20,8 +21,9 @@ from mbd.core.paramset import TRUTH, section, switches_of, vector
 from mbd.models.controllers import CONTROLLERS, TICK_S
 from mbd.models.parameters import space
 from mbd.models.vehicle import PLANTS
-from mbd.sim import backends
+from mbd.sim.backend import BackendKind
 from mbd.sim.result import SimResult
+from mbd.sim.rollout import CASADI
 
 
 class Simulator:
@@ -31,11 +33,13 @@ class Simulator:
     """
 
     def __init__(self, plant: str = "truth", controller: str = "tde", switches: Mapping | None = None,
-                 backend: str = "casadi", chunk_s: float = 5.0):
+                 backend: BackendKind = CASADI, chunk_s: float = 5.0):
         if plant not in PLANTS:
             raise ModelError(f"unknown plant '{plant}' (allowed: {', '.join(PLANTS)})")
         if controller not in CONTROLLERS:
             raise ModelError(f"unknown controller '{controller}' (allowed: {', '.join(CONTROLLERS)})")
+        if not isinstance(backend, BackendKind):
+            raise TypeError(f"backend={backend!r}: a BackendKind (mbd.backends.get(name) gives one by name)")
         self.plant_kind, self.controller, self.chunk_s = plant, controller, chunk_s
         self.space = space(controller)
         raw = CONTROLLERS[controller].blocks()
@@ -47,7 +51,7 @@ class Simulator:
         self.switches = {f"{b.name}.{n}": v for b in self.blocks for n, v in b.folded}
         self.plant = PLANTS[plant]()
         self.loop: ClosedLoop = compose(self.plant, self.blocks, TICK_S)
-        self.backend = backends.create(backend, self)
+        self.backend = backend(self)
 
     @property
     def tag(self) -> str:
@@ -93,8 +97,8 @@ class Simulator:
         return self.backend.run(np.ascontiguousarray(exo, dtype=np.float64), params, x0, progress)
 
     def record(self, exo: np.ndarray, params: np.ndarray, x0: np.ndarray):
-        """Fly on generated code and record, per tick, the controller's inputs and outputs
-        (see mbd.sim.backends.generated_c)."""
+        """Fly on generated code and record, per tick, the controller's inputs and outputs (a backend
+        with ``record``: mbd.backends.generated_c)."""
         rec = getattr(self.backend, "record", None)
         if rec is None:
             raise ModelError(f"record() needs a generated-code backend (c or c-float), not {self.backend.name}")

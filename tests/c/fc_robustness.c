@@ -16,18 +16,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define STR_(x) #x
-#define STR(x) STR_(x)
-#define CAT_(a, b) a##b
-#define CAT(a, b) CAT_(a, b)
-#define F(name) CAT(FC, CAT(_, name))
-#include STR(FC.h)
-
-typedef F(real) real_t;
-typedef F(inputs_t) inputs_t;
-typedef F(outputs_t) outputs_t;
-typedef F(params_t) params_t;
-typedef F(t) fc_t;
+#include "../../codegen/firmware/fc_prefix.h"   /* the controller -DFC names, its types */
 
 static long n_pass = 0, n_fail = 0;
 #define CHECK(cond, ...) do { if (cond) { n_pass++; } else { n_fail++; if (n_fail < 20) { \

@@ -15,9 +15,11 @@ from pathlib import Path
 
 from mbd.app.campaign import store
 from mbd.app.campaign.engine import RESULTS, central_rows, dask_client, fly_batches
-from mbd.app.jsonio import write_json
+from mbd.app.campaign.fingerprint import campaign_key, fingerprint
+from mbd.app.campaign.worker import warm_up
+from mbd.app.writers.jsonio import write_json
 from mbd.core.errors import ModelError
-from mbd.sim.campaign import campaign_key, design, fingerprint, load_campaign, warm_up
+from mbd.sim.campaign import design, load_campaign
 
 BENCH_DRAWS = 128
 

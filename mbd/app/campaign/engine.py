@@ -3,10 +3,10 @@
 By default a ``LocalCluster`` with one single-threaded worker process per core;
 ``scheduler="tcp://HOST:8786"`` runs the same campaign on an existing Dask
 cluster (dask-jobqueue, Kubernetes, SSH ...). The client validates the
-campaign, samples the whole design once, compiles the models (for their
-hashes) and flies the central draw to learn the row layout; each task flies
-one batch of draws (every scenario with every controller) through the
-compiled rollout and returns its rows; the client writes each finished batch
+campaign, samples the whole design once, compiles the models, takes the
+fingerprint of what rows depend on (fingerprint.py) and flies the central draw
+to learn the row layout; each task (worker.py) flies one batch of draws (every
+scenario with every controller) through the compiled rollout and returns its rows; the client writes each finished batch
 as one Parquet file, atomically. Rows depend only on the campaign and the draw
 index, so the number of workers and the order tasks finish in change nothing.
 A worker that dies loses its task to another worker (Dask reschedules it);
@@ -28,21 +28,14 @@ from typing import Callable
 import numpy as np
 
 from mbd.app.campaign import store
-from mbd.app.jsonio import write_json
+from mbd.app.campaign.fingerprint import campaign_key, fingerprint
+from mbd.app.campaign.worker import BatchJob, compile_models, run_batch, warm_up
+from mbd.app.writers.jsonio import write_json
 from mbd.core.errors import ModelError
-from mbd.sim.campaign import (
-    BatchJob,
-    Campaign,
-    campaign_key,
-    design,
-    fingerprint,
-    fly_draw,
-    load_campaign,
-    run_batch,
-    warm_up,
-)
+from mbd.core.paths import results_dir
+from mbd.sim.campaign import Campaign, design, fly_draw, load_campaign
 
-RESULTS = Path("results/campaign")
+RESULTS = results_dir("campaign")
 
 
 class Progress:
@@ -196,8 +189,9 @@ def fly_batches(client, c: Campaign, fp: dict, key: str, u: np.ndarray, schema, 
 def prepare_campaign(c: Campaign, out: Path | None):
     """Compile, hash, sample and probe; then (only then) the output folder. Returns what the run needs."""
     t0 = time.perf_counter()
-    fp = fingerprint(c)
+    compile_models(c)
     compile_s = time.perf_counter() - t0
+    fp = fingerprint(c)
     key = campaign_key(c, fp)
     u = design(c)
     central = central_rows(c)

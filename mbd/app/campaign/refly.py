@@ -17,10 +17,11 @@ import pyarrow.parquet as pq
 
 from mbd.app.campaign import store
 from mbd.app.campaign.engine import read_campaign_json
-from mbd.app.jsonio import dumps
+from mbd.app.campaign.fingerprint import campaign_key, fingerprint
+from mbd.app.writers.jsonio import dumps
 from mbd.core.errors import ModelError
 from mbd.core.fsutil import swap_in, temp_dir_beside
-from mbd.sim.campaign import campaign_key, design, fingerprint, fly_draw, parse_campaign
+from mbd.sim.campaign import design, fly_draw, parse_campaign
 
 
 def _same(a, b) -> bool:
@@ -62,7 +63,7 @@ def run_refly(results: Path, draw: int, scenario: str, controllers=None, out: Pa
     stored = stored_rows(results, draw, scenario, c.batch)
     rows, flown = fly_draw(c, draw, design(c)[draw], scenarios=[scenario], controllers=ctrls, keep=True)
     out = Path(out) if out else results / "refly" / f"draw{draw}_{scenario}"
-    from mbd.app.record import write_npz
+    from mbd.app.writers.npz import write_npz
     tmp = temp_dir_beside(out)
     diffs: dict[str, list] = {}
     try:
@@ -79,7 +80,7 @@ def run_refly(results: Path, draw: int, scenario: str, controllers=None, out: Pa
                 write_npz(tmp / f"{scenario}_{ctrl}.npz", res)
         runs = {ctrl: flown[(scenario, ctrl)][1] for ctrl in ctrls if (scenario, ctrl) in flown}
         if make_plots and runs:
-            from mbd.app import plots
+            from mbd.app.writers import plots
             sc = flown[(scenario, next(iter(runs)))][0]
             plots.experiment_figure(sc, runs, tmp / "plots" / f"{scenario}.png", attitude=True)
         (tmp / "rows.json").write_text(dumps({"draw": draw, "scenario": scenario, "rows": rows,

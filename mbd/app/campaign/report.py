@@ -29,7 +29,7 @@ import numpy as np
 import pyarrow as pa
 
 from mbd.app.campaign.frame import Frame
-from mbd.app.jsonio import write_json
+from mbd.app.writers.jsonio import write_json
 from mbd.core.fsutil import atomic_write_text, swap_in, temp_dir_beside
 from mbd.models.controllers import CONTROLLERS
 from mbd.sim.campaign import HIGHER_IS_BETTER, Campaign

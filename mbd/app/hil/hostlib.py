@@ -1,4 +1,4 @@
-"""ctypes wrappers of the host programs of codegen/target/hil/build.py: plant stepper, firmware link
+"""ctypes wrappers of the host programs of codegen/firmware/hil/build.py: plant stepper, firmware link
 logic (shadow), the reference closed loop with the target's libm."""
 from __future__ import annotations
 

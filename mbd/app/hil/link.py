@@ -13,7 +13,7 @@ import subprocess
 import time
 from pathlib import Path
 
-from mbd.codegen.target.toolchain import QEMU, QEMU_ARGS
+from mbd.codegen.firmware.toolchain import QEMU, QEMU_ARGS
 
 ANSWER_TIMEOUT_S = 60.0    # no answer for this long: the firmware hangs (a lockstep step takes milliseconds)
 

@@ -18,8 +18,8 @@ import numpy as np
 from mbd.app.hil.faults import Injector, LinkFaults
 from mbd.app.hil.hostlib import Plant, Shadow
 from mbd.app.hil.link import FirmwareError, Link, link_cpu, pinned, wall
-from mbd.codegen.target.hil.build import Programs
-from mbd.codegen.target.hil.wire import TICK_FLAGS, fixed_value
+from mbd.codegen.firmware.hil.build import Programs
+from mbd.codegen.firmware.hil.wire import TICK_FLAGS, fixed_value
 from mbd.sim.flights import FlightRun
 from mbd.sim.signals import Signals
 

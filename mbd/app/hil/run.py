@@ -9,39 +9,43 @@ folder is swapped in whole (mbd.core.fsutil), so an interrupted run leaves the p
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from mbd.app import plots
+from mbd import backends
 from mbd.app.hil import checks
 from mbd.app.hil.faults import LinkFaults
 from mbd.app.hil.hostlib import reference_flight
 from mbd.app.hil.lockstep import flight_exo, fly
-from mbd.app.jsonio import dumps
 from mbd.app.pil.compare import budgets
-from mbd.app.record import LogSpec, record
+from mbd.app.writers import plots
+from mbd.app.writers.jsonio import dumps
+from mbd.app.writers.npz import LogSpec, record
+from mbd.codegen.firmware.hil.build import FAILSAFE_AFTER_S, FAILSAFE_THRUST_N, build
+from mbd.codegen.firmware.program import build_host, newlib_host
+from mbd.codegen.firmware.replay import run_host
+from mbd.codegen.firmware.toolchain import require
 from mbd.codegen.generate import committed
-from mbd.codegen.render import ROOT
-from mbd.codegen.target.hil.build import FAILSAFE_AFTER_S, FAILSAFE_THRUST_N, build
-from mbd.codegen.target.program import build_host, newlib_host
-from mbd.codegen.target.replay import run_host
-from mbd.codegen.target.toolchain import require
 from mbd.core.errors import ModelError, unknown_key
 from mbd.core.fsutil import check_out, discard, swap_in, temp_dir_beside
+from mbd.core.paths import build_dir as build_folder
+from mbd.core.paths import results_dir
 from mbd.models.controllers import CONTROLLERS
-from mbd.sim.flights import FlightRun, controller_values
+from mbd.sim.flights import FlightRun
 from mbd.sim.scenario import Scenario, list_scenarios, load_scenario
+from mbd.sim.values import controller_values
 
 SCENARIOS = ("hover_gusts", "crash_recovery")
-BUILD = ROOT / "build" / "hil"
+BUILD = build_folder("hil")
 
 
 class HilRun(FlightRun):
     """A FlightRun whose log comes from the HIL flight (for the SIL's metrics, NPZ writer and plots)."""
 
     def __init__(self, sc, controller, values, seed, progs, workdir, faults, ticks):
-        super().__init__(sc, controller, values, "truth", "c-float", seed)
+        super().__init__(sc, controller, values, "truth", backends.get("c-float"), seed)
         self.progs, self.workdir, self.faults, self.ticks = progs, workdir, faults, ticks
         self.flight = None
         self.meta["backend"] = "hil (QEMU netduinoplus2, MAVLink 2 lockstep)"
@@ -58,7 +62,7 @@ class HilRun(FlightRun):
 def shortened(sc: Scenario, seconds: float | None) -> Scenario:
     if seconds is None or seconds >= sc.duration_s:
         return sc
-    return Scenario(sc.name, sc.title, sc.data, sc.path, float(seconds), sc.seed)
+    return replace(sc, duration_s=float(seconds))
 
 
 def check_args(scenarios, controllers, seconds) -> list[Scenario]:
@@ -163,7 +167,7 @@ def failures(d: dict) -> list[str]:
     return bad
 
 
-def run_hil(scenarios=SCENARIOS, controllers=("tde", "pid"), seed: int | None = None, out: Path = Path("results/hil"),
+def run_hil(scenarios=SCENARIOS, controllers=("tde", "pid"), seed: int | None = None, out: Path = results_dir("hil"),
             faults: LinkFaults = LinkFaults(), seconds: float | None = None, make_plots: bool = True,
             build_dir: Path = BUILD, echo=print) -> dict:
     flights = [shortened(sc, seconds) for sc in check_args(scenarios, controllers, seconds)]

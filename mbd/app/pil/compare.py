@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from mbd.app.pil.records import Controller, Record
-from mbd.codegen.target.replay import Output
+from mbd.codegen.firmware.replay import Output
 from mbd.core.schedule import Schedule
 
 CPU_HZ = 168_000_000

@@ -12,12 +12,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mbd import backends
 from mbd.codegen.description import ControllerDesc
 from mbd.codegen.generate import Tree
-from mbd.sim.flights import controller_values, scenario_values
-from mbd.sim.scenario import load_scenario
-from mbd.sim.signals import signals
-from mbd.sim.simulator import Simulator
+from mbd.sim.flights import FlightRun
+from mbd.sim.scenario import Scenario, load_scenario
+from mbd.sim.values import controller_values
 
 
 @dataclass
@@ -56,21 +56,20 @@ class Record:
     corrupted: list = field(default_factory=list)  # (tick, input name, value) for corrupted records
 
 
-def record(ctrl: Controller, scenario: str, seconds: float) -> Record:
-    """Fly ``scenario`` in the SIL on the generated float controller and record its inputs per tick."""
-    sc = load_scenario(scenario)
-    sim = Simulator("truth", ctrl.name, backend="c-float")
-    vals = scenario_values(sc, controller_values((ctrl.name,))[ctrl.name], ctrl.name)
-    exo = signals(sc, sim.loop.exo.names, sim.loop.dt)
+def record(ctrl: Controller, scenario: str | Scenario, seconds: float, values: dict | None = None) -> Record:
+    """Fly ``scenario`` in the SIL on the generated float controller and record its inputs per tick
+    (``values``: the run's values of the controller, default the committed files)."""
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    values = values if values is not None else controller_values((ctrl.name,))[ctrl.name]
+    run = FlightRun(sc, ctrl.name, values, backend=backends.get("c-float"))
+    sim, exo = run.sim, run.exo()
     n = round(seconds / sim.loop.dt)
     if n > exo.shape[0]:
-        raise ValueError(f"{scenario} lasts {exo.shape[0] * sim.loop.dt:g} s, less than {seconds:g} s")
-    p = sim.param_vector(vals)
-    x0 = sim.initial_state(vals, sc.start_position, sc.start_yaw)
-    _, rec_in, rec_out = sim.record(np.ascontiguousarray(exo[:n]), p, x0)
+        raise ValueError(f"{sc.name} lasts {exo.shape[0] * sim.loop.dt:g} s, less than {seconds:g} s")
+    _, rec_in, rec_out = sim.record(np.ascontiguousarray(exo[:n]), run.params, run.x0)
     if rec_in.shape[1] != len(ctrl.inputs) or rec_out.shape[1] != len(ctrl.outputs) + 1:
         raise RuntimeError("recorded signals do not match the description")
-    return Record(scenario, rec_in.astype(np.float32), rec_out[:, :-1].astype(np.float32),
+    return Record(sc.name, rec_in.astype(np.float32), rec_out[:, :-1].astype(np.float32),
                   rec_out[:, -1].astype(np.int32))
 
 

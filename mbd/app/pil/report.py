@@ -1,7 +1,7 @@
 """The PIL report (build/pil/REPORT.md) and the list of checks that did not pass."""
 from __future__ import annotations
 
-from mbd.codegen.target.toolchain import QEMU
+from mbd.codegen.firmware.toolchain import QEMU
 
 SHARE_LIMIT = 0.02   # share of a loop's budget a step may take
 
@@ -11,6 +11,16 @@ def _pct(x):
 
 
 def render(rep: dict) -> str:
+    L = _intro(rep)
+    for c in rep["controllers"].values():
+        L += _counts(c)
+        L += _categories(rep, c)
+        L += _comparisons(rep["tolerances"], c)
+    return "\n".join(L) + "\n"
+
+
+def _intro(rep: dict) -> list[str]:
+    """The target, the tools, the budgets, what the categories are, the host build of the target's libm."""
     L = ["# Processor-in-the-loop on an emulated STM32F405 (`make pil`)", "",
          f"Target: QEMU `netduinoplus2` (STM32F405, Cortex-M4F), {rep['qemu']}  ",
          f"Run: `{QEMU} {' '.join(rep['qemu_args'])} -kernel pil.elf`  ",
@@ -38,73 +48,87 @@ def render(rep: dict) -> str:
                  if any(o.startswith("ef_sqrt") for o in other) else "") + ".", ""]
     else:
         L += [f"Host build with the target's libm: not run ({rep['newlib_host_missing']})", ""]
-    tol = rep["tolerances"]
-    for c in rep["controllers"].values():
-        s = c["symbols"]
-        L += [f"## {c['prefix']} ({c['attitude_loop']} = attitude, {c['position_loop']} = position)", "",
-              (f"Program `{c['elf']}`: text {s['size']['text']} B, data {s['size']['data']} B, "
-               f"bss {s['size']['bss']} B; "
-              f"{s['symbols']} symbols, double-precision helpers (`__aeabi_d*`): "
-              f"{', '.join(s['double_helpers']) or 'none'}; allocator: {', '.join(s['allocator']) or 'none'}."), "",
-              ("| record | ticks | QEMU s | attitude tick (max) | position tick (max) | both (max) | worst tick "
-              "| attitude / 400 Hz | position / 250 Hz | worst / 400 Hz | CPU load | repeat identical | stack B |"),
-              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|"]
-        for rn, r in c["records"].items():
-            k = r["counts"]
-            rep_id = r.get("repeat_identical")
-            L.append(f"| {rn} | {r['ticks']} | {r['qemu_wall_s']:.2f} | {k['attitude_step']['tick_max']} | "
-                     f"{k['position_step']['tick_max']} | {k['per_kind']['both']['max']} | "
-                     f"{k['worst_tick']['instructions']} (tick {k['worst_tick']['tick']}) | "
-                     f"{_pct(k['attitude_step']['share_of_400Hz_budget'])} | "
-                     f"{_pct(k['position_step']['share_of_250Hz_budget'])} | "
-                     f"{_pct(k['worst_tick']['share_of_400Hz_budget'])} | {_pct(k['load']['share_of_cpu'])} | "
-                     f"{'yes' if rep_id and all(rep_id.values()) else 'NO' if rep_id else '-'} | {r['stack_bytes']} |")
-        r0 = next(iter(c["records"].values()))
-        k = r0["counts"]["per_kind"]
-        for rn, r in c["records"].items():
-            if r.get("corrupted"):
-                continue
-            L += ["", f"Where the instructions of the worst tick of each kind go ({rn}; from the profiling build, "
-                  "see below):", "", "| tick kind | tick | instructions | float math calls | loop arithmetic | "
-                  "tick wrapper | share of its loop's budget |", "|---|---:|---:|---|---:|---:|---:|"]
-            for kind, v in r["categories"].items():
-                math = ", ".join(f"{f} {m['calls']}x = {m['instructions']}" for f, m in sorted(v["math"].items()))
-                budget = {"attitude": rep["budget_cycles"]["attitude"], "position": rep["budget_cycles"]["position"],
-                          "both": rep["budget_cycles"]["attitude"], "idle": rep["tick_budget_cycles"]}[kind]
-                L.append(f"| {kind} | {v['tick']} | {v['total']} | {math or '-'} (total {v['math_total']}) | "
-                         f"{v['step']} | {v['wrapper']} | {_pct(v['total'] / budget)} |")
-            break
-        L += ["", ("Stack B: high-water mark of the whole program on the target (startup, replay loop, controller, "
-              "libm, semihosting), from the paint pattern of startup.c."), "",
-              f"Per tick kind ({next(iter(c['records']))}): " + "; ".join(
-            f"{kind} {v['ticks']} ticks, {v['min']}..{v['max']} instructions (median {v['median']:g})"
-            for kind, v in k.items()), ""]
-        L += [("| record | vs host, same libm (4 ulp or 1e-6 rel) | vs host, glibc (4 ulp or "
-              f"{tol['glibc_of_full_scale']:g} of full scale) | vs double controller (4 ulp or "
-              f"{tol['double_of_full_scale']:g} FS; motors {tol['double_motor_of_F_max']:g} F_max) | status |"),
-              "|---|---|---|---|---|"]
-        for rn, r in c["records"].items():
-            a = r.get("vs_host_same_libm")
-            sa = ("not run" if a is None else
-                  ("bit-identical" if a["bit_identical"] else f"max {a['max_ulp']} ulp") + f", {a['outside']} outside")
-            g, d = r["vs_host_glibc"], r["vs_double"]
-            sg = f"max {g['max_ulp']} ulp, {g['max_of_full_scale']:.1e} FS, {g['outside']} outside"
-            sd = (f"max {d['max_of_full_scale']:.1e} FS, set-point angles {d['max_setpoint_angle_deg']:.1e} deg, "
-                  f"{d['outside']} outside")
-            st = "same" if (a is None or a["status_equal"]) and g["status_equal"] else "DIFFER"
-            L.append(f"| {rn} | {sa} | {sg} | {sd} | {st} (host same libm, glibc) |")
-        for rn, r in c["records"].items():
-            if "safe" in r:
-                sf = r["safe"]
-                L += ["", (f"Corrupted record `{rn}`: {sf['invalid_ticks']} ticks with an invalid input "
-                      f"({len(r['corrupted'])} corruptions: NaN, +-Inf, +-1e30, +-3.4e38, 1e6, and extreme valid "
-                      f"values); refused exactly there: {sf['refused_exactly_there']}; outputs held: "
-                      f"{sf['outputs_held']}; all finite: {sf['all_finite']}; motors in [0, F_max]: "
-                      f"{sf['motors_in_range']}; status counts {sf['status_counts']}.")]
-        L += ["", "The simulator's record replays on the host bit for bit: " + ", ".join(
-            f"{rn} {r['host_replays_sim_record']}" for rn, r in c["records"].items() if "host_replays_sim_record" in r),
-            ""]
-    return "\n".join(L) + "\n"
+    return L
+
+
+def _counts(c: dict) -> list[str]:
+    """A controller's program and its instructions per tick, record by record."""
+    s = c["symbols"]
+    L = [f"## {c['prefix']} ({c['attitude_loop']} = attitude, {c['position_loop']} = position)", "",
+         (f"Program `{c['elf']}`: text {s['size']['text']} B, data {s['size']['data']} B, "
+          f"bss {s['size']['bss']} B; "
+          f"{s['symbols']} symbols, double-precision helpers (`__aeabi_d*`): "
+          f"{', '.join(s['double_helpers']) or 'none'}; allocator: {', '.join(s['allocator']) or 'none'}."), "",
+         ("| record | ticks | QEMU s | attitude tick (max) | position tick (max) | both (max) | worst tick "
+          "| attitude / 400 Hz | position / 250 Hz | worst / 400 Hz | CPU load | repeat identical | stack B |"),
+         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|"]
+    for rn, r in c["records"].items():
+        k = r["counts"]
+        rep_id = r.get("repeat_identical")
+        L.append(f"| {rn} | {r['ticks']} | {r['qemu_wall_s']:.2f} | {k['attitude_step']['tick_max']} | "
+                 f"{k['position_step']['tick_max']} | {k['per_kind']['both']['max']} | "
+                 f"{k['worst_tick']['instructions']} (tick {k['worst_tick']['tick']}) | "
+                 f"{_pct(k['attitude_step']['share_of_400Hz_budget'])} | "
+                 f"{_pct(k['position_step']['share_of_250Hz_budget'])} | "
+                 f"{_pct(k['worst_tick']['share_of_400Hz_budget'])} | {_pct(k['load']['share_of_cpu'])} | "
+                 f"{'yes' if rep_id and all(rep_id.values()) else 'NO' if rep_id else '-'} | {r['stack_bytes']} |")
+    return L
+
+
+def _categories(rep: dict, c: dict) -> list[str]:
+    """Where the worst tick of each kind spends its instructions (the first record that is not corrupted),
+    the stack, and the ticks of each kind."""
+    L = []
+    k = next(iter(c["records"].values()))["counts"]["per_kind"]
+    for rn, r in c["records"].items():
+        if r.get("corrupted"):
+            continue
+        L += ["", f"Where the instructions of the worst tick of each kind go ({rn}; from the profiling build, "
+              "see below):", "", "| tick kind | tick | instructions | float math calls | loop arithmetic | "
+              "tick wrapper | share of its loop's budget |", "|---|---:|---:|---|---:|---:|---:|"]
+        for kind, v in r["categories"].items():
+            math = ", ".join(f"{f} {m['calls']}x = {m['instructions']}" for f, m in sorted(v["math"].items()))
+            budget = {"attitude": rep["budget_cycles"]["attitude"], "position": rep["budget_cycles"]["position"],
+                      "both": rep["budget_cycles"]["attitude"], "idle": rep["tick_budget_cycles"]}[kind]
+            L.append(f"| {kind} | {v['tick']} | {v['total']} | {math or '-'} (total {v['math_total']}) | "
+                     f"{v['step']} | {v['wrapper']} | {_pct(v['total'] / budget)} |")
+        break
+    L += ["", ("Stack B: high-water mark of the whole program on the target (startup, replay loop, controller, "
+          "libm, semihosting), from the paint pattern of startup.c."), "",
+          f"Per tick kind ({next(iter(c['records']))}): " + "; ".join(
+        f"{kind} {v['ticks']} ticks, {v['min']}..{v['max']} instructions (median {v['median']:g})"
+        for kind, v in k.items()), ""]
+    return L
+
+
+def _comparisons(tol: dict, c: dict) -> list[str]:
+    """The outputs against the host builds and the double controller; the corrupted record; the replay."""
+    L = [("| record | vs host, same libm (4 ulp or 1e-6 rel) | vs host, glibc (4 ulp or "
+          f"{tol['glibc_of_full_scale']:g} of full scale) | vs double controller (4 ulp or "
+          f"{tol['double_of_full_scale']:g} FS; motors {tol['double_motor_of_F_max']:g} F_max) | status |"),
+         "|---|---|---|---|---|"]
+    for rn, r in c["records"].items():
+        a = r.get("vs_host_same_libm")
+        sa = ("not run" if a is None else
+              ("bit-identical" if a["bit_identical"] else f"max {a['max_ulp']} ulp") + f", {a['outside']} outside")
+        g, d = r["vs_host_glibc"], r["vs_double"]
+        sg = f"max {g['max_ulp']} ulp, {g['max_of_full_scale']:.1e} FS, {g['outside']} outside"
+        sd = (f"max {d['max_of_full_scale']:.1e} FS, set-point angles {d['max_setpoint_angle_deg']:.1e} deg, "
+              f"{d['outside']} outside")
+        st = "same" if (a is None or a["status_equal"]) and g["status_equal"] else "DIFFER"
+        L.append(f"| {rn} | {sa} | {sg} | {sd} | {st} (host same libm, glibc) |")
+    for rn, r in c["records"].items():
+        if "safe" in r:
+            sf = r["safe"]
+            L += ["", (f"Corrupted record `{rn}`: {sf['invalid_ticks']} ticks with an invalid input "
+                  f"({len(r['corrupted'])} corruptions: NaN, +-Inf, +-1e30, +-3.4e38, 1e6, and extreme valid "
+                  f"values); refused exactly there: {sf['refused_exactly_there']}; outputs held: "
+                  f"{sf['outputs_held']}; all finite: {sf['all_finite']}; motors in [0, F_max]: "
+                  f"{sf['motors_in_range']}; status counts {sf['status_counts']}.")]
+    L += ["", "The simulator's record replays on the host bit for bit: " + ", ".join(
+        f"{rn} {r['host_replays_sim_record']}" for rn, r in c["records"].items() if "host_replays_sim_record" in r),
+        ""]
+    return L
 
 
 def failures(rep: dict) -> list[str]:

@@ -1,9 +1,9 @@
 """`make pil`: the cross-compiled flight controller, processor-in-the-loop on an emulated STM32F405.
 
-The driver: builds (mbd.codegen.target.program), records (records.py), replays (mbd.codegen.target.replay),
+The driver: builds (mbd.codegen.firmware.program), records (records.py), replays (mbd.codegen.firmware.replay),
 compares (compare.py) and reports (report.py).
 
-The float controllers built by ``make cross`` run in a bare-metal program (codegen/target/) on QEMU's
+The float controllers built by ``make cross`` run in a bare-metal program (codegen/firmware/) on QEMU's
 ``netduinoplus2`` (STM32F405, Cortex-M4F), fed with the controller inputs recorded tick by tick in the
 simulator (``Simulator.record``, the c-float backend the SIL flies): the crash recovery and the
 clothoid (spiral), every attitude and position step. The program reads the record and writes every
@@ -35,8 +35,6 @@ Writes build/pil/REPORT.md and build/pil/report.json and prints the report.
 from __future__ import annotations
 
 import json
-import os
-import sys
 import time
 from pathlib import Path
 
@@ -45,14 +43,14 @@ import numpy as np
 from mbd.app.pil.compare import CPU_HZ, TOL_ULP, budgets, categories, compare, count_stats, safety
 from mbd.app.pil.records import Controller, Record, corrupt, record
 from mbd.app.pil.report import failures, render
+from mbd.codegen.firmware.program import NEWLIB_HOST_FLAGS, build_host, build_target, elf_symbols, newlib_host
+from mbd.codegen.firmware.replay import run_host, run_target
+from mbd.codegen.firmware.toolchain import QEMU, QEMU_ARGS, ToolMissing, compiler_version, require, run
 from mbd.codegen.generate import committed
-from mbd.codegen.render import ROOT
-from mbd.codegen.target.program import NEWLIB_HOST_FLAGS, build_host, build_target, elf_symbols, newlib_host
-from mbd.codegen.target.replay import run_host, run_target
-from mbd.codegen.target.toolchain import QEMU, QEMU_ARGS, ToolMissing, compiler_version, require, run
 from mbd.core.fsutil import atomic_write_text
+from mbd.core.paths import ROOT, build_dir
 
-BUILD = ROOT / "build" / "pil"
+BUILD = build_dir("pil")
 # scenario, seconds replayed from t = 0 (the controller state must be the one of the flight)
 RECORDS = (("crash_recovery", 15.0), ("spiral", 20.0))
 CORRUPT_BASE = ("crash_recovery", 8.0)
@@ -78,18 +76,7 @@ def session(out: Path | str = BUILD, controllers=("tde", "pid"), records=RECORDS
         log(f"pil: {e}; the comparison with the same libm on the host is skipped")
     tree = committed()
     ctrls = {name: Controller.of(tree, name) for name in controllers}
-    b = budgets(next(iter(ctrls.values())).desc.schedule)
-    rep = {"qemu": run([QEMU, "--version"]).stdout.splitlines()[0], "qemu_args": list(QEMU_ARGS),
-           "compiler": compiler_version(), "cpu_hz": CPU_HZ,
-           "budget_cycles": {"attitude": b["attitude"], "position": b["position"]},
-           "tick_budget_cycles": b["tick"],
-           "newlib_host": None if newlib is None else {"version": newlib["version"], "flags": list(NEWLIB_HOST_FLAGS),
-                                                       "fused_ops": newlib["fused"]},
-           "newlib_host_missing": newlib_error,
-           "tolerances": {"ulp": TOL_ULP, "rel_same_libm": TOL_REL, "glibc_of_full_scale": TOL_GLIBC_FS,
-                          "double_of_full_scale": TOL_DOUBLE_FS, "double_motor_of_F_max": TOL_DOUBLE_MOTOR,
-                          "double_setpoint_angle_deg": TOL_DOUBLE_ANGLE_DEG},
-           "controllers": {}}
+    rep = _header(budgets(next(iter(ctrls.values())).desc.schedule), newlib, newlib_error)
     data = {}
     for name in controllers:
         ctrl = ctrls[name]
@@ -104,57 +91,81 @@ def session(out: Path | str = BUILD, controllers=("tde", "pid"), records=RECORDS
         crep = {"prefix": ctrl.prefix, "elf": str(elf.relative_to(ROOT)) if elf.is_relative_to(ROOT) else str(elf),
                 "symbols": elf_symbols(elf), "attitude_loop": ctrl.attitude, "position_loop": ctrl.position,
                 "records": {}}
-        recs = [record(ctrl, sc, s) for sc, s in records]
-        base = next((r for r in recs if r.name == CORRUPT_BASE[0]), None)
-        n_base = int(CORRUPT_BASE[1] / ctrl.desc.tick_s)
-        if base is None or len(base.inputs) < n_base:
-            base = record(ctrl, *CORRUPT_BASE)
-        recs.append(corrupt(Record(base.name, base.inputs[:n_base], base.sim_y[:n_base], base.sim_status[:n_base]),
-                            ctrl))
-        for rec in recs:
+        for rec in _records(ctrl, records):
             wd = out / name / rec.name
             tgt = run_target(elf, rec.inputs, wd, len(ctrl.outputs))
             again = run_target(elf, rec.inputs, wd / "again", len(ctrl.outputs)) if repeat else None
             profiled = run_target(prof.elf, rec.inputs, wd / "profile", len(ctrl.outputs),
                                   prof_names=list(prof.profiled))
             host = {v: run_host(exe, rec.inputs, wd / f"host-{v}", len(ctrl.outputs)) for v, exe in hosts.items()}
-            n = len(rec.inputs)
-            r = {"ticks": n, "seconds": n * ctrl.desc.tick_s, "qemu_wall_s": round(tgt.wall_s, 3),
-                 "emulated_mips": float(tgt.count.astype(np.float64).sum() / tgt.wall_s / 1e6),
-                 "init_status": tgt.init_status, "counter_overhead": tgt.overhead, "nop100": tgt.nop100,
-                 "stack_bytes": tgt.stack_bytes, "status_counts": {str(k): int(v) for k, v in
-                                                                   zip(*np.unique(tgt.status, return_counts=True))},
-                 "counts": count_stats(tgt.count, ctrl), "categories": categories(tgt, profiled, ctrl),
-                 "profile_outputs_identical": bool(np.array_equal(tgt.y.view("<u4"), profiled.y.view("<u4"))
-                                                   and np.array_equal(tgt.status, profiled.status))}
-            if again is not None:
-                r["repeat_identical"] = {"counts": bool(np.array_equal(tgt.count, again.count)),
-                                         "outputs": bool(np.array_equal(tgt.y.view("<u4"), again.y.view("<u4"))),
-                                         "status": bool(np.array_equal(tgt.status, again.status))}
-            if "newlib" in host:
-                r["vs_host_same_libm"] = compare(tgt.y, host["newlib"].y, ctrl.outputs, rel=TOL_REL)
-                r["vs_host_same_libm"]["status_equal"] = bool(np.array_equal(tgt.status, host["newlib"].status))
-            r["vs_host_glibc"] = compare(tgt.y, host["glibc"].y, ctrl.outputs, fs=TOL_GLIBC_FS)
-            r["vs_host_glibc"]["status_equal"] = bool(np.array_equal(tgt.status, host["glibc"].status))
-            r["vs_double"] = compare(tgt.y, host["double"].y, ctrl.outputs, fs=TOL_DOUBLE_FS,
-                                     motor_fs=TOL_DOUBLE_MOTOR * ctrl.f_max)
-            r["vs_double"]["status_equal"] = bool(np.array_equal(tgt.status, host["double"].status))
-            sp = [ctrl.outputs.index(s) for s in ("sp_phi", "sp_theta", "sp_psi")]
-            r["vs_double"]["max_setpoint_angle_deg"] = float(np.degrees(np.max(np.abs(
-                tgt.y[:, sp].astype(np.float64) - host["double"].y[:, sp].astype(np.float64)))))
-            if not rec.corrupted:
-                # the simulator's own per-tick record, replayed on the host: must be reproduced exactly
-                r["host_replays_sim_record"] = bool(np.array_equal(host["glibc"].y.view("<u4"),
-                                                                   rec.sim_y.view("<u4"))
-                                                    and np.array_equal(host["glibc"].status, rec.sim_status))
-            else:
-                r["corrupted"] = [{"tick": k, "input": i, "value": str(v)} for k, i, v in rec.corrupted]
-                r["safe"] = safety(tgt, rec, ctrl)
-            crep["records"][rec.name] = r
+            crep["records"][rec.name] = _record_report(ctrl, rec, tgt, again, profiled, host)
             data[(name, rec.name)] = {"record": rec, "target": tgt, "again": again, "host": host, "ctrl": ctrl}
-            log(f"pil: {ctrl.prefix} {rec.name}: {n} ticks in {tgt.wall_s:.2f} s of QEMU")
+            log(f"pil: {ctrl.prefix} {rec.name}: {len(rec.inputs)} ticks in {tgt.wall_s:.2f} s of QEMU")
         rep["controllers"][name] = crep
     return {"report": rep, "data": data}
+
+
+def _header(b: dict, newlib, newlib_error) -> dict:
+    """The report's tools, budgets, tolerances (its controllers follow)."""
+    return {"qemu": run([QEMU, "--version"]).stdout.splitlines()[0], "qemu_args": list(QEMU_ARGS),
+            "compiler": compiler_version(), "cpu_hz": CPU_HZ,
+            "budget_cycles": {"attitude": b["attitude"], "position": b["position"]},
+            "tick_budget_cycles": b["tick"],
+            "newlib_host": None if newlib is None else {"version": newlib["version"], "flags": list(NEWLIB_HOST_FLAGS),
+                                                        "fused_ops": newlib["fused"]},
+            "newlib_host_missing": newlib_error,
+            "tolerances": {"ulp": TOL_ULP, "rel_same_libm": TOL_REL, "glibc_of_full_scale": TOL_GLIBC_FS,
+                           "double_of_full_scale": TOL_DOUBLE_FS, "double_motor_of_F_max": TOL_DOUBLE_MOTOR,
+                           "double_setpoint_angle_deg": TOL_DOUBLE_ANGLE_DEG},
+            "controllers": {}}
+
+
+def _records(ctrl: Controller, records) -> list[Record]:
+    """The records flown in the simulator, and the corrupted copy of the first seconds of one of them."""
+    recs = [record(ctrl, sc, s) for sc, s in records]
+    base = next((r for r in recs if r.name == CORRUPT_BASE[0]), None)
+    n_base = int(CORRUPT_BASE[1] / ctrl.desc.tick_s)
+    if base is None or len(base.inputs) < n_base:
+        base = record(ctrl, *CORRUPT_BASE)
+    recs.append(corrupt(Record(base.name, base.inputs[:n_base], base.sim_y[:n_base], base.sim_status[:n_base]),
+                        ctrl))
+    return recs
+
+
+def _record_report(ctrl: Controller, rec: Record, tgt, again, profiled, host: dict) -> dict:
+    """One record on the target: counts, repeat, and the comparisons with the host builds."""
+    n = len(rec.inputs)
+    r = {"ticks": n, "seconds": n * ctrl.desc.tick_s, "qemu_wall_s": round(tgt.wall_s, 3),
+         "emulated_mips": float(tgt.count.astype(np.float64).sum() / tgt.wall_s / 1e6),
+         "init_status": tgt.init_status, "counter_overhead": tgt.overhead, "nop100": tgt.nop100,
+         "stack_bytes": tgt.stack_bytes, "status_counts": {str(k): int(v) for k, v in
+                                                           zip(*np.unique(tgt.status, return_counts=True))},
+         "counts": count_stats(tgt.count, ctrl), "categories": categories(tgt, profiled, ctrl),
+         "profile_outputs_identical": bool(np.array_equal(tgt.y.view("<u4"), profiled.y.view("<u4"))
+                                           and np.array_equal(tgt.status, profiled.status))}
+    if again is not None:
+        r["repeat_identical"] = {"counts": bool(np.array_equal(tgt.count, again.count)),
+                                 "outputs": bool(np.array_equal(tgt.y.view("<u4"), again.y.view("<u4"))),
+                                 "status": bool(np.array_equal(tgt.status, again.status))}
+    if "newlib" in host:
+        r["vs_host_same_libm"] = compare(tgt.y, host["newlib"].y, ctrl.outputs, rel=TOL_REL)
+        r["vs_host_same_libm"]["status_equal"] = bool(np.array_equal(tgt.status, host["newlib"].status))
+    r["vs_host_glibc"] = compare(tgt.y, host["glibc"].y, ctrl.outputs, fs=TOL_GLIBC_FS)
+    r["vs_host_glibc"]["status_equal"] = bool(np.array_equal(tgt.status, host["glibc"].status))
+    r["vs_double"] = compare(tgt.y, host["double"].y, ctrl.outputs, fs=TOL_DOUBLE_FS,
+                             motor_fs=TOL_DOUBLE_MOTOR * ctrl.f_max)
+    r["vs_double"]["status_equal"] = bool(np.array_equal(tgt.status, host["double"].status))
+    sp = [ctrl.outputs.index(s) for s in ("sp_phi", "sp_theta", "sp_psi")]
+    r["vs_double"]["max_setpoint_angle_deg"] = float(np.degrees(np.max(np.abs(
+        tgt.y[:, sp].astype(np.float64) - host["double"].y[:, sp].astype(np.float64)))))
+    if not rec.corrupted:
+        # the simulator's own per-tick record, replayed on the host: must be reproduced exactly
+        r["host_replays_sim_record"] = bool(np.array_equal(host["glibc"].y.view("<u4"), rec.sim_y.view("<u4"))
+                                            and np.array_equal(host["glibc"].status, rec.sim_status))
+    else:
+        r["corrupted"] = [{"tick": k, "input": i, "value": str(v)} for k, i, v in rec.corrupted]
+        r["safe"] = safety(tgt, rec, ctrl)
+    return r
 
 
 def run_pil(out: Path | str = BUILD, controllers=("tde", "pid"), quiet: bool = False) -> dict:
@@ -175,16 +186,3 @@ def run_pil(out: Path | str = BUILD, controllers=("tde", "pid"), quiet: bool = F
         raise RuntimeError("PIL checks failed:\n  " + "\n  ".join(problems))
     return rep
 
-
-def main(argv=None) -> int:
-    try:
-        run_pil()
-    except ToolMissing as e:
-        print(f"make pil: {e}", file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    os.chdir(ROOT)
-    sys.exit(main())

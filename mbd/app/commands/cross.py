@@ -1,0 +1,15 @@
+"""`mbd cross`: the float controllers cross-compiled for a Cortex-M4F; size and stack report."""
+from __future__ import annotations
+
+from mbd.app.commands.common import with_tools
+
+
+def add(sub):
+    p = sub.add_parser("cross", help="cross-compile the float controllers for a Cortex-M4F; size and stack report")
+    p.set_defaults(run=run)
+    return p
+
+
+def run(args) -> int:
+    from mbd.codegen.firmware.cross import run_cross
+    return with_tools("make cross", run_cross)

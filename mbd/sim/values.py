@@ -1,0 +1,74 @@
+"""A flight's parameter values, assembled in one place with one precedence rule (later layers win):
+
+    files  <  variant  <  --set  <  scenario  <  campaign draw
+
+- files: ``truth.*`` from the vehicle file; ``nominal.*`` from the vehicle file or a nominal-model
+  file; ``<block>.*`` from the controller's gains file, its switches at their defaults;
+- variant: the named variant's values (``refined`` / ``literal``: the section 4a switches);
+- ``--set``: the run's assignments by qualified key (a campaign's ``[set]`` is its ``--set``);
+- scenario: its ``plant_overrides`` (``truth.*`` only: what the controllers believe is not a scenario's);
+- campaign draw: the drawn ``truth.*`` / ``nominal.*`` values; a relative one is a factor on the
+  value the layers below give.
+
+``controller_values`` makes the first three layers, once per run for each controller;
+``flight_values`` puts a flight's scenario and draw on top. Every path that flies (sil, campaign,
+tune, cosim, bench, the PIL's records, the HIL, the Python API) flies ``flight_values``.
+"""
+from __future__ import annotations
+
+from typing import Collection, Iterable, Mapping
+
+from mbd.core.errors import ModelError, unknown_key
+from mbd.core.paramset import NOMINAL, TRUTH, ParamSpace
+from mbd.models.controllers import CONTROLLERS
+from mbd.models.parameters import default_values, load_nominal, load_vehicle, space
+from mbd.models.vehicle import NOMINAL_PARAMS, VEHICLE_PARAMS
+from mbd.sim.scenario import Scenario
+
+# what a draw may set: the truth plant and the nominal model (the same keys for every controller)
+_DRAWABLE = ParamSpace.of(VEHICLE_PARAMS, NOMINAL_PARAMS, ())
+
+
+def apply_overrides(values: dict[str, dict[str, float]], assignments: Mapping[str, str],
+                    where: str = "--set") -> None:
+    """Apply ``key=value`` text to the values of each controller that has the key (truth.* and
+    nominal.* go to all); a key no controller has is an error naming the nearest known keys."""
+    spaces = {c: space(c) for c in values}
+    for key, text in assignments.items():
+        takers = [c for c, sp in spaces.items() if key in sp.table]
+        if not takers:
+            for sp in spaces.values():
+                if key in sp.model_refs:
+                    sp.param(key, where)   # raises, naming the nominal key to set instead
+            raise unknown_key(where, key, {k for sp in spaces.values() for k in sp.table})
+        for c in takers:
+            values[c][key] = spaces[c].parse(key, text, where)
+
+
+def controller_values(controllers: Iterable[str], variant: str = "refined", nominal_file=None,
+                      overrides: Mapping[str, str] | None = None, where: str = "--set") -> dict[str, dict[str, float]]:
+    """The run's layers of every controller: files, variant, then ``overrides`` (``--set``, named ``where``)."""
+    vehicle = load_vehicle()
+    nominal = load_nominal(nominal_file, vehicle)
+    out = {c: default_values(c, variant, vehicle, nominal) for c in controllers}
+    for c in out:
+        if c not in CONTROLLERS:
+            raise unknown_key("--controller", c, CONTROLLERS)
+    apply_overrides(out, overrides or {}, where)
+    return out
+
+
+def flight_values(run: Mapping[str, float], scenario: Scenario | None = None,
+                  draw: Mapping[str, float] | None = None, relative: Collection[str] = (),
+                  where: str = "draw") -> dict[str, float]:
+    """One flight's values: ``run`` (a controller's ``controller_values``), the scenario's plant overrides
+    over them, then the campaign's ``draw`` (``truth.*`` / ``nominal.*``; the keys in ``relative`` are
+    factors on the value below), each drawn value checked against its range (named ``where.<key>``)."""
+    values = dict(run)
+    if scenario is not None:
+        values.update(scenario.plant_overrides)
+    for key, v in (draw or {}).items():
+        if key.split(".")[0] not in (TRUTH, NOMINAL) or key not in _DRAWABLE.table:
+            raise ModelError(f"{where}.{key}: a draw sets truth.* and nominal.* values only")
+        values[key] = _DRAWABLE.table[key].check(v * values[key] if key in relative else v, f"{where}.{key}")
+    return values
