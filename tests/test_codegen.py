@@ -148,7 +148,7 @@ def test_double_c_backend_matches_on_the_euler_plant_and_literal_laws():
     for plant, variant in (("euler", "refined"), ("truth", "literal")):
         values = controller_values(("tde",), variant)["tde"]
         ra = fly(sc, "tde", values, plant, CASADI)
-        rc = fly(sc, "tde", values, plant, "c")
+        rc = fly(sc, "tde", values, plant, backends.get("c"))
         a, b = until_ground_contact(ra, ra.log, rc.log)
         assert len(a) > 1000
         assert max_rel_diff(a, b)[0] <= 1e-9, (plant, variant)
