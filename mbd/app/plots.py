@@ -166,7 +166,7 @@ def law_figure(sc: Scenario, res, path: Path) -> None:
     axes[1][0].set_ylabel("attitude surface [rad]")
     sat = res["mix_sat"]
     dt = float(res.t[1] - res.t[0]) if res.t.size > 1 else 1.0
-    k = max(1, int(round(0.25 / dt)))
+    k = max(1, min(len(sat), int(round(0.25 / dt))))   # a flight shorter than the window: its length
     share = np.convolve(sat, np.ones(k) / k, mode="same")
     ax = axes[1][1]
     ax.plot(res.t, sat, color="tab:red", alpha=0.3, lw=0.5, drawstyle="steps-mid", label="saturated step")

@@ -81,6 +81,9 @@ def instruction_stats(flight, ctrl) -> dict:
                                  "max_total": int(total[m].max()),
                                  "max_rx": int(rows[:, 0].max()), "max_tick": int(rows[:, 1].max()),
                                  "max_tx": int(rows[:, 2].max())}
+    if not total.size:         # every clock was lost: the firmware answered no tick
+        out["worst_tick"], out["between_ticks_max"] = None, 0
+        return out
     i = int(np.argmax(total))
     worst = int(total[i])
     out["worst_tick"] = {"instructions": worst, "tick": int(flight.ticks[i]),

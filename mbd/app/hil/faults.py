@@ -9,6 +9,7 @@ still runs. Every injection is counted.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -36,7 +37,8 @@ class LinkFaults:
 
     @staticmethod
     def parse(text: str | None, seed: int = 0) -> "LinkFaults":
-        """``kind=rate,...`` (``all=rate`` sets every kind); a bad key or a rate outside [0, 1] is refused."""
+        """``kind=rate,...`` (``all=rate`` sets every kind); a bad key, a rate outside [0, 1] (nan too), a
+        delay_max that is not a whole number in 1 .. 100 or an outage that is not finite is refused."""
         vals: dict = {}
         for part in filter(None, (text or "").split(",")):
             key, _, v = part.partition("=")
@@ -47,9 +49,9 @@ class LinkFaults:
                 try:
                     t0, t1 = (float(x) for x in v.split(":"))
                 except ValueError:
-                    raise ModelError(f"--faults: outage = '{v}'; allowed: T0:T1 in seconds, 0 <= T0 < T1") from None
-                if not 0.0 <= t0 < t1:
-                    raise ModelError(f"--faults: outage = '{v}'; allowed: T0:T1 in seconds, 0 <= T0 < T1")
+                    raise ModelError(f"--faults: outage = '{v}'; allowed: T0:T1 in seconds, 0 <= T0 < T1, finite") from None
+                if not (0.0 <= t0 < t1 and math.isfinite(t1)):
+                    raise ModelError(f"--faults: outage = '{v}'; allowed: T0:T1 in seconds, 0 <= T0 < T1, finite")
                 vals[key] = (t0, t1)
                 continue
             try:
@@ -57,7 +59,7 @@ class LinkFaults:
             except ValueError:
                 raise ModelError(f"--faults: {key} = '{v}' is not a number") from None
             if key == "delay_max":
-                if x != int(x) or not 1 <= x <= 100:
+                if not (1 <= x <= 100 and x == int(x)):     # nan, inf (1e400) fail the range before int()
                     raise ModelError(f"--faults: delay_max = {v}; allowed: a whole number of steps in 1 .. 100")
                 vals[key] = int(x)
                 continue

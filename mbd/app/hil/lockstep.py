@@ -6,7 +6,9 @@ the plant integrates only once the firmware's answer of that tick has come, with
 until the next such tick (the firmware runs the ticks in between itself: no loop is due on them, their
 outputs are the held ones). The host feeds the same bytes to its copy of the firmware's link logic
 (hil_shadow.c) and waits for exactly the answers that copy says will come: when faults take a tick's
-clock, no answer comes and the commands stay held, as a real vehicle's would.
+clock, no answer comes and the commands stay held, as a real vehicle's would (before the first answer:
+the declared failsafe thrust). The end of the flight is sent until that copy says it was recognised:
+a damaged last frame can leave the framer inside a frame that would swallow it.
 """
 from __future__ import annotations
 
@@ -18,12 +20,13 @@ import numpy as np
 from mbd.app.hil.faults import Injector, LinkFaults
 from mbd.app.hil.hostlib import Plant, Shadow
 from mbd.app.hil.link import FirmwareError, Link, link_cpu, pinned, wall
-from mbd.codegen.target.hil.build import Programs
+from mbd.codegen.target.hil.build import FAILSAFE_THRUST_N, Programs
 from mbd.codegen.target.hil.wire import TICK_FLAGS, fixed_value
 from mbd.sim.flights import FlightRun
 from mbd.sim.signals import Signals
 
 EV_TICK, EV_END = 1, 2
+FRAME_MAX = 280   # bytes of the longest MAVLink 2 frame (10 header, 255 payload, 2 CRC, 13 signature)
 
 
 @dataclass
@@ -110,7 +113,7 @@ def fly(progs: Programs, run: FlightRun, workdir: Path, faults: LinkFaults = Lin
     motor_i = [out_idx[m] for m in w.motors]
     other_i = [out_idx[m] for m in w.others]
     held = np.zeros(len(ctrl.outputs))          # the outputs as the host last heard them, controller order
-    cmds = np.zeros(len(plant.cmds))
+    cmds = np.full(len(plant.cmds), FAILSAFE_THRUST_N)   # what the motors get before the firmware's first answer
     if plant.cmds != list(w.motors):
         raise RuntimeError(f"plant commands {plant.cmds} are not the controller's motors {w.motors}")
     due = [k for k in range(n) if due_blocks(ctrl, k)]
@@ -145,10 +148,7 @@ def fly(progs: Programs, run: FlightRun, workdir: Path, faults: LinkFaults = Lin
                 if progress and step % 200 == 0:
                     progress(k * ctrl.tick_s, n * ctrl.tick_s)
             # frames still delayed at the end are not sent (counted as delayed); the end goes out intact
-            end = mod.MAVLink_mbd_tick_message(n * w.tick_us, TICK_FLAGS["END"]).pack(packer.mav)
-            if any(kind == EV_TICK for _, kind, _ in shadow.feed(end)):
-                raise FirmwareError("the end-of-flight message would run a tick")
-            link.send(end)
+            _send_end(link, shadow, mod.MAVLink_mbd_tick_message(n * w.tick_us, TICK_FLAGS["END"]).pack(packer.mav))
             rep = link.receive(lambda m: m.get_type() == "MBD_REPORT")[-1]
             f.report = {k_: getattr(rep, k_) for k_ in rep.fieldnames}
             f.qemu_exit = link.close()
@@ -167,9 +167,23 @@ def fly(progs: Programs, run: FlightRun, workdir: Path, faults: LinkFaults = Lin
     f.stale = np.array([r["stale"] for r in rows], dtype=np.int32)
     # MBD_STATUS of answer i carries the instructions of answer i-1; the report those of the last
     ins = [r["instr_prev"] for r in rows[1:]] + [[f.report[k_] for k_ in ("instr_rx", "instr_tick", "instr_tx",
-                                                                          "instr_between")]]
+                                                                          "instr_between")]] * bool(rows)
     f.instr = np.array(ins, dtype=np.int64).reshape(len(rows), 4)
     return f
+
+
+def _send_end(link: Link, shadow: Shadow, end: bytes) -> None:
+    """Send the end-of-flight message until the host's copy of the link logic recognises it. A damaged last
+    frame (truncated, a flipped length byte, garbage holding a start byte) leaves the framer inside a frame
+    that takes the end's bytes as its own; zeros, which start no frame, then finish any such frame."""
+    for data in (end, bytes(FRAME_MAX) + end):
+        kinds = [kind for _, kind, _ in shadow.feed(data)]
+        if EV_TICK in kinds:
+            raise FirmwareError("the end-of-flight message would run a tick")
+        link.send(data)
+        if EV_END in kinds:
+            return
+    raise FirmwareError("the host's copy of the link logic did not recognise the end-of-flight message")
 
 
 def _answer(msgs, tick: int, w, f: Flight, n_motors: int) -> dict:

@@ -8,6 +8,7 @@ folder is swapped in whole (mbd.core.fsutil), so an interrupted run leaves the p
 """
 from __future__ import annotations
 
+import functools
 import time
 from pathlib import Path
 
@@ -63,6 +64,9 @@ def shortened(sc: Scenario, seconds: float | None) -> Scenario:
 
 def check_args(scenarios, controllers, seconds) -> list[Scenario]:
     """Refuse bad names and durations with one line before anything runs."""
+    if not scenarios:     # e.g. --scenario ,,,
+        raise ModelError("--scenario names no scenario; allowed: a comma list of "
+                         + ", ".join(n for n in list_scenarios() if not load_scenario(n).sweep_values))
     for c in controllers:
         if c not in CONTROLLERS:
             raise unknown_key("--controller", c, CONTROLLERS)
@@ -80,8 +84,14 @@ def check_args(scenarios, controllers, seconds) -> list[Scenario]:
     return flights
 
 
+@functools.cache
+def _newlib_host(out: Path) -> dict:
+    """newlib's libm for the host, compiled once per folder and process (about 190 compiler runs)."""
+    return newlib_host(out)
+
+
 def _replay(tree, prefix, out: Path, flight, n_in: int, n_out: int):
-    nl = newlib_host(out)
+    nl = _newlib_host(out)
     exe = build_host(tree, prefix, "newlib", out / "replay", nl)
     return run_host(exe, checks.replay_inputs(flight, n_in), out / "replay" / prefix, n_out)
 
@@ -134,9 +144,10 @@ def _check_params(run: HilRun, c) -> None:
 def line(d: dict) -> str:
     w = d["instructions"]["worst_tick"]
     s = d["speed"]
+    worst = "no tick answered (every clock lost)" if w is None else \
+        f"worst tick {w['instructions']} instructions incl. MAVLink ({100 * w['share_of_400Hz_budget']:.2f} % of the 400 Hz budget)"
     return (f"  {d['scenario']:16s} {d['controller']:4s} {d['seconds']:5.1f} s in {s['wall_s']:6.1f} s "
-            f"({s['real_time_factor']:.2f} x real time); worst tick {w['instructions']} instructions incl. MAVLink "
-            f"({100 * w['share_of_400Hz_budget']:.2f} % of the 400 Hz budget); vs SIL (newlib): "
+            f"({s['real_time_factor']:.2f} x real time); {worst}; vs SIL (newlib): "
             f"{'bit-identical' if d['vs_reference']['bit_identical'] else 'DIFFERS'}")
 
 
@@ -204,13 +215,16 @@ def run_hil(scenarios=SCENARIOS, controllers=("tde", "pid"), seed: int | None = 
     except BaseException:
         discard(tmp)
         raise
-    worst = max((d for sc in flights_doc.values() for d in sc.values()),
-                key=lambda d: d["instructions"]["worst_tick"]["instructions"])
-    w = worst["instructions"]["worst_tick"]
-    echo(f"\nworst tick incl. MAVLink decode and encode: {w['instructions']} instructions "
-         f"({worst['scenario']}/{worst['controller']}, tick {w['tick']}: rx {w['rx']}, controller {w['controller']}, "
-         f"tx {w['tx']}) = {100 * w['share_of_400Hz_budget']:.2f} % of the 400 Hz budget "
-         f"({doc['meta']['budget_cycles']['attitude']} cycles at 168 MHz)")
+    answered = [d for sc in flights_doc.values() for d in sc.values() if d["instructions"]["worst_tick"]]
+    if answered:
+        worst = max(answered, key=lambda d: d["instructions"]["worst_tick"]["instructions"])
+        w = worst["instructions"]["worst_tick"]
+        echo(f"\nworst tick incl. MAVLink decode and encode: {w['instructions']} instructions "
+             f"({worst['scenario']}/{worst['controller']}, tick {w['tick']}: rx {w['rx']}, controller {w['controller']}, "
+             f"tx {w['tx']}) = {100 * w['share_of_400Hz_budget']:.2f} % of the 400 Hz budget "
+             f"({doc['meta']['budget_cycles']['attitude']} cycles at 168 MHz)")
+    else:
+        echo("\nno tick answered: the faults took every clock message")
     echo(f"wrote {out}/summary.json, *.npz, plots/*.png, the dialects (*.xml)")
     if bad:
         raise RuntimeError("HIL checks failed:\n  " + "\n  ".join(bad))
