@@ -32,6 +32,7 @@ from mbd.codegen.description import (
 from mbd.core.compose import layout
 from mbd.core.hoist import split
 from mbd.core.integrators import rk4_tick
+from mbd.core.interrupt import checkpoint
 from mbd.core.paramset import NOMINAL, TRUTH, section
 from mbd.core.schedule import schedule
 from mbd.models.controllers import CONTROLLERS, TICK_S
@@ -184,12 +185,14 @@ def describe(variants: dict[str, Variant] | None = None, plants=tuple(PLANTS),
     models, ctrl_models, plant_models = [], [], {}
     for key, var in variants.items():
         for prec in precisions:
+            checkpoint()
             m = controller_model(key, var, prec)
             models.append(m)
             ctrl_models.append(m)
     plant_vehicle = section(next(iter(variants.values())).values, TRUTH) if variants else vehicle
     for key in plants:
         for prec in precisions:
+            checkpoint()
             m = plant_model(key, plant_vehicle, prec)
             models.append(m)
             if prec == "f64":
@@ -197,6 +200,7 @@ def describe(variants: dict[str, Variant] | None = None, plants=tuple(PLANTS),
     loops = {}
     for cm in ctrl_models:
         for pm in plant_models.values():
+            checkpoint()
             lp = loop_desc(cm, pm)
             loops[lp.name] = lp
     sysdesc = SystemDesc({m.desc.prefix: m.desc for m in models if m.desc.kind == "controller"},

@@ -19,16 +19,18 @@ from pathlib import Path
 from mbd.codegen.describe import Variant, describe
 from mbd.codegen.description import SystemDesc
 from mbd.codegen.render import ROOT, render_all
-from mbd.core import cbuild
+from mbd.core import cbuild, interrupt
 from mbd.core.fsutil import check_out, output_dir
 
 GENERATED = ROOT / "generated"
 
 
 def generate(variants: dict[str, Variant] | None = None) -> tuple[SystemDesc, list, dict[str, str]]:
-    """The description, the models and every file of a generated tree (nothing written)."""
-    sysdesc, models = describe(variants)
-    return sysdesc, models, render_all(sysdesc, models)
+    """The description, the models and every file of a generated tree (nothing written). A Ctrl-C or
+    SIGTERM meanwhile stops it between steps (mbd.core.interrupt: CasADi would swallow it)."""
+    with interrupt.deferred():
+        sysdesc, models = describe(variants)
+        return sysdesc, models, render_all(sysdesc, models)
 
 
 def write_tree(files: dict[str, str], out: Path) -> None:
