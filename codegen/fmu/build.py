@@ -38,6 +38,11 @@ BINARY_DIR = {2: fmpy.platform, 3: fmpy.platform_tuple}
 # and headers, copied from templates/fmu into every FMU's sources/
 SHELL_SOURCES = {2: ("fmi2_shell.c", "fmu_core.c"), 3: ("fmi3_shell.c", "fmu_core.c")}
 SHELL_HEADERS = ("fmu_core.h", "fmu_model.h")
+# what doStep accepts (config.h): a step of at most an hour (7.2e6 ticks of 0.5 ms, about a second of CPU;
+# 1e12 s would run for days), times within 10 h of 0, communication points within TIME_TOL (1 + |t|) s
+MAX_STEP_S = 3600.0
+MAX_TIME_S = 36000.0
+TIME_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -142,12 +147,16 @@ def render_fmu(spec: FmuSpec, tree: Tree, root: Path) -> None:
     api = desc.prefix
     vars_ = variable_table(desc)
     tick_s = desc.tick_s if kind == "controller" else desc.dt_s
+    if not (TIME_TOL * (1 + MAX_TIME_S) < tick_s / 4 and 2 * MAX_TIME_S / tick_s < 2**31):
+        raise ValueError(f"{spec.prefix}: a tick of {tick_s:g} s is too short for times up to {MAX_TIME_S:g} s "
+                         f"(the tick of a step's end must be unambiguous and fit a 32-bit long)")
     guid = _guid(desc.model_hash)
     sources = [*SHELL_SOURCES[spec.fmi_version], "model.c", f"{api}.c", f"{api}_math.c"]
     ctx = dict(id=spec.identifier, guid=guid, label=f"{kind}: {desc.label}", generator=desc.generator,
                kind=kind, api=api, vars=vars_, tick_s=repr(tick_s), tick_ms=f"{tick_s * 1e3:g}",
                units=sorted({v["unit"] for v in vars_ if v["unit"]}), sources=sources, stop_time="10.0",
-               fmi_version=spec.fmi_version)
+               fmi_version=spec.fmi_version, max_step_s=repr(MAX_STEP_S), max_time_s=repr(MAX_TIME_S),
+               time_tol=repr(TIME_TOL))
     src = root / "sources"
     src.mkdir(parents=True)
     (src / "model.c").write_text(env.get_template("model.c.j2").render(**ctx))

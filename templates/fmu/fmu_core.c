@@ -38,6 +38,9 @@ struct fmu_instance {
     fmu_saved_t* saved; /* FMU states owned by this instance (freed with it) */
 };
 
+/* how far a communication point may be from the FMU's time (and a step's end from the tick grid) */
+static double time_tolerance(double t) { return FMU_TIME_TOL * (1.0 + fabs(t)); }
+
 /* ---- logging ---------------------------------------------------------------------------- */
 
 static void vlog(fmu_instance_t* inst, fmu_status_t status, int category, const char* fmt, va_list ap)
@@ -203,6 +206,10 @@ fmu_status_t fmu_setup_experiment(void* c, const char* fn, double start, int sto
     fmu_instance_t* inst = fmu_checked(c, fn, FMU_S_INSTANTIATED, &st);
     if (!inst) return st;
     if (!isfinite(start)) return fmu_fail(inst, fn, "start time is not finite");
+    if (fabs(start) > FMU_MAX_TIME_S) {
+        return fmu_fail(inst, fn, "start time %.17g s is beyond the simulated times of this FMU (+-%g s)", start,
+                        FMU_MAX_TIME_S);
+    }
     if (stop_defined && !(stop >= start)) return fmu_fail(inst, fn, "stop time before start time");
     inst->time = start;
     return FMU_OK;
@@ -223,7 +230,7 @@ fmu_status_t fmu_exit_initialization_mode(void* c, const char* fn)
     const char* msg = "";
     fmu_instance_t* inst = fmu_checked(c, fn, FMU_S_INIT_MODE, &st);
     if (!inst) return st;
-    if (model_initialize(inst->data, &msg) != 0) return fmu_fail(inst, fn, "%s", msg);
+    if (model_initialize(inst->data, inst->time, &msg) != 0) return fmu_fail(inst, fn, "%s", msg);
     inst->state = FMU_S_STEP_MODE;
     return FMU_OK;
 }
@@ -339,10 +346,17 @@ fmu_status_t fmu_do_step(void* c, const char* fn, double t, double h, double* la
     if (!inst) return st;
     if (last_time) *last_time = inst->time;
     if (!(h > 0.0) || !isfinite(h)) return fmu_fail(inst, fn, "communication step size must be positive and finite");
-    if (!(fabs(t - inst->time) <= 1e-9 * (1.0 + fabs(inst->time)))) {
+    if (h > FMU_MAX_STEP_S) {
+        return fmu_fail(inst, fn, "communication step size %.17g s exceeds the maximum of %g s", h, FMU_MAX_STEP_S);
+    }
+    if (!(fabs(t - inst->time) <= time_tolerance(inst->time))) {
         return fmu_fail(inst, fn, "communication point %.17g (expected %.17g)", t, inst->time);
     }
-    if (model_step(inst->data, h, &msg) != 0) return fmu_fail(inst, fn, "%s", msg);
+    if (!(t + h <= FMU_MAX_TIME_S)) {
+        return fmu_fail(inst, fn, "the step would end at %.17g s, after the latest time this FMU simulates (%g s)",
+                        t + h, FMU_MAX_TIME_S);
+    }
+    if (model_step(inst->data, t + h, time_tolerance(t + h), &msg) != 0) return fmu_fail(inst, fn, "%s", msg);
     inst->time = t + h;
     if (last_time) *last_time = inst->time;
     return FMU_OK;

@@ -37,11 +37,12 @@ void model_defaults(model_data_t* m);
 void model_set(model_data_t* m, unsigned int vr, double value);
 /* read a value; outputs are computed from the current state and inputs */
 double model_get(model_data_t* m, unsigned int vr);
-/* leave initialization: apply parameters; 0 on success, else *message says why */
-int model_initialize(model_data_t* m, const char** message);
+/* leave initialization at the start time (tick 0): apply parameters; 0 on success, else *message says why */
+int model_initialize(model_data_t* m, double start, const char** message);
 /* apply tunable parameters changed during the simulation; 0 on success */
 int model_update_parameters(model_data_t* m, const char** message);
-/* advance by h seconds (a whole number of the model's ticks); 0 on success */
-int model_step(model_data_t* m, double h, const char** message);
+/* advance to the absolute time t_end [s]: to the tick nearest to it, which must be within tolerance [s]
+ * of it and not before the ticks already run (0 ticks: a step shorter than the tolerance); 0 on success */
+int model_step(model_data_t* m, double t_end, double tolerance, const char** message);
 
 #endif
