@@ -4,7 +4,6 @@ non-finite flight flagged and the run non-zero."""
 import hashlib
 import json
 import os
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -197,7 +196,7 @@ def test_a_file_without_read_permission_gives_one_line(tmp_path, monkeypatch):
     if os.geteuid() == 0:      # root reads anything: make the read fail as it does for a user
         def refuse(*a, **k):
             raise PermissionError(13, "Permission denied")
-        monkeypatch.setattr(tomllib, "load", refuse)
+        monkeypatch.setattr(os, "open", refuse)     # how mbd.core.inputfile opens the file
     with pytest.raises(ModelError, match="locked.toml: not readable"):
         read_toml(bad)
 

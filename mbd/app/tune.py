@@ -25,7 +25,8 @@ import time
 import numpy as np
 
 from mbd.core.errors import ModelError
-from mbd.core.paramfile import read_toml, write_params
+from mbd.core.inputfile import read_toml
+from mbd.core.paramfile import write_params
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.parameters import gain_table, gains_file, load_gains
 from mbd.models.tuning import BUDGET_EVALS, POPULATION, TUNING_FLIGHTS

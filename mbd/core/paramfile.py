@@ -16,32 +16,15 @@ range (a switch: one of its names or its integer), the declared unit, a source.
 """
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 from typing import Mapping
 
 from mbd.core.errors import ModelError, shown, unknown_key
 from mbd.core.fsutil import atomic_write_text
+from mbd.core.inputfile import read_toml
 from mbd.core.params import Param
 
 ENTRY_KEYS = {"value", "unit", "source"}
-
-
-def read_toml(path: Path) -> dict:
-    path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ModelError(f"{path}: file not found") from None
-    except IsADirectoryError:
-        raise ModelError(f"{path}: is a folder, not a file") from None
-    except PermissionError:
-        raise ModelError(f"{path}: not readable (permission denied)") from None
-    except UnicodeDecodeError:
-        raise ModelError(f"{path}: not a text file (not UTF-8)") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelError(f"{path}: not valid TOML: {exc}") from None
 
 
 def _entries(data: dict, path: Path, prefix: str = ""):

@@ -32,7 +32,7 @@ import numpy as np
 
 import mbd.models
 from mbd.core.errors import ModelError, unknown_key
-from mbd.core.paramfile import read_toml
+from mbd.core.inputfile import read_toml
 from mbd.core.paramset import NOMINAL, TRUTH, mismatch
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.parameters import space

@@ -19,7 +19,7 @@ import numpy as np
 
 import mbd.models
 from mbd.core.errors import ModelError, shown
-from mbd.core.paramfile import read_toml
+from mbd.core.inputfile import read_toml
 from mbd.core.paramset import TRUTH, ParamSpace
 from mbd.models.common import ACC_RANGE_M_S2, POS_RANGE_M, VEL_RANGE_M_S
 from mbd.models.parameters import load_vehicle

@@ -1,0 +1,75 @@
+"""Reading a user's input file (scenario, campaign, parameter file): regular files only, of bounded size.
+
+A path may name anything: a FIFO (reading it waits forever for a writer), ``/dev/zero`` or
+``/dev/urandom`` (endless), a symbolic link to them, a folder. The file is opened without blocking
+(``O_NONBLOCK``: a FIFO opens at once), and what was opened, the target of any link, must be a regular
+file no larger than the limit; anything else is a one-line ModelError naming the path. TOML that
+nests deeper than the parser's recursion allows is the same one-line error, not a RecursionError.
+"""
+from __future__ import annotations
+
+import os
+import stat
+import tomllib
+from pathlib import Path
+
+from mbd.core.errors import ModelError
+
+MAX_TOML_BYTES = 1 << 20     # 1 MiB: a hand-written scenario or campaign is a few kB
+
+
+def _kind(mode: int) -> str:
+    for test, name in ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "something else"
+
+
+def read_bytes(path: Path, limit: int = MAX_TOML_BYTES) -> bytes:
+    """The bytes of the regular file ``path`` (links followed), at most ``limit`` of them."""
+    path = Path(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except FileNotFoundError:
+        raise ModelError(f"{path}: file not found") from None
+    except PermissionError:
+        raise ModelError(f"{path}: not readable (permission denied)") from None
+    except OSError as exc:      # a dangling or looping link, a name too long ...
+        raise ModelError(f"{path}: cannot be opened ({exc.strerror})") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            link = f" (a link to {os.path.realpath(path)})" if path.is_symlink() else ""
+            raise ModelError(f"{path}: is {_kind(st.st_mode)}{link}, not a file (allowed: a regular file)")
+        if st.st_size > limit:
+            raise ModelError(f"{path}: {st.st_size} bytes; allowed: a file of at most {limit} bytes")
+        chunks, n = [], 0
+        while True:             # read to the end, but never past the limit (the file may grow meanwhile)
+            b = os.read(fd, min(1 << 16, limit + 1 - n))
+            if not b:
+                break
+            chunks.append(b)
+            n += len(b)
+            if n > limit:
+                raise ModelError(f"{path}: more than {limit} bytes; allowed: a file of at most {limit} bytes")
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
+
+
+def read_toml(path: Path) -> dict:
+    """The TOML document in the regular file ``path``; every failure one ModelError line."""
+    data = read_bytes(path)
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ModelError(f"{path}: not a text file (not UTF-8)") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ModelError(f"{path}: arrays or tables nested too deeply for the TOML reader "
+                         f"(allowed: a few levels)") from None
