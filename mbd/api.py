@@ -11,11 +11,16 @@
 Everything is the command line's own path (mbd.sim.flights.fly, mbd.sim.metrics, mbd.app.plots,
 mbd.app.ulog): a flight here equals the same flight of `mbd sil` bit for bit. Keys of ``overrides``
 are the qualified keys of ``--set`` (``fpid_tde.m_bar``, ``truth.m``, ``nominal.m``, a switch by its
-name); unknown keys raise ``mbd.ModelError`` naming the nearest known keys.
+name); unknown keys raise ``mbd.ModelError`` naming the nearest known keys. Every bad argument is a
+``mbd.ModelError`` (a ValueError) with the command line's one-line message.
 """
 from __future__ import annotations
 
 import json
+import numbers
+import struct
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -24,6 +29,8 @@ from typing import Mapping
 import numpy as np
 
 from mbd.core.errors import ModelError
+from mbd.core.fsutil import atomic_file
+from mbd.core.inputfile import open_regular
 from mbd.models.controllers import CONTROLLERS
 from mbd.sim.flights import controller_values, scenario_values
 from mbd.sim.flights import fly as _fly
@@ -32,6 +39,8 @@ from mbd.sim.result import SimResult
 from mbd.sim.scenario import Scenario, list_scenarios, load_scenario, reference
 
 __all__ = ["Flight", "ModelError", "compare", "controllers", "fly", "load", "scenarios"]
+SEED_MAX = 2**32 - 1        # as the command line's --seed and a scenario's seed
+NPZ_MEMBERS = ("t", "log", "names", "units", "meta")
 
 
 def scenarios() -> dict[str, str]:
@@ -137,11 +146,13 @@ class Flight:
         return plots.draw_experiment(self.scenario, runs, attitude)
 
     def save(self, path: str | Path) -> Path:
-        """The flight as an NPZ like `mbd sil` writes (t, log, names, units, meta)."""
+        """The flight as an NPZ like `mbd sil` writes (t, log, names, units, meta): written beside
+        ``path`` and renamed over it (the old file or the whole new one; a link there is replaced,
+        not written through)."""
         from mbd.app.record import write_npz
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write_npz(path, self.result)
+        with atomic_file(path) as fh:
+            write_npz(fh, self.result)
         return path
 
     def to_ulog(self, path: str | Path) -> Path:
@@ -163,6 +174,8 @@ def fly(scenario: str | Path | Scenario = "hover_gusts", controller: str = "tde"
     (``tde`` or ``pid``). ``overrides``: qualified key -> value, as ``--set``; ``seed``: instead of the
     scenario's; ``plant``: ``truth`` or ``euler``; ``variant``: ``refined`` or ``literal``; ``backend``:
     ``casadi``, ``c``, ``c-float``, ``fmi2``, ``fmi3``; ``nominal``: a nominal-model parameter file."""
+    _check_seed(seed)
+    _check_overrides(overrides)
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     values = controller_values((controller,), variant, Path(nominal) if nominal else None,
                                {k: v for k, v in (overrides or {}).items()})[controller]
@@ -171,21 +184,83 @@ def fly(scenario: str | Path | Scenario = "hover_gusts", controller: str = "tde"
     return Flight(res, sc, scenario_values(sc, values, controller))
 
 
+def _check_seed(seed) -> None:
+    """None, or an integer in 0 .. 2^32-1 (not a bool, a float or a string): the command line's rule."""
+    if seed is None:
+        return
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+        raise ModelError(f"seed: {seed!r} is not an integer (allowed: 0 .. {SEED_MAX})")
+    if not 0 <= seed <= SEED_MAX:
+        raise ModelError(f"seed: {seed} is outside the allowed 0 .. {SEED_MAX}")
+
+
+def _check_overrides(overrides) -> None:
+    if overrides is None:
+        return
+    if not isinstance(overrides, Mapping):
+        raise ModelError(f"overrides: a {type(overrides).__name__}; allowed: a mapping of qualified key to value, "
+                         f"as --set KEY=VALUE (e.g. {{'fpid_tde.m_bar': 0.5}})")
+    for k in overrides:
+        if not isinstance(k, str):
+            raise ModelError(f"overrides: key {k!r} is not a string; allowed: qualified keys as --set "
+                             f"(e.g. 'fpid_tde.m_bar')")
+
+
 def compare(scenario: str | Path | Scenario = "hover_gusts", controllers=("pid", "tde"), **kw) -> dict[str, Flight]:
     """The same scenario flown by each controller: controller -> Flight (``kw`` as for ``fly``)."""
+    if isinstance(controllers, str):       # 'tde' would be the controllers 't', 'd', 'e'
+        raise ModelError(f"controllers = {controllers!r}: a string; allowed: a list of controller names "
+                         f"({', '.join(CONTROLLERS)}), e.g. [{next(iter(CONTROLLERS))!r}]")
     return {c: fly(scenario, c, **kw) for c in controllers}
 
 
 def load(path: str | Path, scenario: str | Path | Scenario | None = None) -> Flight:
     """A flight from an NPZ of `mbd sil` (or ``Flight.save``); ``scenario`` when its file is not a
-    scenario of the project (else found by the name recorded in the NPZ)."""
-    with np.load(Path(path)) as z:
-        meta = json.loads(str(z["meta"]))
-        res = SimResult(z["t"], z["log"], tuple(str(n) for n in z["names"]), tuple(str(u) for u in z["units"]),
-                        np.zeros(0), float("nan"), meta)
+    scenario of the project (else found by the name recorded in the NPZ). A file that is not such an NPZ
+    is a ModelError naming it."""
+    res = _read_flight_npz(Path(path))
+    meta = res.meta
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario or meta["scenario"])
     if sc.faults and meta.get("scenario") == sc.name:
         off = Path(path).stem.rsplit("_off", 1)
         if len(off) == 2:               # a flight of a sweep: its fault duration is in its name
             sc = sc.with_fault_duration(float(off[1]))
     return Flight(res, sc)
+
+
+def _not_a_flight(head: bytes, exc: Exception) -> str:
+    """What a file starting with ``head`` is instead of a flight NPZ (never numpy's hint to unpickle it)."""
+    if head.startswith(b"PK"):
+        if isinstance(exc, ValueError):   # a member numpy refuses: pickled objects, a damaged .npy header
+            return "a member is pickled objects or a damaged array (pickled data is never loaded)"
+        return "a damaged or truncated zip (NPZ)"
+    if head.startswith(b"ULog"):
+        return "a ULog file (read it with pyulog), not an NPZ"
+    if head.startswith(b"\x93NUMPY"):
+        return "a single .npy array, not an NPZ"
+    return "not an NPZ (zip) file"
+
+
+def _read_flight_npz(path: Path) -> SimResult:
+    """The flight in an NPZ of `mbd sil` or ``Flight.save``; ModelError for anything else."""
+    what = f"{path}: not a flight NPZ of mbd sil or Flight.save"
+    with open_regular(path) as fh:
+        head = fh.read(8)
+        fh.seek(0)
+        try:
+            with np.load(fh, allow_pickle=False) as z:
+                missing = [m for m in NPZ_MEMBERS if m not in z.files]
+                if missing:
+                    raise ModelError(f"{what} (no {', '.join(missing)})")
+                meta = json.loads(str(z["meta"]))
+                t, log = z["t"], z["log"]
+                names, units = tuple(str(n) for n in z["names"]), tuple(str(u) for u in z["units"])
+        except ModelError:
+            raise
+        except (AttributeError, zipfile.BadZipFile, EOFError, ValueError, OSError, KeyError, TypeError,
+                zlib.error, struct.error) as exc:   # np.load returned an array, or the zip or a member is damaged
+            raise ModelError(f"{what} ({_not_a_flight(head, exc)})") from None
+    if not (isinstance(meta, dict) and "scenario" in meta and log.ndim == 2 and t.shape == (len(log),)
+            and len(names) == len(units) == log.shape[1]):
+        raise ModelError(f"{what} (its arrays or meta do not fit together)")
+    return SimResult(t, log, names, units, np.zeros(0), float("nan"), meta)

@@ -27,8 +27,8 @@ def _kind(mode: int) -> str:
     return "something else"
 
 
-def read_bytes(path: Path, limit: int = MAX_TOML_BYTES) -> bytes:
-    """The bytes of the regular file ``path`` (links followed), at most ``limit`` of them."""
+def open_regular(path: Path):
+    """The regular file ``path`` (links followed) open for binary reading; anything else a ModelError."""
     path = Path(path)
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
@@ -43,20 +43,23 @@ def read_bytes(path: Path, limit: int = MAX_TOML_BYTES) -> bytes:
         if not stat.S_ISREG(st.st_mode):
             link = f" (a link to {os.path.realpath(path)})" if path.is_symlink() else ""
             raise ModelError(f"{path}: is {_kind(st.st_mode)}{link}, not a file (allowed: a regular file)")
-        if st.st_size > limit:
-            raise ModelError(f"{path}: {st.st_size} bytes; allowed: a file of at most {limit} bytes")
-        chunks, n = [], 0
-        while True:             # read to the end, but never past the limit (the file may grow meanwhile)
-            b = os.read(fd, min(1 << 16, limit + 1 - n))
-            if not b:
-                break
-            chunks.append(b)
-            n += len(b)
-            if n > limit:
-                raise ModelError(f"{path}: more than {limit} bytes; allowed: a file of at most {limit} bytes")
-        return b"".join(chunks)
-    finally:
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
         os.close(fd)
+        raise
+
+
+def read_bytes(path: Path, limit: int = MAX_TOML_BYTES) -> bytes:
+    """The bytes of the regular file ``path`` (links followed), at most ``limit`` of them."""
+    with open_regular(path) as fh:
+        size = os.fstat(fh.fileno()).st_size
+        if size > limit:
+            raise ModelError(f"{path}: {size} bytes; allowed: a file of at most {limit} bytes")
+        data = fh.read(limit + 1)       # never past the limit (the file may grow meanwhile)
+        if len(data) > limit:
+            raise ModelError(f"{path}: more than {limit} bytes; allowed: a file of at most {limit} bytes")
+        return data
 
 
 def read_toml(path: Path) -> dict:

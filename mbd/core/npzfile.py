@@ -28,9 +28,9 @@ def _info(name: str) -> zipfile.ZipInfo:
 class NpzWriter:
     """``with NpzWriter(path) as w: w.rows("log", n, n_cols) ...; w.array("t", t)``."""
 
-    def __init__(self, path: Path):
-        self.path = Path(path)
-        self.zf = zipfile.ZipFile(self.path, "w", zipfile.ZIP_STORED)
+    def __init__(self, path):
+        """``path``: a file name, or a binary file open for writing (fsutil.atomic_file)."""
+        self.zf = zipfile.ZipFile(path, "w", zipfile.ZIP_STORED)
 
     def array(self, name: str, arr) -> None:
         """A whole array (as np.save writes it; no pickled objects)."""

@@ -74,12 +74,13 @@ def apply_overrides(values: dict[str, dict[str, float]], assignments: Mapping[st
 def controller_values(controllers: Iterable[str], variant: str = "refined", nominal_file=None,
                       overrides: Mapping[str, str] | None = None) -> dict[str, dict[str, float]]:
     """Every controller's values: files, variant, then ``overrides`` (``--set``)."""
+    controllers = tuple(controllers)
+    for c in controllers:       # before any lookup by name (a KeyError of a dict otherwise)
+        if not isinstance(c, str) or c not in CONTROLLERS:
+            raise unknown_key("--controller", str(c), CONTROLLERS)
     vehicle = load_vehicle()
     nominal = load_nominal(nominal_file, vehicle)
     out = {c: default_values(c, variant, vehicle, nominal) for c in controllers}
-    for c in out:
-        if c not in CONTROLLERS:
-            raise unknown_key("--controller", c, CONTROLLERS)
     apply_overrides(out, overrides or {})
     return out
 
