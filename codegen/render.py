@@ -168,8 +168,11 @@ def render_all(sysdesc: SystemDesc, models) -> dict[str, str]:
         rollouts=[], benches=benches, generator=sysdesc.generator, file="mbd_bench.c")
     files["description.json"] = sysdesc.to_json()
     lib_files = sorted(k for k in files if k.endswith(".c") and not k.startswith("host/"))
+    host_files = sorted(k[len("host/"):-len(".c")] for k in files if k.endswith(".c") and k.startswith("host/"))
     entries = [(m.desc.prefix, m.folder) for m in models]
     files["Makefile"] = e.get_template("Makefile.j2").render(models=entries, lib_files=lib_files,
+                                                             host_files=host_files,
+                                                             folders=sorted({m.folder for m in models}),
                                                              generator=sysdesc.generator)
     files["REPORT.md"] = e.get_template("REPORT.md.j2").render(**report_context(sysdesc, models, files))
     labels = {m.desc.prefix: f"{m.desc.kind}: {m.desc.label} ({m.desc.real})" for m in models}

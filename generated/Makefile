@@ -62,7 +62,12 @@ $(BUILD)/libeuler_f32.a: plant/euler_f32.c plant/euler_f32_math.c plant/euler_f3
 	$(CC) $(STRICT) $(CFLAGS) $(CFLAGS_TARGET) -Iplant -c plant/euler_f32_math.c -o $(BUILD)/euler_f32/euler_f32_math.o
 	$(AR) rcs $@ $(BUILD)/euler_f32/euler_f32.o $(BUILD)/euler_f32/euler_f32_math.o
 
-check: all
+# the host files (closed loops and step timings of the simulator's library): compiled, not archived
+check: all $(BUILD)/host/mbd_bench.o $(BUILD)/host/rollout_euler_pid.o $(BUILD)/host/rollout_euler_pid_f32.o $(BUILD)/host/rollout_euler_tde.o $(BUILD)/host/rollout_euler_tde_f32.o $(BUILD)/host/rollout_truth_pid.o $(BUILD)/host/rollout_truth_pid_f32.o $(BUILD)/host/rollout_truth_tde.o $(BUILD)/host/rollout_truth_tde_f32.o
+
+$(BUILD)/host/%.o: host/%.c
+	@mkdir -p $(BUILD)/host
+	$(CC) $(STRICT) $(CFLAGS) -Ipid -Iplant -Itde -c $< -o $@
 
 clean:
 	rm -rf $(BUILD)

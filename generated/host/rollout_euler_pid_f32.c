@@ -21,12 +21,6 @@
 
 #define MBD_EXPORT __attribute__((visibility("default")))
 
-static void copy_double_to_double(double* dst, const double* src, int n)
-{
-    int i;
-    for (i = 0; i < n; ++i) dst[i] = src[i];
-}
-
 static void copy_float_to_double(double* dst, const float* src, int n)
 {
     int i;

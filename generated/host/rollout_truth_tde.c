@@ -27,12 +27,6 @@ static void copy_double_to_double(double* dst, const double* src, int n)
     for (i = 0; i < n; ++i) dst[i] = src[i];
 }
 
-static void copy_float_to_double(double* dst, const float* src, int n)
-{
-    int i;
-    for (i = 0; i < n; ++i) dst[i] = (double)src[i];
-}
-
 MBD_EXPORT int mbd_record_truth_tde(const double* x0, const double* exo, long n_ticks, const double* p,
                             double* log, double* x_final, double* rec_in, double* rec_out);
 
