@@ -16,7 +16,7 @@ from typing import Any
 
 import mbd.models
 from mbd.core.errors import ModelError, unknown_key
-from mbd.core.paramfile import read_toml
+from mbd.core.inputfile import read_toml
 from mbd.core.paramset import NOMINAL, TRUTH
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.parameters import space
