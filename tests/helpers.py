@@ -30,11 +30,29 @@ def until_ground_contact(res, *logs):
     return [lg[:n] for lg in logs]
 
 
-def max_rel_diff(a: np.ndarray, b: np.ndarray) -> tuple[float, int]:
-    """Largest difference relative to each signal's largest magnitude, and that signal's column."""
-    rel = np.max(np.abs(a - b), axis=0) / np.maximum(np.max(np.abs(a), axis=0), 1e-300)
-    worst = int(np.argmax(rel))
-    return float(rel[worst]), worst
+def bits(a: np.ndarray) -> np.ndarray:
+    """The raw bits of a float array (little-endian unsigned integers of the same width): equal bits are
+    the same number, -0.0 differs from 0.0 and a NaN equals only the same NaN."""
+    a = np.ascontiguousarray(a)
+    if a.dtype.kind != "f" or a.dtype.itemsize not in (4, 8):
+        raise TypeError(f"bits() of {a.dtype}: float32 or float64 expected")
+    return a.view("<u8" if a.dtype.itemsize == 8 else "<u4")
+
+
+def assert_same_bits(a: np.ndarray, b: np.ndarray, names=None, what: str = "") -> None:
+    """``a`` and ``b`` are the same floats bit for bit (same dtype and shape); otherwise the message counts
+    the differing elements and names the first (row, column or signal name, both values)."""
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.dtype == b.dtype and a.shape == b.shape, f"{what}: {a.dtype}{a.shape} vs {b.dtype}{b.shape}"
+    ba, bb = bits(a), bits(b)
+    if np.array_equal(ba, bb):
+        return
+    bad = np.argwhere(ba != bb)
+    first = tuple(int(i) for i in bad[0])
+    col = first[-1] if a.ndim > 1 else None
+    label = names[col] if names is not None and col is not None else col
+    raise AssertionError(f"{what}: {len(bad)} of {a.size} elements differ in their bits; first at row {first[0]}"
+                         f"{'' if label is None else f', {label}'}: {a[first]!r} vs {b[first]!r}")
 
 
 def missing_tool(what: str, ci_hint: str = "see .ci/run") -> None:

@@ -2,6 +2,7 @@
 of `mbd sil`."""
 from __future__ import annotations
 
+import json
 import math
 import re
 import subprocess
@@ -11,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import assert_same_bits
+from helpers import mbd as mbd_cli
+
 import mbd
-from mbd.sim.flights import controller_values
-from mbd.sim.flights import fly as sim_fly
-from mbd.sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -43,12 +44,26 @@ def test_the_readme_example_runs(tmp_path, monkeypatch, capsys):
     assert "Flight('crash_recovery', 'tde', 15 s, seed 3" in out and "crash_recovery" in out
 
 
-def test_a_flight_of_the_api_is_the_flight_of_mbd_sil():
-    sc = load_scenario("hover_gusts")
-    values = controller_values(("pid",), overrides={"truth.m": "0.8"})["pid"]
-    ref = sim_fly(sc, "pid", values, seed=5)
+def test_a_flight_of_the_api_is_the_flight_of_mbd_sil(tmp_path):
+    """Against an actual `mbd sil` run (a child process): its NPZ holds the same log bits, names and units,
+    and its summary the same metrics."""
+    res = mbd_cli("sil", "--scenario", "hover_gusts", "--controller", "pid", "--set", "truth.m=0.8", "--seed", "5",
+                  "--no-plots", "--out", str(tmp_path / "sil"))
+    assert res.returncode == 0, res.stderr
     f = mbd.fly("hover_gusts", "pid", overrides={"truth.m": 0.8}, seed=5)
-    assert np.array_equal(f.result.log, ref.log) and f.names == ref.names
+    with np.load(tmp_path / "sil" / "hover_gusts_pid.npz") as z:
+        assert_same_bits(f.result.log, z["log"], f.names, "API vs mbd sil NPZ")
+        assert_same_bits(f.t, z["t"], None, "time")
+        assert list(z["names"]) == list(f.names) and list(z["units"]) == [f.unit(n) for n in f.names]
+        meta = json.loads(str(z["meta"]))
+    assert meta["seed"] == f.meta["seed"] == 5 and meta["model"] == f.meta["model"]
+    # the metrics: the same definitions; `mbd sil` accumulates their sums chunk by chunk as the flight streams,
+    # the API sums the whole log at once, so sums may differ in their last bits (1e-12 relative allowed)
+    ours = json.loads(json.dumps(f.metrics))
+    theirs = json.loads((tmp_path / "sil" / "summary.json").read_text())["experiments"]["hover_gusts"]["pid"]
+    assert sorted(ours) == sorted(theirs)
+    for k, v in theirs.items():
+        assert ours[k] == (pytest.approx(v, rel=1e-12, abs=1e-15) if isinstance(v, float) else v), k
     assert f.meta["model"]["truth"]["m"] == 0.8 and f.meta["model"]["nominal"]["m"] == pytest.approx(0.752)
     m = f.metrics
     assert m["finite"] and m["rmse_x"] == pytest.approx(math.sqrt(np.mean((f["p_x"] - f.reference["pos"][:, 0]) ** 2)))

@@ -10,7 +10,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from helpers import max_rel_diff, until_ground_contact
+from helpers import assert_same_bits, until_ground_contact
 
 from mbd.app.sil import PAPER_EXPERIMENTS
 from mbd.codegen import describe as describe_mod
@@ -128,18 +128,19 @@ def _flights():
 
 
 @pytest.mark.parametrize("controller", ["tde", "pid"])
-def test_double_c_backend_matches_the_simulation(controller):
-    """Every flight of `make sil`: the generated double C equals the CasADi rollout to 1e-9 relative
-    on every logged signal (up to ground contact, for the shutdowns that end on the ground)."""
+def test_double_c_backend_equals_the_simulation_bit_for_bit(controller):
+    """Every flight of `make sil`: the generated double C computes the CasADi rollout's every logged signal
+    with the same bits (up to ground contact, for the shutdowns that end on the ground: at impact the
+    accelerometer leaves its valid range and the generated controller refuses it by design)."""
     values = controller_values((controller,))[controller]
     for sc in _flights():
         ra = fly(sc, controller, values, backend="casadi")
         a, b = until_ground_contact(ra, ra.log, fly(sc, controller, values, backend="c").log)
-        rel, worst = max_rel_diff(a, b)
-        assert rel <= 1e-9, f"{sc.name}: {ra.names[worst]} differs by {rel:.3g}"
+        assert len(a) > 1000, sc.name
+        assert_same_bits(a, b, ra.names, sc.name)
 
 
-def test_double_c_backend_matches_on_the_euler_plant_and_literal_laws():
+def test_double_c_backend_equals_the_simulation_on_the_euler_plant_and_literal_laws():
     """The literal laws fly generated C of their own (their switches folded, generated into the cache)."""
     sc = load_scenario("crash_recovery")
     for plant, variant in (("euler", "refined"), ("truth", "literal")):
@@ -148,7 +149,7 @@ def test_double_c_backend_matches_on_the_euler_plant_and_literal_laws():
         rc = fly(sc, "tde", values, plant, "c")
         a, b = until_ground_contact(ra, ra.log, rc.log)
         assert len(a) > 1000
-        assert max_rel_diff(a, b)[0] <= 1e-9, (plant, variant)
+        assert_same_bits(a, b, ra.names, f"{plant}/{variant}")
         assert rc.meta["switches"]["fntsm_tde.att_form"] == ("euler_axis" if variant == "literal" else "quaternion")
 
 

@@ -13,7 +13,7 @@ import subprocess
 
 import numpy as np
 import pytest
-from helpers import missing_tool
+from helpers import assert_same_bits, missing_tool
 
 from mbd.app.pil import compare as cmp
 from mbd.app.pil import report as pilrep
@@ -96,6 +96,21 @@ def test_linked_program_has_no_double_helpers_and_no_malloc(session, name):
     assert session["report"]["controllers"][name]["symbols"]["forbidden"] == []
 
 
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_the_linked_programs_record_rows_are_the_controllers_width(session, name):
+    """Read from the built ELF itself: pil_main.c's transfer buffers hold CHUNK rows of N_IN input floats and
+    of N_OUT outputs plus status and count, so their sizes give the input and output counts the program was
+    compiled with; they are the widths of the records the host writes and reads (the Controller)."""
+    elf = session["out"] / name / "pil.elf"
+    nm = subprocess.run(["arm-none-eabi-nm", "-S", elf], capture_output=True, text=True, check=True).stdout
+    size = {parts[-1]: int(parts[1], 16) for parts in (line.split() for line in nm.splitlines()) if len(parts) == 4}
+    chunk = 128                                      # CHUNK of pil_main.c: ticks per transfer
+    ctrl = session["data"][(name, "crash_recovery")]["ctrl"]
+    assert size["in_raw"] == chunk * 4 * len(ctrl.inputs)
+    assert size["out_raw"] == chunk * 4 * (len(ctrl.outputs) + 2)
+    assert session["data"][(name, "crash_recovery")]["record"].inputs.shape[1] == len(ctrl.inputs)
+
+
 # --- outputs -----------------------------------------------------------------------------
 def test_records_cover_crash_recovery_and_spiral_with_every_step(session):
     for name, rec, d in _runs(session, corrupted=False):
@@ -116,41 +131,41 @@ def test_host_replay_reproduces_the_simulators_record(session):
         assert np.array_equal(h.status, d["record"].sim_status), (name, rec)
 
 
-def _within(y, ref, rel=None, fs=None):
+def _within(y, ref, fs):
+    """Within cmp.TOL_ULP ulp or ``fs`` of each output's full scale over the record (where the builds differ
+    by design: another libm, another precision)."""
     u = cmp.ulp_distance(y, ref)
     diff = np.abs(y.astype(np.float64) - ref.astype(np.float64))
-    ok = u <= cmp.TOL_ULP
-    if rel is not None:
-        ok |= diff <= rel * np.abs(ref.astype(np.float64))
-    if fs is not None:
-        ok |= diff <= fs * np.max(np.abs(ref.astype(np.float64)), axis=0)
-    return ok, u
+    return (u <= cmp.TOL_ULP) | (diff <= fs * np.max(np.abs(ref.astype(np.float64)), axis=0)), u
 
 
-def test_pil_equals_host_float_build_with_the_same_libm_within_4_ulp(session):
-    """Criterion: every output within 4 ulp or 1e-6 relative at every tick (measured: bit-identical)."""
+def test_pil_equals_host_float_build_with_the_same_libm_bit_for_bit(session):
+    """The target and the host build of the same code with the target's newlib float math: every output of
+    every tick the same float32 bits, and the same status."""
     if session["report"]["newlib_host"] is None:
         missing_tool(session["report"]["newlib_host_missing"])
     for name, rec, d in _runs(session):
         t, h = d["target"], d["host"]["newlib"]
-        ok, u = _within(t.y, h.y, rel=pil.TOL_REL)
-        assert ok.all(), (name, rec, int(u.max()), np.argwhere(~ok)[:3])
+        assert_same_bits(t.y, h.y, d["ctrl"].outputs, f"{name}/{rec}")
         assert np.array_equal(t.status, h.status), (name, rec)
 
 
-def test_pil_close_to_the_simulators_host_float_build(session):
-    """The SIL's host float build links glibc's libm, which rounds differently in the last bit."""
+def test_pil_within_1e_4_of_full_scale_of_the_glibc_build_whose_libm_rounds_differently(session):
+    """Not equal by design: the SIL's host float build links glibc's libm, whose sinf/powf/... round other last
+    bits than newlib's; one ulp of a libm result is thousands of ulp of a near-zero mixer torque, so the
+    tolerance is 1e-4 of each output's full scale (pil.TOL_GLIBC_FS; measured at most 4.6e-6)."""
     for name, rec, d in _runs(session):
         t, h = d["target"], d["host"]["glibc"]
-        ok, _u = _within(t.y, h.y, fs=pil.TOL_GLIBC_FS)
+        ok, _u = _within(t.y, h.y, pil.TOL_GLIBC_FS)
         assert ok.all(), (name, rec, np.argwhere(~ok)[:3])
         assert np.array_equal(t.status, h.status), (name, rec)
 
 
 def test_pil_within_float_tolerances_of_the_double_controller(session):
+    """Not equal by design (float against double): 1e-3 of full scale, motors 1e-3 F_max, set-points 0.1 deg."""
     for name, rec, d in _runs(session):
         t, h, ctrl = d["target"], d["host"]["double"], d["ctrl"]
-        ok, _ = _within(t.y, h.y, fs=pil.TOL_DOUBLE_FS)
+        ok, _ = _within(t.y, h.y, pil.TOL_DOUBLE_FS)
         assert ok.all(), (name, rec, [ctrl.outputs[j] for j in np.argwhere(~ok)[:3, 1]])
         motors = [ctrl.outputs.index(f"cmd_F_{i}") for i in range(1, 5)]
         assert np.abs(t.y[:, motors] - h.y[:, motors]).max() <= pil.TOL_DOUBLE_MOTOR * ctrl.f_max
@@ -208,9 +223,8 @@ def test_corrupted_record_gives_same_safe_outputs_and_status_on_target_and_host(
             if variant in d["host"]:
                 assert np.array_equal(t.status, d["host"][variant].status), variant
         if "newlib" in d["host"]:
-            ok, _ = _within(t.y, d["host"]["newlib"].y, rel=pil.TOL_REL)
-            assert ok.all()
-        ok, _ = _within(t.y, d["host"]["glibc"].y, fs=pil.TOL_GLIBC_FS)
+            assert_same_bits(t.y, d["host"]["newlib"].y, ctrl.outputs, f"{name}/{rec}")
+        ok, _ = _within(t.y, d["host"]["glibc"].y, pil.TOL_GLIBC_FS)
         assert ok.all()
 
 

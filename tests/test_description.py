@@ -8,6 +8,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mbd.app.pil.records import Controller
@@ -99,17 +100,127 @@ def test_fmu_model_descriptions_are_the_descriptions_tables(desc, tmp_path):
         assert float(step) == (m.tick_s if m.kind == "controller" else m.dt_s)
 
 
-def test_the_pil_program_reads_its_interface_from_the_description(desc):
-    tree = committed()
-    for name in ("tde", "pid"):
-        c = Controller.of(tree, name)
-        d = desc.controller(name, "refined", "f32")
-        assert c.inputs == [s.name for s in d.inputs] and c.outputs == [s.name for s in d.outputs]
-        assert c.ranges == [(s.lo, s.hi) for s in d.inputs]
-        assert c.loops == dict(zip(d.schedule.blocks, d.schedule.every)) and c.frame == d.frame_ticks
-        assert (c.attitude, c.position) == (d.schedule.fastest, d.schedule.slowest)
-        assert c.f_max == d.param_default(*d.motor_limit_param) == desc.plant("truth").params[
-            [q.name for q in desc.plant("truth").params].index("F_max")].default
+_PROBE = r"""#include <math.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <string.h>
+#include "@P@.h"
+typedef @P@_real real_t;
+static const real_t LO[@N@] = {@LO@}, HI[@N@] = {@HI@};
+static real_t base[@N@];
+
+static void fresh(@P@_t* fc, @P@_inputs_t* in)
+{
+    @P@_params_t prm;
+    @P@_default_params(&prm);
+    @P@_init(fc, &prm);
+    memcpy(in, base, sizeof *in);
+}
+
+/* the status of the first tick of a fresh controller on the base inputs with input i at v */
+static int status_with(int i, real_t v)
+{
+    @P@_t fc;
+    @P@_inputs_t in;
+    @P@_outputs_t out;
+    fresh(&fc, &in);
+    if (i >= 0) ((real_t*)(void*)&in)[i] = v;
+    return @P@_tick(&fc, &in, &out);
+}
+
+int main(void)
+{
+    @P@_params_t prm;
+    int i, k;
+    printf("sizes %d %d\n", (int)(sizeof(@P@_inputs_t) / sizeof(real_t)), (int)(sizeof(@P@_outputs_t) / sizeof(real_t)));
+@OFFSETS@
+    for (i = 0; i < @N@; ++i) base[i] = (LO[i] <= 0 && HI[i] >= 0) ? 0 : (LO[i] + HI[i]) / 2;
+    printf("base %d\n", status_with(-1, 0));
+    for (i = 0; i < @N@; ++i)
+        printf("range %d %d %d %d %d\n", i, status_with(i, LO[i]), status_with(i, HI[i]),
+               status_with(i, nextafterf(LO[i], -INFINITY)), status_with(i, nextafterf(HI[i], INFINITY)));
+    for (i = 0; i < @N@; ++i) {   /* the ticks of two frames on which a NaN in input i is refused */
+        @P@_t fc;
+        @P@_inputs_t in;
+        @P@_outputs_t out;
+        fresh(&fc, &in);
+        ((real_t*)(void*)&in)[i] = NAN;
+        printf("refused %d", i);
+        for (k = 0; k < 2 * @UP@_FRAME_TICKS; ++k)
+            if (@P@_tick(&fc, &in, &out) & @BIT@) printf(" %d", k);
+        printf("\n");
+    }
+    printf("frame %d\n", (int)@UP@_FRAME_TICKS);
+    @P@_default_params(&prm);
+    printf("f_max %a\n", (double)prm.@LIMIT@);
+    return 0;
+}
+"""
+
+
+def _pil_probe(tmp_path: Path, c: Controller) -> dict:
+    """Compile a probe against the generated float controller that the PIL program links (its header and C)
+    and ask the code itself what the PIL's Controller believes: the input and output count and order (field
+    offsets), each input's valid range (a tick with the bound is accepted, with the next float outward
+    refused with the status bit ``input_invalid``), on which ticks of a frame an invalid input is refused
+    (the loops that read it and their periods), the frame length and the motor limit of the default
+    parameters. Returns what the probe printed, by key."""
+    p, folder = c.prefix, GENERATED / c.desc.key
+    offsets = [f'    printf("in %s %d\\n", "{n}", (int)(offsetof({p}_inputs_t, {n}) / sizeof(real_t)));' for n in c.inputs]
+    offsets += [f'    printf("out %s %d\\n", "{n}", (int)(offsetof({p}_outputs_t, {n}) / sizeof(real_t)));'
+                for n in c.outputs]
+    fill = {"@P@": p, "@UP@": p.upper(), "@N@": str(len(c.inputs)), "@BIT@": str(c.input_invalid),
+            "@LO@": ", ".join(float(a).hex() + "f" for a, _ in c.ranges),
+            "@HI@": ", ".join(float(b).hex() + "f" for _, b in c.ranges),
+            "@LIMIT@": ".".join(c.desc.motor_limit_param), "@OFFSETS@": "\n".join(offsets)}
+    src = _PROBE
+    for k, v in fill.items():
+        src = src.replace(k, v)
+    (tmp_path / "probe.c").write_text(src)
+    exe = tmp_path / "probe"
+    subprocess.run(["cc", "-std=c99", "-Wall", "-Werror", f"-I{folder}", str(tmp_path / "probe.c"),
+                    str(folder / f"{p}.c"), str(folder / f"{p}_math.c"), "-lm", "-o", str(exe)],
+                   check=True, capture_output=True, text=True)
+    out: dict = {"in": {}, "out": {}, "range": {}, "refused": {}}
+    for line in subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.splitlines():
+        key, *rest = line.split()
+        if key in ("in", "out"):
+            out[key][rest[0]] = int(rest[1])
+        elif key == "range":
+            out["range"][int(rest[0])] = tuple(int(x) for x in rest[1:])
+        elif key == "refused":
+            out["refused"][int(rest[0])] = {int(x) for x in rest[1:]}
+        elif key == "f_max":
+            out["f_max"] = float.fromhex(rest[0])
+        else:
+            out[key] = tuple(int(x) for x in rest)
+    return out
+
+
+@pytest.mark.parametrize("name", ["tde", "pid"])
+def test_the_pil_programs_interface_is_what_the_compiled_controller_does(tmp_path, name):
+    """What the PIL's Controller (mbd.app.pil.records, read from the description) says against the compiled
+    float controller itself, through a probe: not the description compared with itself."""
+    c = Controller.of(committed(), name)
+    got = _pil_probe(tmp_path, c)
+    assert got["sizes"] == (len(c.inputs), len(c.outputs))
+    assert got["in"] == {n: i for i, n in enumerate(c.inputs)}          # the order the records are written in
+    assert got["out"] == {n: i for i, n in enumerate(c.outputs)}        # the order the outputs are read in
+    bit = c.input_invalid
+    assert not got["base"][0] & bit
+    for i, (at_lo, at_hi, below, above) in got["range"].items():
+        assert not at_lo & bit and not at_hi & bit, (c.inputs[i], "a bound of the range is refused")
+        assert below & bit and above & bit, (c.inputs[i], "a value outside the range is accepted")
+    assert got["frame"] == (c.frame,)
+    due = {b: {k for k in range(2 * c.frame) if k % every == 0} for b, every in c.loops.items()}
+    readers = set()
+    for i, ticks in got["refused"].items():   # refused exactly on the ticks of the loops that read the input
+        loops = [b for b in c.loops if due[b] <= ticks]
+        assert loops and ticks == set().union(*(due[b] for b in loops)), (c.inputs[i], sorted(ticks))
+        readers.update(loops)
+    assert readers == set(c.loops)                                      # every loop reads some input
+    assert set(c.loops) == {c.attitude, c.position} and c.loops[c.attitude] < c.loops[c.position]
+    assert got["f_max"] == float(np.float32(c.f_max))                   # the float controller's limit
 
 
 def test_every_loop_of_the_description_is_the_simulators(desc):

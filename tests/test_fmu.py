@@ -19,7 +19,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
-from helpers import max_rel_diff, until_ground_contact
+from helpers import assert_same_bits, missing_tool, until_ground_contact
 
 from mbd.codegen.fmu.build import FMU_MODELS, SHELL_HEADERS, SHELL_SOURCES, build_fmus
 from mbd.codegen.generate import committed
@@ -115,9 +115,9 @@ def _flights():
 
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("controller", ["tde", "pid"])
-def test_cosimulation_reproduces_the_simulation(controller, version):
-    """Our master with the two FMUs computes the SIL flights bit for bit (checked to 1e-9 relative;
-    the 1 s shutdown up to its ground impact, where the controller refuses the accelerometer by design)."""
+def test_cosimulation_equals_the_simulation_bit_for_bit(controller, version):
+    """Our master with the two FMUs computes the SIL flights with the same bits in every logged signal (the
+    1 s shutdown up to its ground impact, where the controller refuses the accelerometer by design)."""
     for sc, seconds in _flights():
         ref, exo, p, x0 = _setup(controller, sc)
         co = _setup(controller, sc, f"fmi{version}")[0]
@@ -125,14 +125,14 @@ def test_cosimulation_reproduces_the_simulation(controller, version):
             exo = exo[:round(seconds / ref.loop.dt)]
         ra = ref.run(exo, p, x0)
         a, b = until_ground_contact(ra, ra.log, co.run(exo, p, x0).log)
-        rel, worst = max_rel_diff(a, b)
-        assert rel <= 1e-9, (sc.name, ref.loop.log.names[worst], rel)
+        assert len(a) > 1000, sc.name
+        assert_same_bits(a, b, ref.loop.log.names, sc.name)
 
 
 @pytest.mark.parametrize("version", [2, 3])
 def test_source_only_fmus_rebuilt_by_fmpy_simulate_the_same(fmus, tmp_path, version):
     if not shutil.which("cmake"):
-        pytest.skip("fmpy compile needs cmake (apt-get install cmake)")
+        missing_tool("fmpy compile needs cmake (apt-get install cmake)")
     rebuilt = {}
     for key in ("tde", "truth"):
         src = tmp_path / f"{key}{version}"
@@ -155,7 +155,7 @@ def test_source_only_fmus_rebuilt_by_fmpy_simulate_the_same(fmus, tmp_path, vers
     plant = committed().desc.plant("truth")
     log, _, _ = run_master(sim.loop.layout, [s.name for s in plant.states], [s.name for s in plant.outputs],
                            rebuilt["tde"], rebuilt["truth"], version, exo, p, x0)
-    assert max_rel_diff(sim.run(exo, p, x0).log, log)[0] <= 1e-9
+    assert_same_bits(sim.run(exo, p, x0).log, log, sim.loop.log.names, f"rebuilt FMI {version}")
 
 
 class _Instance:

@@ -1,7 +1,7 @@
 """The FMI 2.0 FMUs in an importer that shares no code with fmpy: tests/c/fmi2_importer.c loads each binary with
 dlopen and calls the FMI 2.0 functions by their standard names. The FMUs are unzipped with zipfile and their
 value references read from modelDescription.xml with ElementTree (no fmpy on the runtime path). The closed loop
-flown that way equals our master (fmpy) bit for bit and the SIL to 1e-9 relative.
+flown that way equals our master (fmpy) and the SIL bit for bit.
 
 Why not FMI++ or OMSimulator: `pip install fmipp` (2.1.0, an sdist) needs swig, Boost and SUNDIALS headers from
 the system and compiles for minutes, and OMSimulator's PyPI package installs no simulator offline; see the
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import max_rel_diff, until_ground_contact
+from helpers import assert_same_bits, missing_tool, until_ground_contact
 
 from mbd.codegen.fmu.build import build_fmus
 from mbd.codegen.generate import committed
@@ -26,12 +26,12 @@ from mbd.sim.scenario import load_scenario
 from mbd.sim.signals import signals
 
 ROOT = Path(__file__).resolve().parent.parent
-pytestmark = pytest.mark.skipif(platform.system() != "Linux" or platform.machine() not in ("x86_64", "AMD64"),
-                                reason="the importer loads binaries/linux64")
 
 
 @pytest.fixture(scope="module")
 def importer(tmp_path_factory):
+    if platform.system() != "Linux" or platform.machine() not in ("x86_64", "AMD64"):
+        missing_tool("the FMI 2.0 importer loads binaries/linux64: Linux on x86_64 only")
     tmp = tmp_path_factory.mktemp("importer")
     exe = tmp / "fmi2_importer"
     cc = shutil.which("cc") or shutil.which("gcc")
@@ -98,23 +98,22 @@ def _fly(importer, controller: str, sc, seconds=None):
 
 
 @pytest.mark.parametrize("controller", ["tde", "pid"])
-def test_an_importer_sharing_no_code_with_fmpy_flies_the_sil(importer, controller):
+def test_an_importer_sharing_no_code_with_fmpy_flies_the_sil_bit_for_bit(importer, controller):
     """The crash recovery (motors off and on again) and the start of the spiral through dlopen and the FMI 2.0
-    C API only: equal to the SIL to 1e-9 relative, as our fmpy-based master."""
+    C API only: every logged signal the same bits as the SIL, as with our fmpy-based master."""
     for sc, seconds in ((load_scenario("crash_recovery"), None), (load_scenario("spiral"), 10.0)):
         sim, exo, p, x0, log = _fly(importer, controller, sc, seconds)
         ref = sim.run(exo, p, x0)
         a, b = until_ground_contact(ref, ref.log, log)
-        rel, worst = max_rel_diff(a, b)
-        assert rel <= 1e-9, (sc.name, sim.loop.log.names[worst], rel)
         assert a.shape[0] == ref.log.shape[0]      # no ground contact on these flights: every sample compared
+        assert_same_bits(a, b, sim.loop.log.names, sc.name)
 
 
 def test_the_importer_and_our_master_agree_bit_for_bit(importer):
     sc = load_scenario("hover_gusts")
     sim, exo, p, x0, log = _fly(importer, "tde", sc, 2.0)
     co = simulator("truth", "tde", "fmi2", scenario_values(sc, controller_values(("tde",))["tde"], "tde"))
-    assert np.array_equal(log, co.run(exo, p, x0).log)
+    assert_same_bits(log, co.run(exo, p, x0).log, sim.loop.log.names, "importer vs our master")
 
 
 def test_the_importer_refuses_what_is_wrong(importer, tmp_path):

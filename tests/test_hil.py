@@ -16,7 +16,7 @@ import sys
 
 import numpy as np
 import pytest
-from helpers import missing_tool
+from helpers import assert_same_bits, missing_tool
 
 from mbd.app.hil import run as hil
 from mbd.app.hil.faults import KINDS, LinkFaults
@@ -105,11 +105,47 @@ def test_instruction_counts_include_mavlink_and_fit_the_budgets(clean):
     for scenario, (out, doc) in clean.items():
         for ctrl, d in doc["flights"][scenario].items():
             w = d["instructions"]["worst_tick"]
-            assert w["instructions"] == w["rx"] + w["controller"] + w["tx"]
+            kinds = d["instructions"]["per_kind"]
+            assert w["instructions"] == max(k["max_total"] for k in kinds.values())
             assert w["rx"] > w["controller"] > 0 and w["tx"] > 0        # MAVLink handling is counted
             assert 0 < w["share_of_400Hz_budget"] < 0.25
-            kinds = d["instructions"]["per_kind"]
-            assert kinds["position"]["max_rx"] > 0 and kinds["attitude"]["max_tick"] > 0
+            assert kinds["position"]["max_rx"] > kinds["attitude"]["max_rx"]   # more bytes on a position tick
+            assert kinds["both"]["max_tick"] > max(kinds["attitude"]["max_tick"], kinds["position"]["max_tick"])
+
+
+def test_the_firmwares_controller_counts_are_the_pils_on_the_same_inputs(toolchain, tmp_path_factory):
+    """An independent measure of the HIL's instruction counts: the inputs the firmware ran each tick on,
+    replayed by the PIL program (pil_main.c, another program on the same emulated core) on the same
+    controller. Per answered tick the firmware's count of its controller tick is the PIL's count of that
+    tick plus its copy of the received slots into the inputs (one constant per kind of tick); the
+    commands are the same bits. A count taken from the wrong answer (MBD_STATUS carries the previous
+    one's) would not be."""
+    from mbd.app.hil import checks
+    from mbd.app.hil.lockstep import fly
+    from mbd.app.hil.run import HilRun, shortened
+    from mbd.app.pil.compare import kinds_of
+    from mbd.codegen.target.hil.build import build
+    from mbd.codegen.target.program import build_target
+    from mbd.codegen.target.replay import run_target
+    from mbd.sim.flights import controller_values
+    from mbd.sim.scenario import load_scenario
+
+    tree = committed()
+    work = tmp_path_factory.mktemp("hil-vs-pil")
+    c = tree.desc.controller("tde", "refined", "f32")
+    progs = build(tree, c.prefix, tmp_path_factory.getbasetemp() / "hil-build")
+    sc = shortened(load_scenario("crash_recovery"), 0.4)
+    run = HilRun(sc, "tde", controller_values(("tde",))["tde"], None, progs, work / "hil", None, None)
+    f = fly(progs, run, work / "hil")
+    pil = run_target(build_target(tree, c.prefix, work / "pil").elf, checks.replay_inputs(f, len(c.inputs)),
+                     work / "pil" / "run", len(c.outputs))
+    motors = [[s.name for s in c.outputs].index(m) for m in progs.wire.motors]
+    assert_same_bits(f.controls, pil.y[f.ticks][:, motors], progs.wire.motors, "HIL vs PIL commands")
+    extra = f.instr[:, 1] - pil.count[f.ticks].astype(np.int64)
+    for kind, m in kinds_of(f.ticks, c.schedule).items():
+        if m.any():
+            assert len(np.unique(extra[m])) == 1, (kind, np.unique(extra[m]))
+            assert 0 <= extra[m][0] < 1000, (kind, extra[m][0])
 
 
 # --- link faults -----------------------------------------------------------------------------------------
@@ -129,11 +165,19 @@ def test_link_faults_no_crash_no_hang_every_damaged_frame_rejected(faulty):
 
 
 def test_link_faults_are_seeded(toolchain, tmp_path_factory):
-    docs = [_fly(tmp_path_factory, f"seeded{i}", ("hover_gusts",), ("pid",), 0.5,
-                 LinkFaults.parse("all=0.02", 11))[1]["flights"]["hover_gusts"]["pid"] for i in range(2)]
-    for d in docs:
+    """The same fault seed twice: the same flight; another seed: another pattern of faults and another flight."""
+    runs = [_fly(tmp_path_factory, f"seeded{i}", ("hover_gusts",), ("pid",), 0.5, LinkFaults.parse("all=0.02", seed))
+            for i, seed in enumerate((11, 11, 12))]
+    docs = [doc["flights"]["hover_gusts"]["pid"] for _, doc in runs]
+    logs = []
+    for (out, _), d in zip(runs, docs):
         d.pop("speed")
-    assert docs[0] == docs[1]
+        with np.load(out / "hover_gusts_pid.npz") as z:
+            logs.append(z["log"])
+    assert docs[0] == docs[1] and np.array_equal(logs[0].view("<u8"), logs[1].view("<u8"))
+    assert docs[2]["faults"]["injected"] != docs[0]["faults"]["injected"]
+    assert docs[2]["firmware"]["counts"] != docs[0]["firmware"]["counts"]
+    assert not np.array_equal(logs[2].view("<u8"), logs[0].view("<u8"))
 
 
 def test_sensor_outage_holds_then_failsafe_then_recovers(toolchain, tmp_path_factory):

@@ -1,25 +1,35 @@
-"""Property tests of the parsers (issue 9): random scenario documents, random parameter-file text and
-random `--set` assignments give either a valid run set-up or the one-line ModelError, never another
-exception. Fixed seed (derandomize) and bounded examples, so `make test` stays fast and repeatable.
+"""Property tests of the parsers: documents give either a valid run set-up or the one-line ModelError, never
+another exception. Two kinds of strategy:
 
-Not covered: campaign files (no campaign parser exists on this branch yet; campaigns are being built
-on another one)."""
+- junk (issue 9): random scenario documents shaped like the schema, random parameter-file text and bytes,
+  random `--set` text; most are refused, which is what they test;
+- valid (tests/strategies.py): scenarios, parameter files, `--set` assignments, campaigns and the HIL's
+  `--faults` built in range and of the right length, most of them valid, with a few spoiled. Each checks
+  what the parser accepted against what the document said (values, signals, draws), and counts how often
+  each section occurred among the accepted examples (``hypothesis.event``; at least 20 % each, and at
+  least half the examples accepted), so that a strategy that drifts into producing nothing fails.
+
+Fixed seed (derandomize) and bounded examples, so `make test` stays fast and repeatable."""
 import copy
 import math
 import tempfile
 from pathlib import Path
 
 import numpy as np
+import strategies as valid
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from mbd.app.hil.faults import KINDS, LinkFaults
 from mbd.app.record import LogSpec
 from mbd.core.errors import ModelError
 from mbd.core.paramfile import load_params
 from mbd.core.paramset import parse_assignments, vector
 from mbd.models.common import REFERENCE
-from mbd.models.parameters import gain_table, space
+from mbd.models.parameters import gain_table, load_vehicle, space
 from mbd.models.vehicle import DISTURBANCE_INPUTS, NOISE_INPUTS, VEHICLE
+from mbd.sim import campaign
+from mbd.sim.campaign import design, draw_scenario, draw_values, drawn, parse_campaign
 from mbd.sim.flights import apply_overrides, check_setups, controller_values
 from mbd.sim.scenario import (
     FAULT_KEYS,
@@ -128,11 +138,12 @@ def test_random_shaped_scenarios_give_a_valid_setup_or_one_line(doc):
 
 
 def _check_scenario(doc):
+    """The parsed scenario and its flights (after the checks of a valid set-up), or None when refused."""
     try:
         sc = parse_scenario(doc, "random.toml")
     except ModelError as exc:
         one_line(exc, "random.toml")
-        return
+        return None
     # valid: physical, and its signals are finite for the whole flight (coarse steps: bounded work)
     assert 0.0 <= sc.start_position[2] and sc.duration_s > 0
     try:            # the log choices: against a loop's log they resolve or give one line too
@@ -148,6 +159,61 @@ def _check_scenario(doc):
         dm = exo[:, EXO.index("payload_dm")]
         assert np.all(VEHICLE["m"].lo <= truth_values(f)["m"] + dm + 1e-12), "total mass below the minimum"
     check_setups(flights, _values())
+    return sc, flights
+
+
+def _signals_say_what_the_document_says(doc, flights):
+    """The inputs of each flight against the document: motors off exactly in the fault windows, the payload
+    changes summed, no gust and no sensor error where none is asked for, a constant error equal to its
+    offset where its std is zero."""
+    for f in flights:
+        dt = max(0.01, f.duration_s / 500)
+        exo = signals(f, EXO, dt)
+        t = np.arange(exo.shape[0]) * dt
+        col = {n: exo[:, i] for i, n in enumerate(EXO)}
+        off = {m: np.zeros(len(t), bool) for m in range(1, 5)}
+        for fault in f.data.get("motor_fault", []):
+            for m in fault["motors"]:
+                off[m] |= (t >= fault["start_s"]) & (t < fault["start_s"] + fault["duration_s"])
+        for m in range(1, 5):
+            assert np.array_equal(col[f"motor_on_{m}"], np.where(off[m], 0.0, 1.0)), m
+        dm = sum((t >= e["time_s"]) * e["mass_kg"] for e in doc.get("payload", [])) + np.zeros(len(t))
+        assert np.allclose(col["payload_dm"], dm, rtol=0, atol=1e-12)
+        if not doc.get("gust", {}).get("enabled", False):
+            assert not any(np.any(col[f"gust_{a}"]) for a in "xyz")
+        sensors = doc.get("sensors", {})
+        groups = {"position": "pos", "velocity": "vel", "attitude": "att", "gyro": "gyro", "accel": "acc"}
+        for g, short in groups.items():
+            cols = np.column_stack([col[f"noise_{short}_{a}"] for a in "xyz"])
+            if sensors.get("preset", "none") == "none" and g not in sensors:
+                assert not np.any(cols), g
+            elif g in sensors and sensors[g].get("std") == [0.0, 0.0, 0.0] and "offset" in sensors[g]:
+                assert np.array_equal(cols, np.tile(sensors[g]["offset"], (len(t), 1))), g
+
+
+SCENARIO_SECTIONS = ("reference", "gust", "motor_fault", "sweep", "payload", "sensors", "plant_overrides",
+                     "metrics", "log")
+
+
+def test_valid_scenarios_give_their_set_up_and_their_signals():
+    cov = valid.Coverage("scenarios")
+    kinds = valid.Coverage("reference kinds")
+
+    @settings(max_examples=300, **SETTINGS)
+    @given(case=valid.scenarios(load_vehicle(), {p.name: p for p in VEHICLE.values()}))
+    def run(case):
+        doc, secs = case
+        got = _check_scenario(doc)
+        assert got is not None or "spoiled" in secs, "a valid document was refused"
+        assert got is None or "spoiled" not in secs, "a spoiled document was accepted"
+        cov.example(got is not None, secs)
+        if got is not None:
+            _signals_say_what_the_document_says(doc, got[1])
+            if "reference" in secs:
+                kinds.example(True, [s for s in secs if s.startswith("reference:")])
+    run()
+    cov.check(SCENARIO_SECTIONS)
+    kinds.check([f"reference:{k}" for k in ("hold", "steps", "spiral", "circle")], min_share=0.05)   # each kind
 
 
 _VALUES = {}
@@ -174,7 +240,8 @@ LINES = st.one_of(
 PARAM_TEXT = st.lists(LINES, max_size=14).map("\n".join)
 
 
-def _check_param_file(data: bytes, table: str, require_all: bool):
+def _check_param_file(data: bytes, table: str, require_all: bool) -> dict | None:
+    """The values a parameter file gives (each checked finite and in range), or None for the one-line error."""
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "p.toml"
         path.write_bytes(data)
@@ -182,16 +249,32 @@ def _check_param_file(data: bytes, table: str, require_all: bool):
             out = load_params(path, TABLES[table], require_all=require_all)
         except ModelError as exc:
             one_line(exc, str(path))
-            return
+            return None
     for k, v in out.items():
         p = TABLES[table][k]
         assert isinstance(v, float) and math.isfinite(v) and p.lo <= v <= p.hi, (k, v)
+    return out
 
 
 @settings(max_examples=300, **SETTINGS)
 @given(text=PARAM_TEXT, table=st.sampled_from(sorted(TABLES)), require_all=st.booleans())
 def test_random_parameter_files_give_values_or_one_line(text, table, require_all):
     _check_param_file(text.encode(), table, require_all)
+
+
+def test_valid_parameter_files_give_exactly_their_values():
+    cov = valid.Coverage("parameter files")
+
+    @settings(max_examples=200, **SETTINGS)
+    @given(case=valid.param_files(TABLES))
+    def run(case):
+        text, table, require_all, expected, secs = case
+        got = _check_param_file(text.encode(), table, require_all)
+        assert (got is None) == ("spoiled" in secs), "a valid file refused or a bad entry accepted"
+        assert got is None or got == expected                # every value, bit for bit
+        cov.example(got is not None, secs)
+    run()
+    cov.check(["vehicle", "gains", "require_all", "values"])
 
 
 @settings(max_examples=100, **SETTINGS)
@@ -237,3 +320,102 @@ def test_random_set_assignments_give_values_or_one_line(items):
         for k, v in vals.items():
             sp.table[k].check(v, k)              # every value stays a valid value of its key
         vector(vals, list(sp.table), sp)
+
+
+def test_valid_set_assignments_set_exactly_their_values():
+    cov = valid.Coverage("--set")
+    spaces = {c: space(c) for c in ("pid", "tde")}
+
+    @settings(max_examples=150, **SETTINGS)
+    @given(case=valid.assignments(spaces))
+    def run(case):
+        items, expected, secs = case
+        values = copy.deepcopy(_values())
+        try:
+            apply_overrides(values, parse_assignments(items))
+        except ModelError as exc:
+            one_line(exc, "--set")
+            assert "spoiled" in secs, str(exc)
+            cov.example(False, secs)
+            return
+        assert "spoiled" not in secs
+        for key, v in expected.items():
+            takers = [c for c in spaces if key in spaces[c].table]
+            assert takers and all(values[c][key] == v for c in takers), (key, v)
+        cov.example(True, secs)
+    run()
+    cov.check(["truth", "nominal", "gain", "limit", "switch"])
+
+
+# --- the HIL's --faults grammar ----------------------------------------------------------------------------
+def test_valid_fault_specs_give_their_rates_and_bad_ones_one_line():
+    cov = valid.Coverage("--faults")
+
+    @settings(max_examples=300, **SETTINGS)
+    @given(case=valid.fault_specs(), seed=st.integers(0, 2**32 - 1))
+    def run(case, seed):
+        text, expected, secs = case
+        try:
+            f = LinkFaults.parse(text, seed)
+        except ModelError as exc:
+            one_line(exc, "--faults")
+            assert "spoiled" in secs, str(exc)
+            cov.example(False, secs)
+            return
+        for k in KINDS:
+            assert getattr(f, k) == expected.get(k, 0.0) and 0.0 <= getattr(f, k) <= 1.0, k
+        assert f.delay_max == expected.get("delay_max", 3) and f.outage == expected.get("outage") and f.seed == seed
+        cov.example(True, secs)
+    run()
+    cov.check(["rate", "all", "delay_max", "outage"])
+
+
+# --- campaign files ------------------------------------------------------------------------------------
+def _within(v, d, where):
+    b = d.numeric_bounds()
+    if d.kind == "choice":
+        assert v in d.values, where
+    elif b is not None:
+        assert b[0] <= v <= b[1], (where, v, b)
+
+
+def test_valid_campaigns_give_draws_in_bounds_and_flights_that_can_be_flown(monkeypatch):
+    """Every draw of an accepted campaign: each drawn value inside its distribution's bounds (same_as: the
+    other key's), and for every scenario and controller values inside the parameter table and a scenario
+    as drawn that passes the scenario checks."""
+    cov = valid.Coverage("campaigns")
+    sp = space("tde")
+    files: dict = {}          # the controllers' values from the files, read once (a pure function of them)
+
+    def values_of(ctrls, variant="refined", *rest):
+        key = (tuple(ctrls), variant) + rest
+        if key not in files:
+            files[key] = controller_values(ctrls, variant, *rest)
+        return copy.deepcopy(files[key])
+    monkeypatch.setattr(campaign, "controller_values", values_of)
+
+    @settings(max_examples=150, **SETTINGS)
+    @given(case=valid.campaigns(sp))
+    def run(case):
+        doc, secs = case
+        try:
+            c = parse_campaign(doc, "random.toml")
+        except ModelError as exc:
+            one_line(exc, "random.toml")
+            cov.example(False, secs)
+            return
+        u = design(c)
+        assert u.shape == (c.draws, len(c.dims)) and np.all((0 <= u) & (u < 1))
+        for d in range(c.draws):
+            dr = drawn(c, u[d])
+            for k, dist in c.dists.items():
+                _within(dr[k], c.dists[dist.same_as] if dist.kind == "same_as" else dist, k)
+            for sc in c.scenarios:
+                for ctrl in c.controllers:
+                    vals = draw_values(c, sc, ctrl, dr)
+                    draw_scenario(c, sc, dr, vals["truth.m"])
+        cov.example(True, secs)
+    run()
+    cov.check(["truth", "nominal", "gust", "sensors", "payload", "motor_fault"])
+    cov.check([f"dist:{k}" for k in ("uniform", "loguniform", "normal", "choice", "fixed", "same_as")],
+              min_share=0.1)

@@ -1,19 +1,53 @@
 """`make tune`: one procedure and budget for both controllers, on flights that are not reported."""
+import math
+
 import pytest
 
+from mbd.app import tune
 from mbd.app.sil import PAPER_EXPERIMENTS
 from mbd.app.tune import Objective, flight_cost, optimise, search_space
 from mbd.models.tuning import BUDGET_EVALS, TUNING_FLIGHTS
+from mbd.sim.flights import controller_values
 
 
 def test_tuning_flights_are_not_the_reported_experiments():
     assert not set(TUNING_FLIGHTS) & set(PAPER_EXPERIMENTS)
 
 
-def test_both_controllers_get_the_same_budget_and_a_comparable_search_space():
+class _CountingObjective:
+    """Stands in for the tuning flights (their cost is not what is counted): a smooth cost of the gains,
+    and every evaluation the optimiser asks for recorded with the gains it was asked for."""
+    calls: dict = {}
+
+    def __init__(self, controller: str):
+        self.controller = controller
+        self.values = controller_values((controller,))[controller]
+        self.evals = 0
+        _CountingObjective.calls[controller] = []
+
+    def __call__(self, gains: dict[str, float]) -> float:
+        self.evals += 1
+        _CountingObjective.calls[self.controller].append(dict(gains))
+        return sum((math.log(v) if v > 0 else v) ** 2 for v in gains.values())
+
+
+def test_both_controllers_get_the_same_budget_and_a_comparable_search_space(monkeypatch):
+    """`make tune` as it runs (run_tune with the committed budget), the flights' cost replaced by a counting
+    one: each controller's gains are evaluated exactly BUDGET_EVALS times, every gain of its search space
+    varied, nothing else; the gains files are not written (dry run)."""
+    monkeypatch.setattr(tune, "Objective", _CountingObjective)
+    out = tune.run_tune(("pid", "tde"), evals=None, seed=0, write=False, echo=lambda *a: None)
+    calls = _CountingObjective.calls
+    assert {c: len(v) for c, v in calls.items()} == {"pid": BUDGET_EVALS, "tde": BUDGET_EVALS}
+    assert BUDGET_EVALS >= 500
+    for ctrl, evaluated in calls.items():
+        space = search_space(ctrl)
+        assert all(set(g) == set(space) for g in evaluated), ctrl       # every call sets every gain ...
+        moved = {k for k in space if len({g[k] for g in evaluated}) > 1}
+        assert moved == set(space), (ctrl, set(space) - moved)           # ... and the search varies each
+        assert set(out[ctrl]["gains"]) >= set(space)
     tde, pid = search_space("tde"), search_space("pid")
     assert abs(len(tde) - len(pid)) <= 3
-    assert BUDGET_EVALS >= 500
     # what is searched is every gain, with the interval declared beside it in the law
     assert all(k.split(".")[0] in ("fpid_tde", "fntsm_tde") for k in tde)
     assert "fpid_tde.m_bar" in tde and "fpid_tde.tilt_max" not in tde   # a limit is not tuned

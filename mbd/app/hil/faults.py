@@ -57,7 +57,7 @@ class LinkFaults:
             except ValueError:
                 raise ModelError(f"--faults: {key} = '{v}' is not a number") from None
             if key == "delay_max":
-                if x != int(x) or not 1 <= x <= 100:
+                if not (1 <= x <= 100 and x == int(x)):   # range first: int() of inf or NaN raises
                     raise ModelError(f"--faults: delay_max = {v}; allowed: a whole number of steps in 1 .. 100")
                 vals[key] = int(x)
                 continue
