@@ -10,7 +10,7 @@ OUT    ?= results/sil
 CAMPAIGN ?= default
 ARGS   ?=
 
-.PHONY: help venv sil sil-literal codegen fmu cosim cross pil hil test tune bench campaign campaign-bench clean distclean
+.PHONY: help venv sil sil-literal codegen fmu cosim cross pil hil test mutation pin tune bench campaign campaign-bench clean distclean
 
 help:            ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
@@ -31,6 +31,12 @@ sil-literal: $(STAMP) ## the same with the paper-literal laws (section 4a refine
 
 test: $(STAMP)   ## run the test suite
 	$(PY) -m pytest -q $(ARGS)
+
+mutation: $(STAMP) ## break the code in a copy, one listed break at a time (tests/mutations.toml); each must fail its named tests
+	$(PY) tests/mutate.py $(ARGS)
+
+pin: $(STAMP)    ## rewrite tests/pinned/sil_figures.json from a fresh make sil (deliberately: when a law or the gains change)
+	$(PY) tests/pin_sil.py
 
 codegen: $(STAMP) ## generate C controllers and plants (double and float) into generated/, build the host library
 	$(PY) -m mbd codegen

@@ -7,6 +7,7 @@ Helpers are handed to the tests through fixtures (no test imports this file).
 from __future__ import annotations
 
 import math
+import os
 from types import SimpleNamespace
 
 import casadi as ca
@@ -20,6 +21,19 @@ from mbd.models.vehicle import arm_moment, euler_plant, truth_plant
 from mbd.sim.scenario import parse_scenario
 from mbd.sim.signals import signals
 from mbd.sim.simulator import Simulator
+
+
+# --- no silent skips in CI ------------------------------------------------------
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """With CI=true (set by .ci/run) a skipped test is a failure: CI runs every test or says why not.
+    Tests that need a tool call helpers.missing_tool, which fails in CI already; this catches any other skip."""
+    outcome = yield
+    rep = outcome.get_result()
+    if rep.skipped and os.environ.get("CI") == "true" and not hasattr(rep, "wasxfail"):
+        reason = rep.longrepr[2] if isinstance(rep.longrepr, tuple) else str(rep.longrepr)
+        rep.outcome = "failed"
+        rep.longrepr = f"skipped in CI (CI=true): {reason}"
 
 
 # --- small numpy geometry (independent of the CasADi code under test) -------

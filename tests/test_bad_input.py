@@ -119,6 +119,27 @@ def test_an_impossible_scenario_is_refused_naming_the_key(data, message):
     assert str(exc.value).startswith("bad.toml: ") and message in str(exc.value), str(exc.value)
 
 
+NON_FINITE_AT = {
+    "duration_s": lambda v: {**BASE, "duration_s": v},
+    "start.yaw_rad": lambda v: {**BASE, "start": {"yaw_rad": v}},
+    "gust.random_N": lambda v: {**BASE, "gust": {"enabled": True, "random_N": v}},
+    "gust.hold_s": lambda v: {**BASE, "gust": {"enabled": True, "hold_s": v}},
+    "motor_fault[0].duration_s": lambda v: {**BASE, "motor_fault": [{**FAULT, "duration_s": v}]},
+    "sensors.gyro.tau_s": lambda v: {**BASE, "sensors": {"gyro": {"tau_s": v}}},
+    "metrics.track_loss_m": lambda v: {**BASE, "metrics": {"track_loss_m": v}},
+}
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), float("-inf")])
+@pytest.mark.parametrize("key", sorted(NON_FINITE_AT))
+def test_a_nan_or_infinite_number_is_refused_naming_the_key(key, value):
+    """TOML has nan and inf: every number of a scenario refuses them with its one line (a comparison that
+    lets NaN through would pass it on to the signals)."""
+    with pytest.raises(ModelError) as exc:
+        parse_scenario(NON_FINITE_AT[key](value), "bad.toml")
+    assert str(exc.value).startswith(f"bad.toml: {key}: = {value!r}; allowed: a number in "), str(exc.value)
+
+
 def test_the_truth_mass_of_set_is_checked_against_the_payload_before_any_flight(tmp_path):
     sc = tmp_path / "drop.toml"
     sc.write_text(SHORT + "[[payload]]\ntime_s = 0.5\nmass_kg = -0.5\n")

@@ -128,6 +128,16 @@ static int status_with(int i, real_t v)
     return @P@_tick(&fc, &in, &out);
 }
 
+/* the public check of a whole input frame, with input i at v */
+static int valid_with(int i, real_t v)
+{
+    @P@_t fc;
+    @P@_inputs_t in;
+    fresh(&fc, &in);
+    ((real_t*)(void*)&in)[i] = v;
+    return @P@_inputs_valid(&in);
+}
+
 int main(void)
 {
     @P@_params_t prm;
@@ -137,8 +147,10 @@ int main(void)
     for (i = 0; i < @N@; ++i) base[i] = (LO[i] <= 0 && HI[i] >= 0) ? 0 : (LO[i] + HI[i]) / 2;
     printf("base %d\n", status_with(-1, 0));
     for (i = 0; i < @N@; ++i)
-        printf("range %d %d %d %d %d\n", i, status_with(i, LO[i]), status_with(i, HI[i]),
-               status_with(i, nextafterf(LO[i], -INFINITY)), status_with(i, nextafterf(HI[i], INFINITY)));
+        printf("range %d %d %d %d %d %d %d %d %d %d\n", i, status_with(i, LO[i]), status_with(i, HI[i]),
+               status_with(i, nextafterf(LO[i], -INFINITY)), status_with(i, nextafterf(HI[i], INFINITY)),
+               valid_with(i, LO[i]), valid_with(i, HI[i]), valid_with(i, nextafterf(LO[i], -INFINITY)),
+               valid_with(i, nextafterf(HI[i], INFINITY)), valid_with(i, NAN));
     for (i = 0; i < @N@; ++i) {   /* the ticks of two frames on which a NaN in input i is refused */
         @P@_t fc;
         @P@_inputs_t in;
@@ -162,7 +174,8 @@ def _pil_probe(tmp_path: Path, c: Controller) -> dict:
     """Compile a probe against the generated float controller that the PIL program links (its header and C)
     and ask the code itself what the PIL's Controller believes: the input and output count and order (field
     offsets), each input's valid range (a tick with the bound is accepted, with the next float outward
-    refused with the status bit ``input_invalid``), on which ticks of a frame an invalid input is refused
+    refused with the status bit ``input_invalid``; the public ``<prefix>_inputs_valid`` the same, NaN refused),
+    on which ticks of a frame an invalid input is refused
     (the loops that read it and their periods), the frame length and the motor limit of the default
     parameters. Returns what the probe printed, by key."""
     p, folder = c.prefix, GENERATED / c.desc.key
@@ -208,9 +221,10 @@ def test_the_pil_programs_interface_is_what_the_compiled_controller_does(tmp_pat
     assert got["out"] == {n: i for i, n in enumerate(c.outputs)}        # the order the outputs are read in
     bit = c.input_invalid
     assert not got["base"][0] & bit
-    for i, (at_lo, at_hi, below, above) in got["range"].items():
+    for i, (at_lo, at_hi, below, above, *public) in got["range"].items():
         assert not at_lo & bit and not at_hi & bit, (c.inputs[i], "a bound of the range is refused")
         assert below & bit and above & bit, (c.inputs[i], "a value outside the range is accepted")
+        assert public == [1, 1, 0, 0, 0], (c.inputs[i], "<prefix>_inputs_valid: bounds, outside, NaN", public)
     assert got["frame"] == (c.frame,)
     due = {b: {k for k in range(2 * c.frame) if k % every == 0} for b, every in c.loops.items()}
     readers = set()

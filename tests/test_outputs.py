@@ -330,7 +330,9 @@ def test_outputs_follow_the_umask(tmp_path, mask):
         == 0o666 & ~mask
 
 
-def test_sil_and_ssp_outputs_are_readable_by_others(tmp_path):
+def test_sil_outputs_are_readable_by_others(tmp_path):
+    """Under umask 022 every folder is 0755 and every file 0644 (the SSP files of `mbd cosim`:
+    tests/test_cosim.py)."""
     sc = tmp_path / "s.toml"
     sc.write_text(SHORT)
     old = os.umask(0o022)
@@ -338,8 +340,10 @@ def test_sil_and_ssp_outputs_are_readable_by_others(tmp_path):
         _sil(tmp_path / "o", scenario=sc)
     finally:
         os.umask(old)
-    for p in [tmp_path / "o", *(tmp_path / "o").iterdir()]:
-        assert stat.S_IMODE(p.stat().st_mode) in (0o755, 0o644), p
+    files = [tmp_path / "o", *(tmp_path / "o").rglob("*")]
+    assert any(p.suffix == ".npz" for p in files) and any(p.suffix == ".json" for p in files)
+    for p in files:
+        assert stat.S_IMODE(p.stat().st_mode) == (0o755 if p.is_dir() else 0o644), p
 
 
 def test_a_stale_temporary_file_of_a_param_write_is_removed(tmp_path):

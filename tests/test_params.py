@@ -104,3 +104,32 @@ def test_summary_records_truth_nominal_and_mismatch(tmp_path):
         npz = np.load(out / f"mismatched_hover_{ctrl}.npz")
         meta = json.loads(str(npz["meta"]))
         assert meta["model"]["nominal"]["F_max"] == 6.45 and meta["model"]["truth"]["F_max"] == 5.0
+
+
+def test_a_valid_nominal_file_is_what_the_controllers_believe(tmp_path):
+    """`mbd sil --nominal FILE` (two nominal values in the file): the flight equals the one with the same values
+    given by `--set nominal.*` bit for bit, records them as the nominal model beside the unchanged truth
+    plant, and differs from the flight on the vehicle file's nominal model (the motor-lag model of the TDE
+    memory uses the believed tau_motor)."""
+    from helpers import assert_same_bits, mbd
+
+    nominal = tmp_path / "nominal.toml"
+    nominal.write_text('[m]\nvalue = 0.9\nunit = "kg"\nsource = "a heavier airframe, as believed"\n\n'
+                       '[tau_motor]\nvalue = 0.04\nunit = "s"\nsource = "slower motors, as believed"\n')
+    common = ("sil", "--scenario", "crash_recovery", "--controller", "tde", "--no-plots")
+    runs = {"file": ("--nominal", str(nominal)), "set": ("--set", "nominal.m=0.9", "--set", "nominal.tau_motor=0.04"),
+            "default": ()}
+    logs, metas = {}, {}
+    for key, extra in runs.items():
+        res = mbd(*common, *extra, "--out", str(tmp_path / key))
+        assert res.returncode == 0, res.stderr
+        with np.load(tmp_path / key / "crash_recovery_tde.npz") as z:
+            logs[key], metas[key] = z["log"], json.loads(str(z["meta"]))
+    assert_same_bits(logs["file"], logs["set"], None, "--nominal FILE vs --set nominal.*")
+    model = metas["file"]["model"]
+    assert model["nominal"]["m"] == 0.9 and model["nominal"]["tau_motor"] == 0.04
+    assert model["truth"]["m"] == 0.752 and model["truth"]["tau_motor"] == 0.03 and model["mismatch"]["m"] == 0.752 / 0.9
+    assert model["nominal"]["F_max"] == metas["default"]["model"]["nominal"]["F_max"]   # the rest: the vehicle's
+    assert not np.array_equal(logs["file"], logs["default"])
+    summary = json.loads((tmp_path / "file" / "summary.json").read_text())
+    assert summary["meta"]["nominal_file"] == str(nominal)

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import assert_same_bits
 
 DT = 0.0005
 POS_TICKS, ATT_TICKS, LOG_TICKS = 8, 5, 5  # 4 ms, 2.5 ms, log at 400 Hz
@@ -134,8 +135,9 @@ def test_same_seed_is_bit_identical_and_another_seed_differs(sim_tde, flight):
     a, exo_a, _ = flight.fly(sim_tde, sc, seed=7)
     b, exo_b, _ = flight.fly(sim_tde, sc, seed=7)
     c, exo_c, _ = flight.fly(sim_tde, sc, seed=8)
-    assert np.array_equal(exo_a, exo_b) and np.array_equal(a.log, b.log)
-    assert np.array_equal(a.final_state, b.final_state)
+    assert_same_bits(exo_a, exo_b, None, "inputs")
+    assert_same_bits(a.log, b.log, None, "log")
+    assert_same_bits(a.final_state, b.final_state, None, "final state")
     assert not np.array_equal(exo_a, exo_c)
     assert not np.array_equal(a.log, c.log)
     assert np.abs(a["p_x"] - c["p_x"]).max() > 1e-4

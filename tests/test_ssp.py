@@ -6,6 +6,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+import lxml.etree
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
@@ -86,9 +87,8 @@ def test_the_ssp_carries_what_omsimulator_needs_to_import_it(loop):
 
 def test_the_ssp_is_valid_ssp_1_0(loop):
     """Against the standard's schema (the copy fmpy ships, which fmpy.ssp validates with as well)."""
-    lxml = pytest.importorskip("lxml.etree")
     from fmpy.ssp import ssd
-    root = lxml.fromstring(zipfile.ZipFile(loop["ssp"]).read("SystemStructure.ssd"))
+    root = lxml.etree.fromstring(zipfile.ZipFile(loop["ssp"]).read("SystemStructure.ssd"))
     ssd.validate_tree(root, "SystemStructureDescription.xsd")     # raises on any violation
 
 

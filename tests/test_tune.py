@@ -1,11 +1,21 @@
-"""`make tune`: one procedure and budget for both controllers, on flights that are not reported."""
+"""`make tune`: one procedure and budget for both controllers, on flights that are not reported, and the
+gains files it rewrites."""
+import hashlib
 import math
+import os
+import re
+import subprocess
+import sys
 
 import pytest
+from project import copy_project
 
 from mbd.app import tune
 from mbd.app.sil import PAPER_EXPERIMENTS
 from mbd.app.tune import Objective, flight_cost, optimise, search_space
+from mbd.core.cbuild import cache_dir
+from mbd.core.paramfile import load_params, read_toml
+from mbd.models.parameters import gain_table, gains_file
 from mbd.models.tuning import BUDGET_EVALS, TUNING_FLIGHTS
 from mbd.sim.flights import controller_values
 
@@ -72,3 +82,32 @@ def test_cost_penalises_a_lost_track():
     assert flight_cost({**base, "max_error": 4.0}) > flight_cost(base) + 19
     assert flight_cost({**base, "finite": False}) == 1e3
     assert flight_cost({**base, "mixer_saturated_share": 0.5}) == pytest.approx(flight_cost(base) + 0.5)
+
+
+def test_mbd_tune_rewrites_the_gains_file_of_its_project(tmp_path):
+    """`mbd tune` on a budget of 2 evaluations in a copy of the project (tests/project.py): the copy's PID
+    gains file is rewritten with the result, its cost and its sources, the other controller's file and the
+    repository's own files are left alone."""
+    def digest(p):
+        return hashlib.sha256(p.read_bytes()).hexdigest()
+    own = {c: digest(gains_file(c)) for c in ("pid", "tde")}
+    env = copy_project(tmp_path / "project", cache=cache_dir())
+    params = tmp_path / "project" / gains_file("pid").relative_to(gains_file("pid").parents[2])
+    before = {c: (params.parent / gains_file(c).name).read_bytes() for c in ("pid", "tde")}
+    res = subprocess.run([sys.executable, "-m", "mbd", "tune", "--controller", "pid", "--evals", "2", "--seed", "4"],
+                         cwd=tmp_path / "project", env={**os.environ, **env}, capture_output=True,
+                         text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    c0, c1 = map(float, re.search(r"pid: cost ([0-9.]+) -> ([0-9.]+) in 2 evaluations", res.stdout).groups())
+    assert c1 <= c0
+    text = params.read_text()
+    head = text.split("\n[", 1)[0]
+    assert text != before["pid"].decode() and "Written by `make tune`" in head
+    assert "CMA-ES, 2 evaluations," in head and "seed 4" in head
+    gains = load_params(params, gain_table("pid"))          # a valid gains file of the whole table
+    assert set(gains) == set(gain_table("pid"))
+    entries = {f"{b}.{k}": e for b, t in read_toml(params).items() for k, e in t.items()}
+    for k in search_space("pid"):
+        assert entries[k]["source"] == f"make tune (seed 4, 2 evaluations, cost {c1:.4f})", k
+    assert (params.parent / gains_file("tde").name).read_bytes() == before["tde"]   # not tuned: untouched
+    assert {c: digest(gains_file(c)) for c in ("pid", "tde")} == own               # the repository's own gains

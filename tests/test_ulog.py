@@ -16,6 +16,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from pyulog import ULog
+from pyulog.info import show_info
 
 from mbd.app.sil import run_sil
 from mbd.app.ulog import frd, ned, px4_motor_order, quat_ned_frd, quat_zyx
@@ -23,9 +25,6 @@ from mbd.core.ulogfile import ULogWriter
 from mbd.models.parameters import default_values
 from mbd.models.vehicle import motor_torques
 
-pyulog = pytest.importorskip("pyulog")
-from pyulog import ULog  # noqa: E402
-from pyulog.info import show_info  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent

@@ -109,6 +109,7 @@ int main(void)
                 CHECK(motors_ok(&out, fmax) && all_finite(&out), "input %zu = %g: outputs", i, bad[j]);
             }
             CHECK(refused > 0, "input %zu = %g never refused in a frame", i, bad[j]);
+            CHECK(!F(inputs_valid)(&in), "inputs_valid with input %zu = %g", i, bad[j]);
             hover_inputs(&in);
             for (k = 0; k < CAT(FC_UPPER, _FRAME_TICKS); ++k) {
                 st = F(tick)(&fc, &in, &out);
@@ -143,6 +144,15 @@ int main(void)
         CHECK(refused > 0, "tick(NULL in) never refused");
     }
     CHECK(F(init)(NULL, &prm) == CAT(FC_UPPER, _NULL_ARGUMENT), "init(NULL)");
+    hover_inputs(&in);
+    CHECK(F(inputs_valid)(&in), "inputs_valid of a hover frame");
+    CHECK(!F(inputs_valid)(NULL), "inputs_valid(NULL)");
+    for (j = 0; j < 3; ++j) {    /* non-finite parameters are refused like out-of-range ones */
+        params_t bad_prm = prm;
+        bad_prm.FMAX_BLOCK.F_max = (real_t)bad[j];
+        CHECK(!F(params_valid)(&bad_prm), "params_valid with F_max = %g", bad[j]);
+        CHECK(F(set_params)(&fc, &bad_prm) == CAT(FC_UPPER, _PARAM_INVALID), "set_params with F_max = %g", bad[j]);
+    }
     prm.FMAX_BLOCK.F_max = (real_t)-1;
     CHECK(F(init)(&fc, &prm) == CAT(FC_UPPER, _PARAM_INVALID), "init with F_max = -1");
     CHECK(fc.params.FMAX_BLOCK.F_max > (real_t)0, "defaults in use after refused parameters");
