@@ -223,8 +223,9 @@ def assignments(draw, spaces):
         kind = "truth" if k.startswith("truth.") else "nominal" if k.startswith("nominal.") else p.kind
         by_kind.setdefault(kind, []).append(k)
     items, expected, secs = [], {}, []
-    for _ in range(draw(st.integers(1, 3))):
-        kind = draw(st.sampled_from(sorted(by_kind)))
+    kinds = sorted(by_kind)                 # each kind in about half the examples (sampled_from favours the first)
+    chosen = [k for k in kinds if draw(st.integers(0, 99)) < 50] or [draw(st.sampled_from(kinds))]
+    for kind in draw(st.permutations(chosen)):
         key = draw(st.sampled_from(sorted(by_kind[kind])))
         p = table[key]
         if p.kind == "switch":

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
+from helpers import assert_same_bits
 
 from mbd.app.cosim import run_ssp
 from mbd.codegen.fmu.build import build_fmus
@@ -147,7 +148,7 @@ def test_fmpy_ssp_runs_the_loop_as_the_readme_says(loop):
     t, log, _ = run_ssp(loop["ssp"], loop["lp"], loop["plant"], loop["exo"], loop["p"], loop["x0"])
     expected = _emulate_fmpy_ssp(loop)
     assert log.shape == expected.shape
-    assert np.array_equal(log, expected)      # bit for bit: fmpy.ssp does what the README says
+    assert_same_bits(log, expected, None, "fmpy.ssp vs the emulation")   # fmpy.ssp does what the README says
     # ... and that is not our master's flight: the first step on zero inputs and the delays change it
     ref = loop["sim"].run(loop["exo"], loop["p"], loop["x0"])
     i = loop["lp"].layout.log.names.index("cmd_F_1")
