@@ -36,6 +36,16 @@ def pytest_runtest_makereport(item, call):
         rep.longrepr = f"skipped in CI (CI=true): {reason}"
 
 
+def pytest_terminal_summary(terminalreporter):
+    """The property tests' tallies: how many examples were accepted, how many of them had each section."""
+    import sys
+    lines = getattr(sys.modules.get("strategies"), "REPORT", [])
+    if lines:
+        terminalreporter.section("property tests: accepted examples, and how many had each section")
+        for line in lines:
+            terminalreporter.write_line(line)
+
+
 # --- small numpy geometry (independent of the CasADi code under test) -------
 def rot_x(a):
     c, s = math.cos(a), math.sin(a)

@@ -20,6 +20,7 @@ from mbd.sim.scenario import load_scenario as _load_scenario
 
 MIN_VALID = 0.5        # a strategy of valid documents: at least half its examples are accepted
 MIN_SECTION = 0.2      # ... and each section occurs in at least 20 % of the accepted ones
+REPORT: list[str] = []  # one line per checked tally, printed at the end of the run (tests/conftest.py)
 
 
 class Coverage:
@@ -40,7 +41,7 @@ class Coverage:
     def check(self, sections, min_valid: float = MIN_VALID, min_share: float = MIN_SECTION) -> str:
         line = (f"{self.name}: {self.valid} of {self.total} examples accepted; "
                 + ", ".join(f"{s} {self.seen[s]}" for s in sections))
-        print(line)
+        REPORT.append(line)
         assert self.total and self.valid >= min_valid * self.total, line
         low = [s for s in sections if self.seen[s] < min_share * self.valid]
         assert not low, f"sections seen in less than {min_share:.0%} of the accepted examples: {low}; {line}"
