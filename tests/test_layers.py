@@ -10,9 +10,10 @@
       <- mbd.app (commands, writers, campaign engine, PIL, HIL)
       <- mbd, mbd.api (the package root and the Python API)
 
-Read from the sources (every import statement, also inside functions, and every
-``importlib.import_module`` / ``__import__`` of a literal name), not from what happens to be imported at
-run time.
+Read from the sources (every import statement, also inside functions, and every dynamic import:
+``importlib.import_module("...")``, ``import_module("...")``, ``__import__("...")``), not from what happens
+to be imported at run time. A dynamic import of a name the sources do not spell out cannot be checked and
+is refused.
 """
 from __future__ import annotations
 
@@ -58,22 +59,38 @@ def _modules() -> dict[str, Path]:
     return mods
 
 
-def _dynamic(node: ast.AST) -> list[str]:
-    """``importlib.import_module("a.b")``, ``import_module("a.b")`` and ``__import__("a.b")`` of a literal."""
-    if not isinstance(node, ast.Call) or not node.args or not isinstance(node.args[0], ast.Constant):
-        return []
+DYNAMIC = ("import_module", "__import__")      # importlib.import_module / import_module, __import__
+
+
+def _dynamic(node: ast.Call, pkg: str) -> str | None:
+    """The module a dynamic import names ('' when it is not a string the source spells out), or None when the
+    call is not an import."""
     f = node.func
-    name = f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else ""
-    arg = node.args[0].value
-    return [arg] if name in ("import_module", "__import__") and isinstance(arg, str) else []
+    fname = f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else None
+    if fname not in DYNAMIC:
+        return None
+    arg = node.args[0] if node.args else next((k.value for k in node.keywords if k.arg == "name"), None)
+    if not (isinstance(arg, ast.Constant) and isinstance(arg.value, str)):
+        return ""
+    target = arg.value
+    if target.startswith("."):        # import_module(".x", package="a.b")
+        package = next((k.value for k in node.keywords if k.arg == "package"), None)
+        if len(node.args) > 1:
+            package = node.args[1]
+        if not (isinstance(package, ast.Constant) and isinstance(package.value, str)):
+            return ""
+        level = len(target) - len(target.lstrip("."))
+        base = package.value.split(".")[:len(package.value.split(".")) - level + 1]
+        target = ".".join(base + ([target.lstrip(".")] if target.lstrip(".") else []))
+    return target
 
 
-def _imports(path: Path, name: str, known: set[str]) -> set[str]:
+def _imports(path: Path, name: str, known: set[str], unreadable: list | None = None) -> set[str]:
     tree = ast.parse(path.read_text())
     out = set()
     pkg = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
     for node in ast.walk(tree):
-        targets = _dynamic(node)
+        targets: list[str] = []
         if isinstance(node, ast.Import):
             targets = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -82,6 +99,11 @@ def _imports(path: Path, name: str, known: set[str]) -> set[str]:
                 base = ".".join(pkg.split(".")[:len(pkg.split(".")) - node.level + 1] + ([base] if base else []))
             # `from a import b`: the module a.b when there is one (the package a is only its folder), else a
             targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in known else base for a in node.names]
+        elif isinstance(node, ast.Call):
+            dyn = _dynamic(node, pkg)
+            if dyn == "" and unreadable is not None:
+                unreadable.append(f"{path.name}:{node.lineno}")
+            targets = [dyn] if dyn else []
         for t in targets:
             while t and t not in known:   # `from a.b import c`: c may be a module or a name in a.b
                 t = t.rsplit(".", 1)[0] if "." in t else ""
@@ -112,6 +134,30 @@ def violations(graph: dict[str, set[str]]) -> list[str]:
             elif la != lb and lb not in ALLOWED[la]:
                 bad.append(f"{a} -> {b}: {la} may import only {', '.join(sorted(ALLOWED[la])) or 'itself'}")
     return sorted(bad)
+
+
+def test_every_dynamic_import_names_its_module():
+    """A dynamic import whose module is not a string in the source cannot be placed in a layer."""
+    mods = _modules()
+    unreadable: list[str] = []
+    for m, p in mods.items():
+        _imports(p, m, set(mods), unreadable)
+    assert not unreadable, f"dynamic imports the layer test cannot read: {unreadable}"
+
+
+def test_dynamic_imports_are_read(tmp_path):
+    """The reader sees importlib.import_module, import_module (relative too) and __import__ like import statements."""
+    src = tmp_path / "m.py"
+    src.write_text("import importlib\nfrom importlib import import_module\n"
+                   "def f(name):\n"
+                   "    importlib.import_module('mbd.app.cli')\n"
+                   "    import_module('.simulator', package='mbd.sim')\n"
+                   "    __import__('mbd.app.sil')\n"
+                   "    return importlib.import_module(name)\n")
+    known = {"mbd.app.cli", "mbd.sim.simulator", "mbd.app.sil", "mbd.core.blocks"}
+    unreadable: list[str] = []
+    assert _imports(src, "mbd.core.blocks", known, unreadable) == {"mbd.app.cli", "mbd.sim.simulator", "mbd.app.sil"}
+    assert unreadable == ["m.py:7"]
 
 
 def test_the_graph_covers_the_package(graph):

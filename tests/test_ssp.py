@@ -6,10 +6,12 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+import lxml.etree
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
+from helpers import assert_same_bits
 
 from mbd.backends.ssp import run_ssp
 from mbd.codegen.fmu.build import build_fmus
@@ -88,9 +90,8 @@ def test_the_ssp_carries_what_omsimulator_needs_to_import_it(loop):
 
 def test_the_ssp_is_valid_ssp_1_0(loop):
     """Against the standard's schema (the copy fmpy ships, which fmpy.ssp validates with as well)."""
-    lxml = pytest.importorskip("lxml.etree")
     from fmpy.ssp import ssd
-    root = lxml.fromstring(zipfile.ZipFile(loop["ssp"]).read("SystemStructure.ssd"))
+    root = lxml.etree.fromstring(zipfile.ZipFile(loop["ssp"]).read("SystemStructure.ssd"))
     ssd.validate_tree(root, "SystemStructureDescription.xsd")     # raises on any violation
 
 
@@ -149,7 +150,7 @@ def test_fmpy_ssp_runs_the_loop_as_the_readme_says(loop):
     t, log, _ = run_ssp(loop["ssp"], loop["lp"], loop["plant"], loop["exo"], loop["p"], loop["x0"])
     expected = _emulate_fmpy_ssp(loop)
     assert log.shape == expected.shape
-    assert np.array_equal(log, expected)      # bit for bit: fmpy.ssp does what the README says
+    assert_same_bits(log, expected, None, "fmpy.ssp vs the emulation")   # fmpy.ssp does what the README says
     # ... and that is not our master's flight: the first step on zero inputs and the delays change it
     ref = loop["sim"].run(loop["exo"], loop["p"], loop["x0"])
     i = loop["lp"].layout.log.names.index("cmd_F_1")
