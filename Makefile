@@ -23,8 +23,8 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)   ## create .venv and install the toolchain (editable)
 
-sil: $(STAMP)    ## fly the paper's experiments with both controllers; table, JSON, NPZ, ULog and plots in results/sil
-	$(PY) -m mbd sil --ulog --out $(OUT) $(ARGS)
+sil: $(STAMP)    ## fly the paper's experiments with both controllers; table, JSON, NPZ, ULog, plots and Rerun recordings in results/sil
+	$(PY) -m mbd sil --ulog --rerun --out $(OUT) $(ARGS)
 
 sil-literal: $(STAMP) ## the same with the paper-literal laws (section 4a refinements off)
 	$(PY) -m mbd sil --ulog --variant literal --out results/sil-literal $(ARGS)

@@ -7,6 +7,7 @@
     f.to_dataframe()              # pandas, when installed (pip install 'mbd-multirotor[notebook]')
     f.plot()                      # matplotlib figure: position vs reference, attitude vs set-point
     f.to_ulog("f.ulg"); f.save("f.npz"); mbd.load("f.npz")
+    f.to_rerun("f.rrd", other)    # Rerun recording (3D scene, plots), both flights side by side: mbd view f.rrd
 
 Everything is the command line's own path (mbd.sim.flights.fly, mbd.sim.metrics, mbd.app.plots,
 mbd.app.ulog): a flight here equals the same flight of `mbd sil` bit for bit. Keys of ``overrides``
@@ -148,6 +149,17 @@ class Flight:
         """The flight as a ULog file for PX4's tools (mbd.app.ulog: PX4's topics in NED / FRD)."""
         from mbd.app.ulog import write_flight_ulog
         return write_flight_ulog(Path(path), self.result, self.scenario, self.values or None)
+
+    def to_rerun(self, path: str | Path, *others: "Flight") -> Path:
+        """The flight, with ``others`` (other controllers, same scenario) beside it, as a Rerun recording like
+        `mbd sil --rerun` writes (mbd.app.writers.rerun); open it with `mbd view PATH`."""
+        from mbd.app.writers.rerun import write_scenario
+        runs, metrics = {}, {}
+        for f in (self, *others):
+            if f.controller in runs:
+                raise ModelError(f"to_rerun: two flights of controller '{f.controller}' (one each)")
+            runs[f.controller], metrics[f.controller] = f.result, f.metrics
+        return write_scenario(Path(path), self.scenario, runs, metrics)
 
     def __repr__(self) -> str:
         m = self.metrics

@@ -68,8 +68,9 @@ VEHICLE = {p.name: p for p in VEHICLE_PARAMS}
 NOMINAL_PARAMS = tuple(VEHICLE[k] for k in ("g", "m", "l", "Jxx", "Jyy", "Jzz", "F_max", "tau_motor", "c_tau"))
 
 ACTUATOR_INPUTS = tuple(Signal(f"cmd_F_{i + 1}", "N", f"thrust command, motor {i + 1}") for i in range(N_MOTORS))
+GUST_INPUTS = vec3("gust", "N", "gust force, earth frame")
 DISTURBANCE_INPUTS = (
-    vec3("gust", "N", "gust force, earth frame")
+    GUST_INPUTS
     + tuple(Signal(f"motor_on_{i + 1}", "1", f"motor {i + 1} running (1) or shut down (0)", 1.0) for i in range(N_MOTORS))
     + (Signal("payload_dm", "kg", "payload mass added to the vehicle (negative: released)"),)
 )
@@ -95,6 +96,14 @@ PLANT_INPUTS = ACTUATOR_INPUTS + DISTURBANCE_INPUTS + NOISE_INPUTS
 def arm_moment(l):
     """Roll/pitch moment arm of an X frame: l / sqrt(2) (design page section 2)."""
     return l / math.sqrt(2.0)
+
+
+def rotor_positions(l: float) -> tuple[tuple[float, float, float], ...]:
+    """Each motor's rotor centre in body axes [m] (x forward, y left, z up), in motor order: where its
+    torque signs put it (tau_x = y F gives y = a sx, tau_y = -x F gives x = -a sy). The one place the
+    frame's geometry is read from (the 3D view of mbd.app.writers.rerun)."""
+    a = arm_moment(l)
+    return tuple((-a * sy, a * sx, 0.0) for sx, sy, _ in MOTOR_SIGNS)
 
 
 def motor_torques(F, a, c_tau):

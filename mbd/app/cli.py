@@ -1,5 +1,5 @@
 """Command line: `mbd sil`, `mbd codegen`, `mbd fmu`, `mbd cosim`, `mbd cross`, `mbd pil`, `mbd hil`, `mbd tune`,
-`mbd bench`, `mbd scenarios`."""
+`mbd bench`, `mbd scenarios`, `mbd view`."""
 from __future__ import annotations
 
 import argparse
@@ -109,6 +109,9 @@ def main(argv=None) -> int:
     sil.add_argument("--ulog", action="store_true",
                      help="also write each flight as OUT/ulog/<scenario>_<controller>.ulg (PX4's ULog: "
                           "PX4 topics in NED/FRD, for pyulog, PlotJuggler, Flight Review)")
+    sil.add_argument("--rerun", action="store_true",
+                     help="also write each scenario's flights, every controller side by side, as one Rerun "
+                          "recording OUT/rerun/<scenario>.rrd (3D scene, time series, layout; open with mbd view)")
     sil.add_argument("--log-rate", type=_positive, default=None, metavar="HZ",
                      help="rate of the NPZ log (400 Hz divided by a whole number; default: the scenario's "
                           "[log] rate_hz, else 400); the metrics always use the full rate")
@@ -166,6 +169,7 @@ def main(argv=None) -> int:
                                        "and one through fmpy.ssp")
     cos.add_argument("--fmi", type=int, default=2, choices=[2, 3], help="FMI version of the FMUs (default 2)")
     cos.add_argument("--out", default="results/cosim", help="output folder (default results/cosim)")
+    cos.add_argument("--rerun", action="store_true", help="also write each scenario as OUT/rerun/<scenario>.rrd")
 
     sub.add_parser("cross", help="cross-compile the float controllers for a Cortex-M4F; size and stack report")
     sub.add_parser("pil", help="processor-in-the-loop on QEMU netduinoplus2 (STM32F405) against host and "
@@ -188,8 +192,18 @@ def main(argv=None) -> int:
     hil.add_argument("--fault-seed", type=SEED, default=0, help="seed of the fault draws (default 0)")
     hil.add_argument("--out", default="results/hil", help="output folder (default results/hil)")
     hil.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    hil.add_argument("--rerun", action="store_true", help="also write each scenario as OUT/rerun/<scenario>.rrd")
 
     sub.add_parser("scenarios", help="list the scenario files")
+    view = sub.add_parser("view", help="open flights' Rerun recordings (mbd sil --rerun) in Rerun's viewer",
+                          description="Open a recording (.rrd), a results folder (all its flights) or a campaign "
+                                      "draw's refly folder in Rerun's native viewer, or serve the web viewer.")
+    view.add_argument("path", help="a .rrd file, a results folder (results/sil) or a refly folder")
+    view.add_argument("--web", action="store_true", help="serve Rerun's web viewer on this machine instead of the "
+                                                         "native viewer (open the printed address in a browser)")
+    view.add_argument("--port", type=_int_in(1, 65535), default=9090, help="--web: the viewer's HTTP port (9090)")
+    view.add_argument("--grpc-port", type=_int_in(1, 65535), default=9876,
+                      help="--web: the port that serves the recordings to the viewer (9876)")
     args = ap.parse_args(argv)
     if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
         signal.signal(signal.SIGTERM, _terminate)
@@ -201,7 +215,7 @@ def main(argv=None) -> int:
             out = None if args.out == sil.get_default("out") else Path(args.out)
             return run_refly(Path(args.campaign), args.draw, args.scenario,
                              None if args.controller == "both" else _controllers(args.controller), out,
-                             not args.no_plots)
+                             not args.no_plots, rerun=args.rerun)
         elif args.cmd == "campaign":
             if args.workers is not None and args.workers < 1:
                 raise ModelError(f"--workers {args.workers}: allowed 1 or more")
@@ -217,7 +231,7 @@ def main(argv=None) -> int:
             names = PAPER_EXPERIMENTS if args.scenario == "paper" else tuple(args.scenario.split(","))
             doc = run_sil(names, _controllers(args.controller), args.plant, args.variant, args.seed,
                           Path(args.out), parse_assignments(args.set), not args.no_plots, backend=args.backend,
-                          nominal_file=Path(args.nominal) if args.nominal else None, ulog=args.ulog,
+                          nominal_file=Path(args.nominal) if args.nominal else None, ulog=args.ulog, rerun=args.rerun,
                           log_rate_hz=args.log_rate,
                           log_signals=tuple(args.log_signals.split(",")) if args.log_signals is not None else None)
             return _incomplete(doc, args.out)
@@ -238,7 +252,7 @@ def main(argv=None) -> int:
             build_fmus(out)
         elif args.cmd == "cosim":
             from mbd.app.cosim import run_cosim
-            return _incomplete(run_cosim(Path(args.out), args.fmi)["sil"], args.out)
+            return _incomplete(run_cosim(Path(args.out), args.fmi, rerun=args.rerun)["sil"], args.out)
         elif args.cmd == "cross":
             from mbd.codegen import cross
             return cross.main()
@@ -252,11 +266,15 @@ def main(argv=None) -> int:
             names = tuple(s for s in args.scenario.split(",") if s)
             try:
                 run_hil(names, _controllers(args.controller), args.seed, Path(args.out), faults, args.seconds,
-                        not args.no_plots, echo=lambda *a: print(*a, flush=True))   # minutes per flight: show each
+                        not args.no_plots, echo=lambda *a: print(*a, flush=True),   # minutes per flight: show each
+                        rerun=args.rerun)
             except RuntimeError as exc:   # a tool missing (ToolMissing: exit 2, as make pil) or a check failed
                 from mbd.codegen.target.toolchain import ToolMissing
                 print(f"mbd hil: {exc}", file=sys.stderr)
                 return 2 if isinstance(exc, ToolMissing) else 1
+        elif args.cmd == "view":
+            from mbd.app.view import view
+            return view(Path(args.path), args.web, args.port, args.grpc_port)
         elif args.cmd == "scenarios":
             from mbd.sim.scenario import load_scenario
             for n in list_scenarios():

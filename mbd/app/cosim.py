@@ -66,13 +66,13 @@ def run_ssp(ssp: Path, lp, plant, exo: np.ndarray, params: np.ndarray, x0: np.nd
 
 
 def run_cosim(out: Path = Path("results/cosim"), fmi_version: int = 2, ssp_scenario: str = "hover_gusts",
-              echo=print) -> dict:
+              echo=print, rerun: bool = False) -> dict:
     """`make cosim`: every experiment with controller and plant FMUs, plus the SSP run of one. Summary,
     NPZ, plots, SSP files and ssp.json are written into one temporary folder swapped in whole."""
     echo(f"co-simulation: controller FMU + plant FMU (FMI {fmi_version}.0), our master, 0.5 ms steps")
     sc = load_scenario(ssp_scenario)
     with output_dir(out, "cosim") as tmp, tempfile.TemporaryDirectory(prefix="mbd-cosim-fmu-") as fmu_dir:
-        doc = run_sil(out=out, backend=f"fmi{fmi_version}", echo=echo, into=tmp)
+        doc = run_sil(out=out, backend=f"fmi{fmi_version}", echo=echo, into=tmp, rerun=rerun)
         echo(f"\nSSP ({ssp_scenario}, fmpy.ssp, FMI 2.0): Jacobi master")
         desc = committed().desc
         values = controller_values(("pid", "tde"))

@@ -9,6 +9,7 @@ from mbd.app import plots, report
 from mbd.app.jsonio import dumps
 from mbd.app.record import LogSpec, record
 from mbd.app.ulog import write_flight_ulog
+from mbd.app.writers.rerun import RecordingWriter
 from mbd.core.fsutil import discard, swap_in, temp_dir_beside
 from mbd.models.controllers import CONTROLLERS
 from mbd.sim.flights import FlightRun, check_setups, controller_values, simulator
@@ -53,10 +54,12 @@ def _record(sc, ctrl, values, plant, backend, seed, variant, npz, spec, progress
 def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="truth", variant="refined",
             seed=None, out: Path = Path("results/sil"), overrides=None, make_plots=True,
             echo=print, backend: str = "casadi", nominal_file: Path | None = None, into: Path | None = None,
-            ulog: bool = False, log_rate_hz: float | None = None, log_signals: tuple[str, ...] | None = None) -> dict:
+            ulog: bool = False, log_rate_hz: float | None = None, log_signals: tuple[str, ...] | None = None,
+            rerun: bool = False) -> dict:
     """Fly ``scenarios`` with ``controllers``; ``overrides``: ``key=value`` text by qualified key;
     ``ulog``: also write each flight as ``ulog/<flight>.ulg`` (mbd.app.ulog); ``log_rate_hz``,
-    ``log_signals``: what the NPZ files keep, over each scenario's ``[log]`` (mbd.app.record).
+    ``log_signals``: what the NPZ files keep, over each scenario's ``[log]`` (mbd.app.record); ``rerun``: also
+    write each scenario's flights as one recording ``rerun/<scenario>.rrd`` (mbd.app.writers.rerun).
     Each flight streams: its log goes to disk chunk by chunk, memory stays bounded whatever its length.
 
     Every input is checked before the first flight; the output folder is swapped in whole (or, with
@@ -73,6 +76,7 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
             loop = simulator(plant, ctrl, backend, values[ctrl]).loop
             specs[sc.name].resolve(loop.log.names, 1.0 / (loop.log_every * loop.dt), specs[sc.name].where(sc, cli))
     tmp = into if into is not None else temp_dir_beside(out, "sil")
+    recordings = RecordingWriter() if rerun else None     # started now: it imports Rerun while we fly
     non_finite: list[str] = []
     t_start = time.perf_counter()
     summary: dict = {}
@@ -115,6 +119,8 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
                          f"({sc.duration_s / res.run_s:7.0f} x real time); RMSE x/y/z "
                          f"{m['rmse_x']:.3f}/{m['rmse_y']:.3f}/{m['rmse_z']:.3f} m")
                 models[name][ctrl] = res.meta["model"] | {"switches": res.meta["switches"]}
+            if recordings:                  # written by the worker while the plots are drawn
+                recordings.submit(tmp / "rerun" / f"{name}.rrd", sc, runs_for_plot, summary[name])
             if make_plots:
                 if sc.sweep_values:
                     plots.sweep_figure(sc, runs_for_plot, tmp / "plots" / f"{name}.png")
@@ -134,9 +140,13 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
         if sweep:
             md += ["## Motor-off sweep from 5 m (paper 4.2.2)", "", sweep, ""]
         (tmp / "table.md").write_text("\n".join(md))
+        if recordings:
+            recordings.close()
         if into is None:
             swap_in(tmp, out)
     except BaseException:
+        if recordings:
+            recordings.abort()
         if into is None:
             discard(tmp)
         raise
@@ -145,5 +155,6 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
     if sweep:
         echo("")
         echo(sweep)
-    echo(f"\nwrote {out}/summary.json, table.md, *.npz, plots/*.png" + (", ulog/*.ulg" if ulog else ""))
+    echo(f"\nwrote {out}/summary.json, table.md, *.npz, plots/*.png" + (", ulog/*.ulg" if ulog else "")
+         + (", rerun/*.rrd (mbd view)" if rerun else ""))
     return doc

@@ -43,7 +43,7 @@ def stored_rows(results: Path, draw: int, scenario: str, batch: int) -> dict[str
 
 
 def run_refly(results: Path, draw: int, scenario: str, controllers=None, out: Path | None = None,
-              make_plots: bool = True, echo=print) -> int:
+              make_plots: bool = True, echo=print, rerun: bool = False) -> int:
     results = Path(results)
     doc = read_campaign_json(results)
     c = parse_campaign(doc["data"], doc["file"])
@@ -82,6 +82,10 @@ def run_refly(results: Path, draw: int, scenario: str, controllers=None, out: Pa
             from mbd.app import plots
             sc = flown[(scenario, next(iter(runs)))][0]
             plots.experiment_figure(sc, runs, tmp / "plots" / f"{scenario}.png", attitude=True)
+        if rerun and runs:
+            from mbd.app.writers.rerun import write_scenario
+            write_scenario(tmp / "rerun" / f"{scenario}.rrd", flown[(scenario, next(iter(runs)))][0], runs,
+                           {r["controller"]: r for r in rows})
         (tmp / "rows.json").write_text(dumps({"draw": draw, "scenario": scenario, "rows": rows,
                                               "stored": stored, "differences": diffs}))
         swap_in(tmp, out)
@@ -95,5 +99,6 @@ def run_refly(results: Path, draw: int, scenario: str, controllers=None, out: Pa
         echo(f"  draw {draw} {scenario} {ctrl}: {fl}; " + ("identical to the campaign's row "
              f"({len(stored.get(ctrl, {}))} columns)" if not diffs.get(ctrl) else
              f"{len(diffs[ctrl])} column(s) differ from the campaign's row: " + "; ".join(diffs[ctrl][:5])))
-    echo(f"wrote {out}/*.npz, rows.json" + (", plots/" if make_plots else ""))
+    echo(f"wrote {out}/*.npz, rows.json" + (", plots/" if make_plots else "")
+         + (f", rerun/{scenario}.rrd (mbd view {out})" if rerun else ""))
     return 1 if bad else 0

@@ -165,7 +165,7 @@ def failures(d: dict) -> list[str]:
 
 def run_hil(scenarios=SCENARIOS, controllers=("tde", "pid"), seed: int | None = None, out: Path = Path("results/hil"),
             faults: LinkFaults = LinkFaults(), seconds: float | None = None, make_plots: bool = True,
-            build_dir: Path = BUILD, echo=print) -> dict:
+            build_dir: Path = BUILD, echo=print, rerun: bool = False) -> dict:
     flights = [shortened(sc, seconds) for sc in check_args(scenarios, controllers, seconds)]
     out = Path(out)
     check_out(out, "hil")
@@ -189,6 +189,10 @@ def run_hil(scenarios=SCENARIOS, controllers=("tde", "pid"), seed: int | None = 
                 echo(line(d))
             if make_plots:
                 plots.experiment_figures(sc, runs, tmp / "plots", attitude=sc.name != "hover_gusts")
+            if rerun:
+                from mbd.app.writers.rerun import write_scenario
+                write_scenario(tmp / "rerun" / f"{sc.name}.rrd", sc, runs,
+                               {c: d["metrics"] for c, d in flights_doc[sc.name].items()})
         bad = [b for sc in flights_doc.values() for d in sc.values() for b in failures(d)]
         first = progs[controllers[0]]
         doc = {"meta": {"seed": seed, "controllers": list(controllers), "scenarios": [s.name for s in flights],
@@ -211,7 +215,7 @@ def run_hil(scenarios=SCENARIOS, controllers=("tde", "pid"), seed: int | None = 
          f"({worst['scenario']}/{worst['controller']}, tick {w['tick']}: rx {w['rx']}, controller {w['controller']}, "
          f"tx {w['tx']}) = {100 * w['share_of_400Hz_budget']:.2f} % of the 400 Hz budget "
          f"({doc['meta']['budget_cycles']['attitude']} cycles at 168 MHz)")
-    echo(f"wrote {out}/summary.json, *.npz, plots/*.png, the dialects (*.xml)")
+    echo(f"wrote {out}/summary.json, *.npz, plots/*.png, the dialects (*.xml)" + (", rerun/*.rrd" if rerun else ""))
     if bad:
         raise RuntimeError("HIL checks failed:\n  " + "\n  ".join(bad))
     return doc

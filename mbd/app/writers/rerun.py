@@ -1,0 +1,567 @@
+"""The flights of one scenario as a Rerun recording (``.rrd``): the 3D scene, the time series, a layout.
+
+What the paper shows live in Unreal Engine (its Fig. 7), here as a file that the Rerun viewer (``mbd view``,
+native or in a browser) plays back on the simulation's clock, every flight of the scenario side by side:
+
+- **the scene** (``/world``, z up, at ``SCENE_HZ``): the ground and the ground-effect zone; the reference
+  path; per flight ``/world/<flight>/``: the flown path, the vehicle (arms and rotors from
+  ``rotor_positions`` of the flight's truth values, posed by the true state), one thrust arrow per rotor
+  scaled by its command (red when the command is at 0 or F_max), a rotor shut down by the scenario drawn
+  dark and labelled, the attitude set-point as a ghost frame at the vehicle, the gust force as an arrow,
+  payload steps and motor faults as events (markers in the scene, lines in the event log);
+- **the time series** (``/plots``, at ``PLOT_HZ``): position against the reference, attitude against the
+  set-point, the motor commands, and every other output of each block of the flight's controller (its TDE
+  estimates, sliding surfaces ...: what the registry's blocks declare), grouped by block and unit;
+- **the info panel** (``/info``): scenario, controllers, variant, seed, plant, backend and the metrics;
+- **a blueprint**: a 3D view per controller side by side (a tab per run of a sweep), the panel and the
+  event log under them, the plots in tabs beside them.
+
+Rates are chosen here once: a display shows 60 frames a second, so the scene is written at 50 Hz; the
+plots at the attitude loop's 400 Hz (at most the log's rate, never interpolated: every value written is
+a logged sample, at its logged time). Everything is sent as columns (``send_columns``): no Python per
+sample.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import multiprocessing
+import queue
+import sys
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from mbd.app.ulog import quat_zyx
+from mbd.models.controllers import CONTROLLERS, TICK_S
+from mbd.models.parameters import load_vehicle
+from mbd.models.vehicle import ACTUATOR_INPUTS, GUST_INPUTS, rotor_positions
+from mbd.sim.metrics import true_euler
+from mbd.sim.result import SimResult
+from mbd.sim.scenario import Scenario, reference
+from mbd.sim.signals import Signals
+
+SCENE_HZ = 50.0           # the 3D scene: poses, thrust arrows, gust
+PLOT_HZ = 400.0           # the time series (the attitude loop's rate)
+TIMELINE = "time"         # the simulation's clock [s]
+APP_ID = "mbd-multirotor"
+
+# what the scene shows, and how large
+THRUST_ARROW_ARMS_AT_FMAX = 3.0      # a thrust arrow at F_max is this many arm lengths long
+GUST_ARROW_M_PER_N = 0.1           # [m/N]
+GROUND_EFFECT_SHOWN = 0.01         # the zone drawn: where ground effect adds more than 1 % thrust
+GROUND_MARGIN_M = 2.0
+EYE_OFFSET_ARMS = np.array((-5.0, -7.0, 3.5))   # the camera, behind and above the vehicle [arm lengths]
+PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140, 86, 75), (227, 119, 194))
+THRUST_COLOR, SATURATED_COLOR = (40, 200, 60), (230, 30, 30)
+ROTOR_COLOR, ROTOR_OFF_COLOR = (170, 170, 170), (40, 40, 40)
+GHOST_COLOR = (255, 255, 255, 110)
+REFERENCE_COLOR = (40, 40, 40)
+GUST_COLOR = (0, 190, 230)
+GROUND_COLOR, GROUND_EFFECT_COLOR = (120, 125, 115), (250, 210, 60, 50)
+
+
+@dataclass
+class Flown:
+    """One flight as the recording names it: ``key`` its entity path below /world and /plots (the controller,
+    and for a sweep the run), ``group`` the 3D tab it is shown in, ``label`` its name in legends."""
+
+    key: str
+    controller: str
+    scenario: Scenario
+    result: SimResult
+    metrics: dict = field(default_factory=dict)
+    group: str = ""
+    label: str = ""
+
+
+def flights_of(sc: Scenario, runs: Mapping, metrics: Mapping | None = None) -> list[Flown]:
+    """The flights of one scenario as `mbd sil`, the HIL and the campaign's re-fly hold them: ``runs``
+    controller -> SimResult, or for a sweep controller -> {off time: SimResult}; ``metrics`` as in
+    summary.json (controller -> metrics, or the sweep's summary with its ``runs``)."""
+    metrics = metrics or {}
+    out = []
+    for ctrl, run in runs.items():
+        label = CONTROLLERS[ctrl].label if ctrl in CONTROLLERS else ctrl
+        if isinstance(run, SimResult):
+            out.append(Flown(ctrl, ctrl, sc, run, dict(metrics.get(ctrl, {})), "", label))
+            continue
+        for off, res in run.items():
+            tag = f"off{round(off * 1000):d}ms"
+            m = metrics.get(ctrl, {}).get("runs", {}).get(f"{off:g}", {})
+            out.append(Flown(f"{ctrl}/{tag}", ctrl, sc.with_fault_duration(off), res, dict(m),
+                             f"motor off {off:g} s", f"{label}, off {off:g} s"))
+    return out
+
+
+def write_scenario(path: Path, sc: Scenario, runs: Mapping, metrics: Mapping | None = None) -> Path:
+    """``flights_of`` written as one recording at ``path``."""
+    return write_recording(path, flights_of(sc, runs, metrics))
+
+
+# --- sampling -----------------------------------------------------------------------
+def _step(t: np.ndarray, hz: float) -> int:
+    """Every how many log samples one is written at ``hz`` (at most the log's rate)."""
+    dt = float(t[1] - t[0]) if t.size > 1 else 1.0 / hz
+    return max(1, int(round(1.0 / (hz * dt))))
+
+
+def _cols(res: SimResult, names, rows=slice(None)) -> np.ndarray:
+    """Signals ``names`` of the log at ``rows`` (rows taken first: only what is written is copied)."""
+    return res.log[rows][:, [res.names.index(n) for n in names]]
+
+
+def _truth(res: SimResult) -> dict:
+    """The flight's truth-plant values (recorded in its meta), else the vehicle file's."""
+    return res.meta.get("model", {}).get("truth") or load_vehicle()
+
+
+def _quat_xyzw(res: SimResult, idx) -> np.ndarray:
+    """The true attitude as Rerun's quaternions (x, y, z, w), body -> earth."""
+    if res.has("q_w"):
+        q = _cols(res, ("q_x", "q_y", "q_z", "q_w"), idx)
+    else:
+        e = true_euler(res)[idx]
+        q = quat_zyx(e[:, 0], e[:, 1], e[:, 2])[:, [1, 2, 3, 0]]
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def _setpoint_xyzw(res: SimResult, idx) -> np.ndarray:
+    q = quat_zyx(res["sp_phi"][idx], res["sp_theta"][idx], res["sp_psi"][idx])
+    return q[:, [1, 2, 3, 0]]
+
+
+def _motor_on(sc: Scenario, t: np.ndarray, n_motors: int) -> np.ndarray:
+    """(n, motors) 1 where the scenario lets motor i run at t, as mbd.sim.signals switches it."""
+    on = np.ones((t.size, n_motors))
+    for f in sc.faults:
+        m = (t >= f["start_s"]) & (t < f["start_s"] + f["duration_s"])
+        for mot in f["motors"]:
+            on[m, mot - 1] = 0.0
+    return on
+
+
+def _gust(sc: Scenario, seed, t: np.ndarray) -> np.ndarray | None:
+    """The gust force [N] at times t, as the flight's exogenous inputs held it (regenerated from the
+    scenario and seed: a pure function of both), or None for a scenario without gusts."""
+    if not sc.data.get("gust", {}).get("enabled", False):
+        return None
+    names = tuple(s.name for s in GUST_INPUTS)
+    gen = Signals(sc, names, TICK_S, sc.seed if seed is None else seed)
+    ticks = np.minimum(np.round(t / TICK_S).astype(np.int64), max(gen.n_ticks - 1, 0))
+    out = np.zeros((t.size, len(names)))
+    for k0, rows in gen.chunks(1 << 16):
+        sel = (ticks >= k0) & (ticks < k0 + len(rows))
+        out[sel] = rows[ticks[sel] - k0]
+        if ticks.size and k0 + len(rows) > ticks[-1]:
+            break
+    return out
+
+
+@lru_cache(maxsize=None)
+def _block_outputs(controller: str) -> tuple:
+    """(block name, its outputs) of each block of a registered controller, in run order."""
+    return tuple((b.name, b.outputs) for b in CONTROLLERS[controller].blocks())
+
+
+def _rgba(c, alpha: int = 255) -> tuple[int, ...]:
+    return tuple(c) if len(c) == 4 else (*c, alpha)
+
+
+def _tint(c, share: float = 0.55) -> tuple[int, ...]:
+    """``c`` mixed with white (the flown path, lighter than the vehicle drawn on it)."""
+    return tuple(int(round(v + share * (255 - v))) for v in c)
+
+
+def _slug(unit: str) -> str:
+    """A unit as one entity-path part: m/s^2 -> m_per_s2, N*m -> N_m, 1 -> 1."""
+    return unit.replace("/", "_per_").replace("*", "_").replace("^", "") or "1"
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool) or v is None:
+        return "-" if v is None else ("yes" if v else "no")
+    if isinstance(v, float):
+        return "n/a" if math.isnan(v) else f"{v:.4g}"
+    if isinstance(v, (dict, list)):
+        return ""
+    return str(v)
+
+
+# --- the recording --------------------------------------------------------------------
+class _Writer:
+    def __init__(self, rr, rec, flights: list[Flown]):
+        self.rr, self.rec, self.flights = rr, rec, flights
+        self.colors = {f.controller: PALETTE[(list(CONTROLLERS).index(f.controller) if f.controller in CONTROLLERS
+                                              else 0) % len(PALETTE)] for f in flights}
+
+    def columns(self, entity: str, t: np.ndarray, *cols) -> None:
+        rr = self.rr
+        self.rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t)], columns=[c for c in cols])
+
+    def static(self, entity: str, *archetypes) -> None:
+        self.rec.log(entity, *archetypes, static=True)
+
+    def at(self, t: float, entity: str, archetype) -> None:
+        """One row at time t [s] (sent as a column too: the recording keeps the simulation's clock only)."""
+        cols = [b.partition([len(b.as_arrow_array())]) for b in archetype.as_component_batches()]
+        self.columns(entity, np.array([float(t)]), *cols)
+
+    # --- the scene ---
+    def world(self) -> None:
+        rr, f0 = self.rr, self.flights[0]
+        self.static("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP)
+        pts = []
+        for f in self.flights:
+            res = f.result
+            pts.append(_cols(res, ("p_x", "p_y"), slice(None, None, _step(res.t, SCENE_HZ))))
+            pts.append(reference(f.scenario, res.t[:: _step(res.t, SCENE_HZ)])["pos"][:, :2])
+        xy = np.vstack(pts)
+        xy = xy[np.all(np.isfinite(xy), axis=1)] if np.isfinite(xy).any() else np.zeros((1, 2))
+        lo, hi = xy.min(axis=0) - GROUND_MARGIN_M, xy.max(axis=0) + GROUND_MARGIN_M
+        centre, half = (lo + hi) / 2, (hi - lo) / 2
+        self.static("/world/ground", rr.Boxes3D(centers=[(centre[0], centre[1], -0.01)],
+                                                half_sizes=[(half[0], half[1], 0.01)], colors=[GROUND_COLOR],
+                                                fill_mode="solid"))
+        truth = _truth(f0.result)
+        R, share = float(truth["R_rotor"]), float(truth["ground_effect"])
+        if share > 0:
+            z = R / 4 * math.sqrt(1 + share / GROUND_EFFECT_SHOWN)
+            self.static("/world/ground_effect", rr.Boxes3D(
+                centers=[(centre[0], centre[1], z / 2)], half_sizes=[(half[0], half[1], z / 2)],
+                colors=[GROUND_EFFECT_COLOR], fill_mode="transparentfillmajorwireframe", radii=[0.004],
+                labels=[f"ground effect > {100 * GROUND_EFFECT_SHOWN:g} % thrust (z < {z:.2f} m)"],
+                show_labels=False))
+        done = set()
+        for f in self.flights:              # one reference per scenario variant (a sweep's runs share it)
+            t = f.result.t[:: _step(f.result.t, SCENE_HZ)]
+            ref = reference(f.scenario, t)["pos"]
+            key = ref.tobytes()
+            if key in done:
+                continue
+            done.add(key)
+            self.static("/world/reference", rr.LineStrips3D([ref], colors=[REFERENCE_COLOR], radii=[0.003],
+                                                            labels=["reference"], show_labels=False))
+
+    def frame(self, l: float, R: float):
+        """Arms (centre to each rotor) and rotor discs of the frame, body axes."""
+        rotors = np.array(rotor_positions(l))
+        arms = [np.array([(0.0, 0.0, 0.0), r]) for r in rotors]
+        return rotors, arms, [(R, R, 0.004)] * len(rotors)
+
+    def scene(self, f: Flown) -> None:
+        rr, res, sc = self.rr, f.result, f.scenario
+        base = f"/world/{f.key}"
+        idx = slice(None, None, _step(res.t, SCENE_HZ))
+        t = res.t[idx]
+        pos = _cols(res, ("p_x", "p_y", "p_z"), idx)
+        color = self.colors[f.controller]
+        truth = _truth(res)
+        l, R, f_max = float(truth["l"]), float(truth["R_rotor"]), float(truth["F_max"])
+        rotors, arms, discs = self.frame(l, R)
+        n_mot = len(rotors)
+        cmd_names = [s.name for s in ACTUATOR_INPUTS][:n_mot]
+
+        self.static(f"{base}/path", rr.LineStrips3D([pos], colors=[_tint(color)], radii=[0.003], labels=[f.label],
+                                                    show_labels=False))
+        self.columns(f"{base}/vehicle", t, *rr.Transform3D.columns(translation=pos, quaternion=_quat_xyzw(res, idx)))
+        self.static(f"{base}/vehicle/arms", rr.LineStrips3D(arms, colors=[color], radii=[0.1 * l]))
+        self.static(f"{base}/vehicle/hub", rr.Boxes3D(half_sizes=[(0.3 * l, 0.2 * l, 0.05 * l)], colors=[color],
+                                                      fill_mode="solid", labels=[f.label], show_labels=False))
+        self.static(f"{base}/vehicle/rotors", rr.Ellipsoids3D(centers=rotors, half_sizes=discs, fill_mode="solid"))
+        # rotors shut down by the scenario: dark and labelled, from each switch on (colours and labels on the
+        # timeline only: a static value would hide them)
+        on_log = _motor_on(sc, t, n_mot)
+        changes = np.concatenate([[0], 1 + np.flatnonzero(np.any(on_log[1:] != on_log[:-1], axis=1))])
+        for i in changes:
+            on = on_log[i]
+            self.at(t[i], f"{base}/vehicle/rotors", rr.Ellipsoids3D.from_fields(
+                colors=[ROTOR_COLOR if o else ROTOR_OFF_COLOR for o in on],
+                labels=["" if o else f"motor {k + 1} off" for k, o in enumerate(on)],
+                show_labels=not bool(np.all(on))))
+        # thrust arrows, per rotor, scaled by its command; red at 0 or F_max
+        cmd = _cols(res, cmd_names, idx)
+        vec = np.zeros((t.size * n_mot, 3))
+        vec[:, 2] = (np.clip(cmd, 0, None) / f_max * THRUST_ARROW_ARMS_AT_FMAX * l).ravel()
+        sat = ((cmd <= 0.0) | (cmd >= f_max * (1 - 1e-9))).ravel()
+        colors = np.where(sat[:, None], _rgba(SATURATED_COLOR), _rgba(THRUST_COLOR)).astype(np.uint8)
+        self.static(f"{base}/vehicle/thrust", rr.Arrows3D.from_fields(origins=rotors, radii=[0.05 * l]))
+        lengths = np.full(t.size, n_mot)
+        self.columns(f"{base}/vehicle/thrust", t, *[c.partition(lengths) for c in
+                                                     rr.Arrows3D.columns(vectors=vec, colors=colors)])
+        # the attitude set-point: a ghost of the frame at the vehicle, in the set-point's attitude
+        self.columns(f"{base}/setpoint", t, *rr.Transform3D.columns(translation=pos,
+                                                                   quaternion=_setpoint_xyzw(res, idx)))
+        self.static(f"{base}/setpoint/ghost", rr.LineStrips3D(arms, colors=[GHOST_COLOR], radii=[0.05 * l]))
+        # the gust force, at the vehicle, earth frame
+        gust = _gust(sc, res.meta.get("seed"), t)
+        if gust is not None:
+            self.static(f"{base}/gust", rr.Arrows3D.from_fields(colors=[GUST_COLOR], radii=[0.01]))
+            self.columns(f"{base}/gust", t, *rr.Arrows3D.columns(origins=pos, vectors=gust * GUST_ARROW_M_PER_N))
+        # events: where the vehicle was when they happened, and the event log
+        payload_kg = 0.0
+        for ev in sorted(sc.data.get("payload", []), key=lambda e: e["time_s"]):
+            payload_kg += ev["mass_kg"]
+            self.event(f, ev["time_s"], f"payload {ev['mass_kg']:+g} kg", "INFO")
+            if payload_kg > 0:
+                side = 0.25 * l * (payload_kg / float(truth["m"])) ** (1 / 3)
+                self.at(ev["time_s"], f"{base}/vehicle/payload", rr.Boxes3D(
+                    centers=[(0, 0, -0.1 * l - side)], half_sizes=[(side, side, side)], colors=[(200, 160, 60)],
+                    fill_mode="solid", labels=[f"payload {payload_kg:g} kg"]))
+            else:
+                self.at(ev["time_s"], f"{base}/vehicle/payload", rr.Clear(recursive=False))
+        for flt in sc.faults:
+            mot = ", ".join(str(m) for m in flt["motors"])
+            self.event(f, flt["start_s"], f"motor(s) {mot} off for {flt['duration_s']:g} s", "WARN")
+            self.event(f, flt["start_s"] + flt["duration_s"], f"motor(s) {mot} back on", "INFO")
+
+    def event(self, f: Flown, t_s: float, text: str, level: str) -> None:
+        rr, res = self.rr, f.result
+        if not res.t[0] <= t_s <= res.t[-1]:
+            return
+        i = int(np.searchsorted(res.t, t_s))
+        i = min(i, res.t.size - 1)
+        p = [float(res[f"p_{a}"][i]) for a in "xyz"]
+        self.at(t_s, f"/world/{f.key}/events", rr.Points3D([p], colors=[self.colors[f.controller]], radii=[0.03],
+                                                          labels=[text]))
+        self.at(t_s, f"/events/{f.key}", rr.TextLog(f"{f.label}: {text}", level=level))
+
+    # --- the time series ---
+    def series(self, entity: str, t: np.ndarray, values: np.ndarray, names, colors=None) -> None:
+        """Scalars: one series per column of ``values`` (one entity: one chunk per call)."""
+        rr = self.rr
+        values = np.asarray(values, dtype=np.float64)
+        kw = {"names": list(names)}
+        if colors is not None:
+            kw["colors"] = list(colors)
+        self.static(entity, rr.SeriesLines(**kw))
+        self.columns(entity, t, *rr.Scalars.columns(scalars=values))
+
+    def plots(self) -> dict:
+        """Every series of every flight; returns what the blueprint lays out."""
+        lay: dict = {"position": [], "attitude": [], "motors": [], "law": {}}
+        refs = set()
+        for f in self.flights:
+            res = f.result
+            idx = slice(None, None, _step(res.t, PLOT_HZ))
+            t = res.t[idx]
+            color = self.colors[f.controller]
+            ref = reference(f.scenario, t)
+            key = ref["pos"].tobytes()
+            for i, a in enumerate("xyz"):
+                if key not in refs:
+                    self.series(f"/plots/position/{a}/reference", t, ref["pos"][:, i], ["reference"],
+                                [REFERENCE_COLOR])
+                self.series(f"/plots/position/{a}/{f.key}", t, res[f"p_{a}"][idx], [f.label], [color])
+            refs.add(key)
+            e = np.degrees(true_euler(res)[idx])
+            dark = tuple(int(0.55 * c) for c in color)
+            for i, (a, sp) in enumerate((("roll", "sp_phi"), ("pitch", "sp_theta"), ("yaw", "sp_psi"))):
+                s = res[sp][idx]
+                s = np.degrees(s if i < 2 else np.arctan2(np.sin(s), np.cos(s)))
+                self.series(f"/plots/attitude/{a}/{f.key}", t, np.column_stack([e[:, i], s]),
+                            [f.label, f"{f.label} set-point"], [color, dark])
+            cmd_sig = [s for s in ACTUATOR_INPUTS if res.has(s.name)]
+            self.series(f"/plots/motors/{f.key}", t, _cols(res, [s.name for s in cmd_sig], idx),
+                        [f"{s.name} [{s.unit}]" for s in cmd_sig])
+            lay["motors"].append(f)
+            # the law's own signals: every other output of each of its blocks, by block and unit
+            shown = {s.name for s in ACTUATOR_INPUTS} | {"sp_phi", "sp_theta", "sp_psi"}
+            groups: dict = {}
+            for block, outputs in (_block_outputs(f.controller) if f.controller in CONTROLLERS else ()):
+                for s in outputs:
+                    if s.name not in shown and res.has(s.name):
+                        groups.setdefault((block, s.unit), []).append(s)
+            for (block, unit), sigs in groups.items():
+                ent = f"/plots/law/{f.key}/{block}/{_slug(unit)}"
+                self.series(ent, t, _cols(res, [s.name for s in sigs], idx), [f"{s.name}: {s.doc}" for s in sigs])
+                lay["law"].setdefault(f.controller, []).append((f, block, unit, ent))
+        return lay
+
+    # --- the info panel ---
+    def info(self) -> None:
+        rr, f0 = self.rr, self.flights[0]
+        sc, meta = f0.scenario, f0.result.meta
+        name = meta.get("scenario", sc.name)
+        lines = [f"# {sc.title}", "", f"scenario **{name.split('@')[0]}**"
+                 + (f" ({sc.path.name})" if sc.path else "") + "", ""]
+        desc = sc.data.get("description")
+        if desc:
+            lines += [desc, ""]
+        rows = [("controller", lambda f: f"{f.label} (`{f.controller}`)"),
+                ("variant", lambda f: f.result.meta.get("variant", "")), ("seed", lambda f: f.result.meta.get("seed")),
+                ("plant", lambda f: f.result.meta.get("plant", "")),
+                ("backend", lambda f: f.result.meta.get("backend", ""))]
+        if any("draw" in f.result.meta for f in self.flights):
+            rows.append(("campaign draw", lambda f: f"{f.result.meta.get('campaign')} #{f.result.meta.get('draw')}"))
+        keys = []
+        for f in self.flights:
+            keys += [k for k, v in f.metrics.items() if k not in keys and not isinstance(v, (dict, list))]
+        lines += ["| | " + " | ".join(f.label for f in self.flights) + " |",
+                  "|---|" + "---|" * len(self.flights)]
+        for what, get in rows:
+            lines.append(f"| {what} | " + " | ".join(_fmt(get(f)) for f in self.flights) + " |")
+        for k in keys:
+            lines.append(f"| {k} | " + " | ".join(_fmt(f.metrics.get(k)) for f in self.flights) + " |")
+        drawn = meta.get("drawn")
+        if drawn:
+            lines += ["", "drawn: " + ", ".join(f"`{k}` = {_fmt(v)}" for k, v in drawn.items())]
+        self.static("/info", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))
+
+    # --- the layout ---
+    def blueprint(self, lay: dict):
+        import rerun.blueprint as rrb
+        flights = self.flights
+
+        def view3d(f: Flown):
+            start = np.array([f.result[f"p_{a}"][0] for a in "xyz"])
+            l = float(_truth(f.result)["l"])
+            return rrb.Spatial3DView(
+                name=f.label, origin="/world",
+                contents=["+ /world", "+ /world/ground/**", "+ /world/ground_effect/**", "+ /world/reference/**",
+                          f"+ /world/{f.key}/**"],
+                eye_controls=rrb.EyeControls3D(kind="Orbital", position=start + EYE_OFFSET_ARMS * l,
+                                               look_target=start, eye_up=(0, 0, 1),
+                                               tracking_entity=f"/world/{f.key}/vehicle/hub"),
+                line_grid=rrb.LineGrid3D(visible=False))
+
+        groups: dict = {}
+        for f in flights:
+            groups.setdefault(f.group, []).append(f)
+        if len(groups) == 1:
+            scene = rrb.Horizontal(*[view3d(f) for f in flights])
+        else:
+            scene = rrb.Tabs(*[rrb.Horizontal(*[view3d(f) for f in fs], name=g) for g, fs in groups.items()])
+        left = rrb.Vertical(scene, rrb.Horizontal(rrb.TextDocumentView(origin="/info", name="flight"),
+                                                  rrb.TextLogView(origin="/events", name="events")),
+                            row_shares=[3, 1])
+        tabs = [
+            rrb.Vertical(*[rrb.TimeSeriesView(origin=f"/plots/position/{a}", name=f"{a} [m]") for a in "xyz"],
+                         name="position"),
+            rrb.Vertical(*[rrb.TimeSeriesView(origin=f"/plots/attitude/{a}", name=f"{a} [deg]")
+                           for a in ("roll", "pitch", "yaw")], name="attitude"),
+            rrb.Grid(*[rrb.TimeSeriesView(origin=f"/plots/motors/{f.key}", name=f"{f.label}: motor commands [N]")
+                       for f in lay["motors"]], name="motors"),
+        ]
+        for ctrl, items in lay["law"].items():
+            by: dict = {}
+            for f, block, unit, ent in items:
+                by.setdefault((block, unit), []).append(ent)
+            label = CONTROLLERS[ctrl].label if ctrl in CONTROLLERS else ctrl
+            tabs.append(rrb.Grid(*[rrb.TimeSeriesView(origin="/plots/law", contents=[f"+ {e}" for e in ents],
+                                                      name=f"{block} [{unit}]") for (block, unit), ents in by.items()],
+                                 name=f"law: {label}"))
+        return rrb.Blueprint(rrb.Horizontal(left, rrb.Tabs(*tabs), column_shares=[3, 2]),
+                             rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+                             rrb.TimePanel(state="collapsed", timeline=TIMELINE))
+
+
+def recording_id(flights: list[Flown]) -> str:
+    """The same flights give the same id (a viewer merges recordings of one id; different runs differ)."""
+    ident = [(f.key, {k: v for k, v in f.result.meta.items() if k in
+                      ("scenario", "controller", "variant", "seed", "plant", "backend", "model", "switches",
+                       "campaign", "draw")}) for f in flights]
+    return hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:32]
+
+
+def write_recording(path: Path, flights: list[Flown]) -> Path:
+    """Write ``flights`` (one scenario, any number of controllers) as the recording ``path`` (.rrd), replaced
+    whole: written beside it and renamed when complete."""
+    import rerun as rr
+    if not flights:
+        raise ValueError("write_recording: no flights")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    rec = rr.RecordingStream(APP_ID, recording_id=recording_id(flights), send_properties=False)
+    w = _Writer(rr, rec, flights)
+    try:
+        lay = None
+        rec.save(tmp)
+        rec.send_recording_name(f"{flights[0].scenario.name.split('@')[0]} "
+                                f"({flights[0].result.meta.get('backend', '')})")
+        w.world()
+        for f in flights:
+            w.scene(f)
+        lay = w.plots()
+        w.info()
+        rec.send_blueprint(w.blueprint(lay))
+        rec.flush()
+        rec.disconnect()
+        tmp.replace(path)
+    except BaseException:
+        rec.disconnect()
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+# --- writing beside the flights ------------------------------------------------------------
+def _serve(jobs, done) -> None:
+    """The worker: import Rerun at once (while the caller still flies), then write each job."""
+    try:
+        import pyarrow as pa
+        import rerun  # noqa: F401
+        pa.array(["warm"])          # pyarrow's first conversion of a list imports pandas when it is installed
+        while (job := jobs.get()) is not None:
+            path, sc, runs, metrics = job
+            try:
+                write_scenario(Path(path), sc, runs, metrics)
+                done.put((path, None))
+            except Exception as exc:   # noqa: BLE001 - handed to the caller, who raises it
+                done.put((path, exc))
+    except KeyboardInterrupt:
+        pass
+
+
+class RecordingWriter:
+    """Writes the recordings of a run in a worker process, so that importing Rerun and encoding overlap the
+    flights and plots of the caller (`mbd sil --rerun`: its cost in the README). ``submit`` hands over one
+    scenario's flights; ``close`` waits for every recording and raises the first error; ``abort`` stops the
+    worker (the caller discards its output folder). ``inline``: write in the calling process instead."""
+
+    def __init__(self, inline: bool = False):
+        self.inline, self.pending, self.proc = inline, 0, None
+        if not inline:
+            ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+            self.jobs, self.done = ctx.Queue(), ctx.Queue()
+            self.proc = ctx.Process(target=_serve, args=(self.jobs, self.done), name="mbd-rerun", daemon=True)
+            self.proc.start()
+
+    def submit(self, path: Path, sc: Scenario, runs: Mapping, metrics: Mapping | None = None) -> None:
+        if self.inline:
+            write_scenario(path, sc, runs, metrics)
+            return
+        self.jobs.put((str(path), sc, dict(runs), dict(metrics or {})))
+        self.pending += 1
+
+    def close(self) -> None:
+        if self.proc is None:
+            return
+        self.jobs.put(None)
+        first = None
+        while self.pending:
+            try:
+                path, exc = self.done.get(timeout=0.5)
+            except queue.Empty:
+                if not self.proc.is_alive():
+                    first = first or RuntimeError(f"the Rerun writer stopped (exit code {self.proc.exitcode}) "
+                                                  f"with {self.pending} recording(s) unwritten")
+                    break
+                continue
+            self.pending -= 1
+            first = first or exc
+        self.proc.join(timeout=10)
+        self.proc = None
+        if first is not None:
+            raise first
+
+    def abort(self) -> None:
+        if self.proc is not None:
+            self.proc.terminate()
+            self.proc.join(timeout=10)
+            self.proc = None
