@@ -69,9 +69,10 @@ NOMINAL_PARAMS = tuple(VEHICLE[k] for k in ("g", "m", "l", "Jxx", "Jyy", "Jzz", 
 
 ACTUATOR_INPUTS = tuple(Signal(f"cmd_F_{i + 1}", "N", f"thrust command, motor {i + 1}") for i in range(N_MOTORS))
 GUST_INPUTS = vec3("gust", "N", "gust force, earth frame")
+MOTOR_ON_INPUTS = tuple(Signal(f"motor_on_{i + 1}", "1", f"motor {i + 1} running (1) or shut down (0)", 1.0)
+                        for i in range(N_MOTORS))
 DISTURBANCE_INPUTS = (
-    GUST_INPUTS
-    + tuple(Signal(f"motor_on_{i + 1}", "1", f"motor {i + 1} running (1) or shut down (0)", 1.0) for i in range(N_MOTORS))
+    GUST_INPUTS + MOTOR_ON_INPUTS
     + (Signal("payload_dm", "kg", "payload mass added to the vehicle (negative: released)"),)
 )
 SENSOR_OUTPUTS = (

@@ -85,14 +85,17 @@ def times_ns(tab) -> np.ndarray:
 
 
 def flights(run, scenario):
-    """(entity key, NPZ contents) of each flight of a scenario, as the NPZ files name them."""
+    """(entity key, NPZ contents and legend label) of each flight of a scenario, as the NPZ files name them."""
     out = []
     for p in sorted(run.glob(f"{scenario}_*.npz")):
         with np.load(p) as z:
             meta = json.loads(str(z["meta"]))
             d = {"t": z["t"], "log": z["log"], "names": [str(n) for n in z["names"]], "meta": meta}
         tail = p.stem[len(scenario) + 1 + len(meta["controller"]):]
-        key = meta["controller"] + (f"/off{round(float(tail[4:]) * 1000):d}ms" if tail.startswith("_off") else "")
+        key, d["label"] = meta["controller"], CONTROLLERS[meta["controller"]].label
+        if tail.startswith("_off"):                    # a run of a sweep
+            off = float(tail[4:])
+            key, d["label"] = f"{key}/off{round(off * 1000):d}ms", f"{d['label']}, off {off:g} s"
         out.append((key, d))
     return out
 
@@ -138,6 +141,12 @@ def test_pose_and_motor_commands_are_the_npz_at_the_logged_times(run, dataset, s
         assert len(t) == math.ceil(sc.duration_s * rrw.PLOT_HZ), (key, len(t))
         cmd = [s.name for s in ACTUATOR_INPUTS]
         assert np.array_equal(col(tab, ent, "Scalars:scalars"), at(npz, cmd, t))
+        # the position plots: this flight's series of each axis (named by its legend label), the NPZ's values
+        for a in "xyz":
+            ent = f"/plots/position/{a}"
+            names = static_table(dataset, scenario, ent).column(f"{ent}:SeriesLines:names")[0].as_py()
+            vals = col(table(dataset, scenario, ent), ent, "Scalars:scalars")
+            assert np.array_equal(vals[:, names.index(npz["label"])], at(npz, [f"p_{a}"], t)[:, 0])
 
 
 def thrust_arrows(tab, ent, npz, t):

@@ -16,13 +16,15 @@ native or in a browser) plays back on the simulation's clock, every flight of th
 - **a blueprint**: a 3D view per controller side by side (a tab per run of a sweep), the panel and the
   event log under them, the plots in tabs beside them.
 
-Rates are chosen here once: a display shows 60 frames a second, so the scene is written at 50 Hz; the
-plots at the attitude loop's 400 Hz (at most the log's rate, never interpolated: every value written is
-a logged sample, at its logged time). Everything is sent as columns (``send_columns``): no Python per
-sample.
+Rates are chosen here once, at the display's rate: a display shows 60 frames a second, so the scene is written at
+50 Hz; a plot is a few hundred pixels wide, so the time series at 200 Hz (5 ms, a sample per pixel of a 2 s
+window; the NPZ keeps the 400 Hz log). Never more than the log's rate and never interpolated: every value
+written is a logged sample, at its logged time. Everything is sent as columns (``send_columns``): no Python
+per sample. `mbd sil` writes in a worker process (``RecordingWriter``) while it plots.
 """
 from __future__ import annotations
 
+import gc
 import hashlib
 import json
 import math
@@ -39,16 +41,21 @@ import numpy as np
 from mbd.app.ulog import quat_zyx
 from mbd.models.controllers import CONTROLLERS, TICK_S
 from mbd.models.parameters import load_vehicle
-from mbd.models.vehicle import ACTUATOR_INPUTS, GUST_INPUTS, rotor_positions
+from mbd.models.vehicle import ACTUATOR_INPUTS, GUST_INPUTS, MOTOR_ON_INPUTS, rotor_positions
 from mbd.sim.metrics import true_euler
 from mbd.sim.result import SimResult
 from mbd.sim.scenario import Scenario, reference
 from mbd.sim.signals import Signals
 
-SCENE_HZ = 50.0           # the 3D scene: poses, thrust arrows, gust
-PLOT_HZ = 400.0           # the time series (the attitude loop's rate)
+SCENE_HZ = 50.0           # the 3D scene: poses, thrust arrows, gust (a display shows 60 frames a second)
+PLOT_HZ = 200.0           # the time series (a multiple of SCENE_HZ: the scene's times are the plots' too)
 TIMELINE = "time"         # the simulation's clock [s]
 APP_ID = "mbd-multirotor"
+# the logged signals the recording reads by name (besides the motor commands and each block's outputs)
+POSITION = ("p_x", "p_y", "p_z")
+QUATERNION = ("q_x", "q_y", "q_z", "q_w")           # the truth plant's; the Euler plant's angles otherwise
+EULER = ("phi", "theta", "psi")
+SETPOINT = ("sp_phi", "sp_theta", "sp_psi")          # the attitude set-point every position block gives
 
 # what the scene shows, and how large
 THRUST_ARROW_ARMS_AT_FMAX = 3.0      # a thrust arrow at F_max is this many arm lengths long
@@ -112,7 +119,7 @@ def _step(t: np.ndarray, hz: float) -> int:
 
 def _cols(res: SimResult, names, rows=slice(None)) -> np.ndarray:
     """Signals ``names`` of the log at ``rows`` (rows taken first: only what is written is copied)."""
-    return res.log[rows][:, [res.names.index(n) for n in names]]
+    return res.log[rows][..., [res.names.index(n) for n in names]]
 
 
 def _truth(res: SimResult) -> dict:
@@ -123,7 +130,7 @@ def _truth(res: SimResult) -> dict:
 def _quat_xyzw(res: SimResult, idx) -> np.ndarray:
     """The true attitude as Rerun's quaternions (x, y, z, w), body -> earth."""
     if res.has("q_w"):
-        q = _cols(res, ("q_x", "q_y", "q_z", "q_w"), idx)
+        q = _cols(res, QUATERNION, idx)
     else:
         e = true_euler(res)[idx]
         q = quat_zyx(e[:, 0], e[:, 1], e[:, 2])[:, [1, 2, 3, 0]]
@@ -131,26 +138,27 @@ def _quat_xyzw(res: SimResult, idx) -> np.ndarray:
 
 
 def _setpoint_xyzw(res: SimResult, idx) -> np.ndarray:
-    q = quat_zyx(res["sp_phi"][idx], res["sp_theta"][idx], res["sp_psi"][idx])
-    return q[:, [1, 2, 3, 0]]
+    sp = _cols(res, SETPOINT, idx)
+    return quat_zyx(sp[:, 0], sp[:, 1], sp[:, 2])[:, [1, 2, 3, 0]]
 
 
-def _motor_on(sc: Scenario, t: np.ndarray, n_motors: int) -> np.ndarray:
-    """(n, motors) 1 where the scenario lets motor i run at t, as mbd.sim.signals switches it."""
-    on = np.ones((t.size, n_motors))
-    for f in sc.faults:
-        m = (t >= f["start_s"]) & (t < f["start_s"] + f["duration_s"])
-        for mot in f["motors"]:
-            on[m, mot - 1] = 0.0
-    return on
+def _slim(res: SimResult) -> SimResult:
+    """What of a flight the recording reads: its samples at ``PLOT_HZ`` and the signals it shows (the copy a
+    worker is handed, a third of the log)."""
+    used = set(POSITION + QUATERNION + EULER + SETPOINT) | {s.name for s in ACTUATOR_INPUTS}
+    if res.meta.get("controller") in CONTROLLERS:
+        used |= {s.name for _, outs in _block_outputs(res.meta["controller"]) for s in outs}
+    cols = [i for i, n in enumerate(res.names) if n in used]
+    rows = slice(None, None, _step(res.t, PLOT_HZ))
+    out = SimResult(res.t[rows].copy(), res.log[rows][:, cols], tuple(res.names[i] for i in cols),
+                    tuple(res.units[i] for i in cols), np.zeros(0), res.run_s)
+    out.meta.update(res.meta)
+    return out
 
 
-def _gust(sc: Scenario, seed, t: np.ndarray) -> np.ndarray | None:
-    """The gust force [N] at times t, as the flight's exogenous inputs held it (regenerated from the
-    scenario and seed: a pure function of both), or None for a scenario without gusts."""
-    if not sc.data.get("gust", {}).get("enabled", False):
-        return None
-    names = tuple(s.name for s in GUST_INPUTS)
+def _inputs(sc: Scenario, seed, t: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+    """The flight's exogenous inputs ``names`` (gust, motors on ...) at times t, made again by mbd.sim.signals
+    from the scenario and seed, as the flight had them (a pure function of both)."""
     gen = Signals(sc, names, TICK_S, sc.seed if seed is None else seed)
     ticks = np.minimum(np.round(t / TICK_S).astype(np.int64), max(gen.n_ticks - 1, 0))
     out = np.zeros((t.size, len(names)))
@@ -177,6 +185,11 @@ def _tint(c, share: float = 0.55) -> tuple[int, ...]:
     return tuple(int(round(v + share * (255 - v))) for v in c)
 
 
+def _shade(c, share: float = 0.55) -> tuple[int, ...]:
+    """``c`` darker (a set-point beside the flown value)."""
+    return tuple(int(share * v) for v in c)
+
+
 def _slug(unit: str) -> str:
     """A unit as one entity-path part: m/s^2 -> m_per_s2, N*m -> N_m, 1 -> 1."""
     return unit.replace("/", "_per_").replace("*", "_").replace("^", "") or "1"
@@ -196,8 +209,16 @@ def _fmt(v) -> str:
 class _Writer:
     def __init__(self, rr, rec, flights: list[Flown]):
         self.rr, self.rec, self.flights = rr, rec, flights
+        self.made: dict = {}
         self.colors = {f.controller: PALETTE[(list(CONTROLLERS).index(f.controller) if f.controller in CONTROLLERS
                                               else 0) % len(PALETTE)] for f in flights}
+
+    def inputs(self, sc: Scenario, seed, t: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+        """``_inputs``, made once for the flights that share scenario, seed and times (every controller)."""
+        key = (json.dumps(sc.data, sort_keys=True, default=str), sc.duration_s, seed, t.size, names)
+        if key not in self.made:
+            self.made[key] = _inputs(sc, seed, t, names)
+        return self.made[key]
 
     def columns(self, entity: str, t: np.ndarray, *cols) -> None:
         rr = self.rr
@@ -218,7 +239,7 @@ class _Writer:
         pts = []
         for f in self.flights:
             res = f.result
-            pts.append(_cols(res, ("p_x", "p_y"), slice(None, None, _step(res.t, SCENE_HZ))))
+            pts.append(_cols(res, POSITION[:2], slice(None, None, _step(res.t, SCENE_HZ))))
             pts.append(reference(f.scenario, res.t[:: _step(res.t, SCENE_HZ)])["pos"][:, :2])
         xy = np.vstack(pts)
         xy = xy[np.all(np.isfinite(xy), axis=1)] if np.isfinite(xy).any() else np.zeros((1, 2))
@@ -258,7 +279,7 @@ class _Writer:
         base = f"/world/{f.key}"
         idx = slice(None, None, _step(res.t, SCENE_HZ))
         t = res.t[idx]
-        pos = _cols(res, ("p_x", "p_y", "p_z"), idx)
+        pos = _cols(res, POSITION, idx)
         color = self.colors[f.controller]
         truth = _truth(res)
         l, R, f_max = float(truth["l"]), float(truth["R_rotor"]), float(truth["F_max"])
@@ -273,9 +294,14 @@ class _Writer:
         self.static(f"{base}/vehicle/hub", rr.Boxes3D(half_sizes=[(0.3 * l, 0.2 * l, 0.05 * l)], colors=[color],
                                                       fill_mode="solid", labels=[f.label], show_labels=False))
         self.static(f"{base}/vehicle/rotors", rr.Ellipsoids3D(centers=rotors, half_sizes=discs, fill_mode="solid"))
+        # the scenario's inputs at the scene's times: which motors run, the gust
+        gusty = bool(sc.data.get("gust", {}).get("enabled", False))
+        names = (tuple(s.name for s in MOTOR_ON_INPUTS[:n_mot]) if sc.faults else ()) + \
+            (tuple(s.name for s in GUST_INPUTS) if gusty else ())
+        exo = self.inputs(sc, res.meta.get("seed"), t, names) if names else np.zeros((t.size, 0))
+        on_log = exo[:, :n_mot] if sc.faults else np.ones((t.size, n_mot))
         # rotors shut down by the scenario: dark and labelled, from each switch on (colours and labels on the
         # timeline only: a static value would hide them)
-        on_log = _motor_on(sc, t, n_mot)
         changes = np.concatenate([[0], 1 + np.flatnonzero(np.any(on_log[1:] != on_log[:-1], axis=1))])
         for i in changes:
             on = on_log[i]
@@ -298,10 +324,9 @@ class _Writer:
                                                                    quaternion=_setpoint_xyzw(res, idx)))
         self.static(f"{base}/setpoint/ghost", rr.LineStrips3D(arms, colors=[GHOST_COLOR], radii=[0.05 * l]))
         # the gust force, at the vehicle, earth frame
-        gust = _gust(sc, res.meta.get("seed"), t)
-        if gust is not None:
+        if gusty:
             self.static(f"{base}/gust", rr.Arrows3D.from_fields(colors=[GUST_COLOR], radii=[0.01]))
-            self.columns(f"{base}/gust", t, *rr.Arrows3D.columns(origins=pos, vectors=gust * GUST_ARROW_M_PER_N))
+            self.columns(f"{base}/gust", t, *rr.Arrows3D.columns(origins=pos, vectors=exo[:, -3:] * GUST_ARROW_M_PER_N))
         # events: where the vehicle was when they happened, and the event log
         payload_kg = 0.0
         for ev in sorted(sc.data.get("payload", []), key=lambda e: e["time_s"]):
@@ -325,7 +350,7 @@ class _Writer:
             return
         i = int(np.searchsorted(res.t, t_s))
         i = min(i, res.t.size - 1)
-        p = [float(res[f"p_{a}"][i]) for a in "xyz"]
+        p = [float(v) for v in _cols(res, POSITION, i)]
         self.at(t_s, f"/world/{f.key}/events", rr.Points3D([p], colors=[self.colors[f.controller]], radii=[0.03],
                                                           labels=[text]))
         self.at(t_s, f"/events/{f.key}", rr.TextLog(f"{f.label}: {text}", level=level))
@@ -343,34 +368,48 @@ class _Writer:
 
     def plots(self) -> dict:
         """Every series of every flight; returns what the blueprint lays out."""
-        lay: dict = {"position": [], "attitude": [], "motors": [], "law": {}}
-        refs = set()
+        lay: dict = {"motors": [], "law": {}}
+        # position and attitude: one entity per axis holding every flight (and the reference) as its series,
+        # so that a plot compares them at the same instant; flights are grouped by their time grid
+        grids: dict = {}
+        for f in self.flights:
+            t = f.result.t[:: _step(f.result.t, PLOT_HZ)]
+            grids.setdefault((t.size, float(t[0]), float(t[-1])), []).append(f)
+        for gi, group in enumerate(grids.values()):
+            tail = "" if len(grids) == 1 else f"/{gi}"
+            res0 = group[0].result
+            idx = slice(None, None, _step(res0.t, PLOT_HZ))
+            t = res0.t[idx]
+            refs, seen = [], set()
+            for f in group:
+                ref = reference(f.scenario, t)["pos"]
+                if ref.tobytes() not in seen:
+                    seen.add(ref.tobytes())
+                    refs.append(ref)
+            pos = [_cols(f.result, POSITION, idx) for f in group]
+            for i, a in enumerate("xyz"):
+                self.series(f"/plots/position/{a}{tail}", t, np.column_stack([r[:, i] for r in refs + pos]),
+                            ["reference"] * len(refs) + [f.label for f in group],
+                            [REFERENCE_COLOR] * len(refs) + [self.colors[f.controller] for f in group])
+            att = []
+            for f in group:
+                sp = _cols(f.result, SETPOINT, idx)
+                sp[:, 2] = np.arctan2(np.sin(sp[:, 2]), np.cos(sp[:, 2]))
+                att.append((np.degrees(true_euler(f.result)[idx]), np.degrees(sp)))
+            for i, a in enumerate(("roll", "pitch", "yaw")):
+                self.series(f"/plots/attitude/{a}{tail}", t, np.column_stack([c[:, i] for e, sp in att for c in (e, sp)]),
+                            [n for f in group for n in (f.label, f"{f.label} set-point")],
+                            [c for f in group for c in (self.colors[f.controller], _shade(self.colors[f.controller]))])
         for f in self.flights:
             res = f.result
             idx = slice(None, None, _step(res.t, PLOT_HZ))
             t = res.t[idx]
-            color = self.colors[f.controller]
-            ref = reference(f.scenario, t)
-            key = ref["pos"].tobytes()
-            for i, a in enumerate("xyz"):
-                if key not in refs:
-                    self.series(f"/plots/position/{a}/reference", t, ref["pos"][:, i], ["reference"],
-                                [REFERENCE_COLOR])
-                self.series(f"/plots/position/{a}/{f.key}", t, res[f"p_{a}"][idx], [f.label], [color])
-            refs.add(key)
-            e = np.degrees(true_euler(res)[idx])
-            dark = tuple(int(0.55 * c) for c in color)
-            for i, (a, sp) in enumerate((("roll", "sp_phi"), ("pitch", "sp_theta"), ("yaw", "sp_psi"))):
-                s = res[sp][idx]
-                s = np.degrees(s if i < 2 else np.arctan2(np.sin(s), np.cos(s)))
-                self.series(f"/plots/attitude/{a}/{f.key}", t, np.column_stack([e[:, i], s]),
-                            [f.label, f"{f.label} set-point"], [color, dark])
             cmd_sig = [s for s in ACTUATOR_INPUTS if res.has(s.name)]
             self.series(f"/plots/motors/{f.key}", t, _cols(res, [s.name for s in cmd_sig], idx),
                         [f"{s.name} [{s.unit}]" for s in cmd_sig])
             lay["motors"].append(f)
             # the law's own signals: every other output of each of its blocks, by block and unit
-            shown = {s.name for s in ACTUATOR_INPUTS} | {"sp_phi", "sp_theta", "sp_psi"}
+            shown = {s.name for s in ACTUATOR_INPUTS} | set(SETPOINT)
             groups: dict = {}
             for block, outputs in (_block_outputs(f.controller) if f.controller in CONTROLLERS else ()):
                 for s in outputs:
@@ -418,7 +457,7 @@ class _Writer:
         flights = self.flights
 
         def view3d(f: Flown):
-            start = np.array([f.result[f"p_{a}"][0] for a in "xyz"])
+            start = _cols(f.result, POSITION, 0)
             l = float(_truth(f.result)["l"])
             return rrb.Spatial3DView(
                 name=f.label, origin="/world",
@@ -461,11 +500,14 @@ class _Writer:
 
 
 def recording_id(flights: list[Flown]) -> str:
-    """The same flights give the same id (a viewer merges recordings of one id; different runs differ)."""
-    ident = [(f.key, {k: v for k, v in f.result.meta.items() if k in
-                      ("scenario", "controller", "variant", "seed", "plant", "backend", "model", "switches",
-                       "campaign", "draw")}) for f in flights]
-    return hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:32]
+    """The same flights give the same id, other flights another (a viewer merges the recordings of one id): what
+    was flown and the flown positions and commands."""
+    h = hashlib.sha256()
+    for f in flights:
+        h.update(json.dumps([f.key, f.result.meta], sort_keys=True, default=str).encode())
+        h.update(np.ascontiguousarray(_cols(f.result, POSITION + tuple(
+            s.name for s in ACTUATOR_INPUTS if f.result.has(s.name)))).tobytes())
+    return h.hexdigest()[:32]
 
 
 def write_recording(path: Path, flights: list[Flown]) -> Path:
@@ -480,7 +522,6 @@ def write_recording(path: Path, flights: list[Flown]) -> Path:
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id(flights), send_properties=False)
     w = _Writer(rr, rec, flights)
     try:
-        lay = None
         rec.save(tmp)
         rec.send_recording_name(f"{flights[0].scenario.name.split('@')[0]} "
                                 f"({flights[0].result.meta.get('backend', '')})")
@@ -528,6 +569,7 @@ class RecordingWriter:
         self.inline, self.pending, self.proc = inline, 0, None
         if not inline:
             ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+            gc.freeze()               # the worker shares the caller's objects: let its collector leave them alone
             self.jobs, self.done = ctx.Queue(), ctx.Queue()
             self.proc = ctx.Process(target=_serve, args=(self.jobs, self.done), name="mbd-rerun", daemon=True)
             self.proc.start()
@@ -536,7 +578,8 @@ class RecordingWriter:
         if self.inline:
             write_scenario(path, sc, runs, metrics)
             return
-        self.jobs.put((str(path), sc, dict(runs), dict(metrics or {})))
+        runs = {c: _slim(r) if isinstance(r, SimResult) else {k: _slim(v) for k, v in r.items()} for c, r in runs.items()}
+        self.jobs.put((str(path), sc, runs, dict(metrics or {})))
         self.pending += 1
 
     def close(self) -> None:
