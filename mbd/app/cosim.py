@@ -72,7 +72,7 @@ def run_cosim(out: Path = Path("results/cosim"), fmi_version: int = 2, ssp_scena
     echo(f"co-simulation: controller FMU + plant FMU (FMI {fmi_version}.0), our master, 0.5 ms steps")
     sc = load_scenario(ssp_scenario)
     with output_dir(out, "cosim") as tmp, tempfile.TemporaryDirectory(prefix="mbd-cosim-fmu-") as fmu_dir:
-        doc = run_sil(out=out, backend=f"fmi{fmi_version}", echo=echo, into=tmp, rerun=rerun)
+        doc = run_sil(out=out, backend=f"fmi{fmi_version}", echo=echo, into=tmp, **({"rerun": True} if rerun else {}))
         echo(f"\nSSP ({ssp_scenario}, fmpy.ssp, FMI 2.0): Jacobi master")
         desc = committed().desc
         values = controller_values(("pid", "tde"))
