@@ -6,10 +6,10 @@ import argparse
 import signal
 import sys
 
-from mbd.app.commands import bench, campaign, codegen, cosim, cross, fmu, hil, pil, scenarios, sil, tune
+from mbd.app.commands import bench, campaign, codegen, cosim, cross, fmu, hil, pil, scenarios, sil, tune, view
 from mbd.core.errors import ModelError, shown
 
-COMMANDS = (sil, campaign, tune, bench, codegen, fmu, cosim, cross, pil, hil, scenarios)
+COMMANDS = (sil, campaign, tune, bench, codegen, fmu, cosim, cross, pil, hil, scenarios, view)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -34,13 +34,14 @@ def ssp_flight(sc, ctrl: str, values: dict) -> FlightRun:
 
 
 def run_cosim(out: Path = results_dir("cosim"), fmi_version: int = 2, ssp_scenario: str = "hover_gusts",
-              echo=print) -> dict:
+              echo=print, rerun: bool = False) -> dict:
     """`make cosim`: every experiment with controller and plant FMUs, plus the SSP run of one. Summary,
     NPZ, plots, SSP files and ssp.json are written into one temporary folder swapped in whole."""
     echo(f"co-simulation: controller FMU + plant FMU (FMI {fmi_version}.0), our master, 0.5 ms steps")
     sc = load_scenario(ssp_scenario)
     with output_dir(out, "cosim") as tmp, tempfile.TemporaryDirectory(prefix="mbd-cosim-fmu-") as fmu_dir:
-        doc = run_sil(out=out, backend=backends.get(f"fmi{fmi_version}"), echo=echo, into=tmp)
+        doc = run_sil(out=out, backend=backends.get(f"fmi{fmi_version}"), echo=echo, into=tmp,
+                      **({"rerun": True} if rerun else {}))
         echo(f"\nSSP ({ssp_scenario}, fmpy.ssp, FMI 2.0): Jacobi master")
         desc = committed().desc
         values = controller_values(("pid", "tde"))

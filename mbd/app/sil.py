@@ -8,6 +8,7 @@ from pathlib import Path
 from mbd.app.writers import plots, report
 from mbd.app.writers.jsonio import dumps
 from mbd.app.writers.npz import LogSpec, record
+from mbd.app.writers.rerun import RecordingWriter
 from mbd.app.writers.ulog import write_flight_ulog
 from mbd.core.fsutil import discard, swap_in, temp_dir_beside
 from mbd.core.paths import results_dir
@@ -103,10 +104,12 @@ def _log_specs(flights, controllers, plant, backend, values, log_rate_hz, log_si
 def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="truth", variant="refined",
             seed=None, out: Path = results_dir("sil"), overrides=None, make_plots=True,
             echo=print, backend: BackendKind = CASADI, nominal_file: Path | None = None, into: Path | None = None,
-            ulog: bool = False, log_rate_hz: float | None = None, log_signals: tuple[str, ...] | None = None) -> dict:
+            ulog: bool = False, log_rate_hz: float | None = None, log_signals: tuple[str, ...] | None = None,
+            rerun: bool = False) -> dict:
     """Fly ``scenarios`` with ``controllers``; ``overrides``: ``key=value`` text by qualified key;
     ``ulog``: also write each flight as ``ulog/<flight>.ulg`` (mbd.app.writers.ulog); ``log_rate_hz``,
-    ``log_signals``: what the NPZ files keep, over each scenario's ``[log]`` (mbd.app.writers.npz).
+    ``log_signals``: what the NPZ files keep, over each scenario's ``[log]`` (mbd.app.writers.npz); ``rerun``:
+    also write each scenario's flights as one recording ``rerun/<scenario>.rrd`` (mbd.app.writers.rerun).
     Each flight streams: its log goes to disk chunk by chunk, memory stays bounded whatever its length.
 
     Every input is checked before the first flight; the output folder is swapped in whole (or, with
@@ -120,6 +123,7 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
     tmp = into if into is not None else temp_dir_beside(out, "sil")
     t_start = time.perf_counter()
     run = _Run(tmp, values, plant, backend, seed, variant, specs, ulog, echo)
+    recordings = RecordingWriter() if rerun else None     # started now: it imports Rerun while we fly
     summary: dict = {}
     models: dict = {}
     try:
@@ -128,6 +132,8 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
             for ctrl in controllers:
                 summary[sc.name][ctrl], runs_for_plot[ctrl], meta = run.scenario(sc, ctrl)
                 models[sc.name][ctrl] = meta["model"] | {"switches": meta["switches"]}
+            if recordings:                  # written by the worker while the plots are drawn
+                recordings.submit(tmp / "rerun" / f"{sc.name}.rrd", sc, runs_for_plot, summary[sc.name])
             if make_plots:
                 if sc.sweep_values:
                     plots.sweep_figure(sc, runs_for_plot, tmp / "plots" / f"{sc.name}.png")
@@ -139,9 +145,13 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
                 "wall_s": time.perf_counter() - t_start, "rollout_s": run.timing,
                 "complete": not run.non_finite, "non_finite": run.non_finite}
         doc, table, sweep = _write_tables(tmp, meta, summary, models)
+        if recordings:
+            recordings.close()
         if into is None:
             swap_in(tmp, out)
     except BaseException:
+        if recordings:
+            recordings.abort()
         if into is None:
             discard(tmp)
         raise
@@ -150,7 +160,8 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
     if sweep:
         echo("")
         echo(sweep)
-    echo(f"\nwrote {out}/summary.json, table.md, *.npz, plots/*.png" + (", ulog/*.ulg" if ulog else ""))
+    echo(f"\nwrote {out}/summary.json, table.md, *.npz, plots/*.png" + (", ulog/*.ulg" if ulog else "")
+         + (", rerun/*.rrd (mbd view)" if rerun else ""))
     return doc
 
 

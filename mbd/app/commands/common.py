@@ -40,6 +40,7 @@ def int_in(lo: int, hi: int, why: str = ""):
 
 
 SEED = int_in(0, 2**32 - 1)
+port = int_in(1, 65535)
 
 
 def positive(text: str) -> float:

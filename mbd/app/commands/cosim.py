@@ -14,10 +14,11 @@ def add(sub):
                                      "and one through fmpy.ssp")
     p.add_argument("--fmi", type=int, default=2, choices=[2, 3], help="FMI version of the FMUs (default 2)")
     p.add_argument("--out", default=OUT, help=f"output folder (default {OUT})")
+    p.add_argument("--rerun", action="store_true", help="also write each scenario as OUT/rerun/<scenario>.rrd")
     p.set_defaults(run=run)
     return p
 
 
 def run(args) -> int:
     from mbd.app.cosim import run_cosim
-    return incomplete(run_cosim(Path(args.out), args.fmi)["sil"], args.out)
+    return incomplete(run_cosim(Path(args.out), args.fmi, rerun=args.rerun)["sil"], args.out)

@@ -28,6 +28,7 @@ def add(sub):
     p.add_argument("--fault-seed", type=SEED, default=0, help="seed of the fault draws (default 0)")
     p.add_argument("--out", default=OUT, help=f"output folder (default {OUT})")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--rerun", action="store_true", help="also write each scenario as OUT/rerun/<scenario>.rrd")
     p.set_defaults(run=run)
     return p
 
@@ -40,7 +41,8 @@ def run(args) -> int:
     names = tuple(s for s in args.scenario.split(",") if s)
     try:
         run_hil(names, controllers(args.controller), args.seed, Path(args.out), faults, args.seconds,
-                not args.no_plots, echo=lambda *a: print(*a, flush=True))   # minutes per flight: show each
+                not args.no_plots, echo=lambda *a: print(*a, flush=True),   # minutes per flight: show each
+                rerun=args.rerun)
     except RuntimeError as exc:   # a tool missing (ToolMissing: exit 2, as make pil) or a check failed
         print(f"mbd hil: {exc}", file=sys.stderr)
         return 2 if isinstance(exc, ToolMissing) else 1

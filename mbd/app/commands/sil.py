@@ -43,6 +43,9 @@ def add(sub):
     p.add_argument("--ulog", action="store_true",
                    help="also write each flight as OUT/ulog/<scenario>_<controller>.ulg (PX4's ULog: "
                         "PX4 topics in NED/FRD, for pyulog, PlotJuggler, Flight Review)")
+    p.add_argument("--rerun", action="store_true",
+                   help="also write each scenario's flights, every controller side by side, as one Rerun "
+                        "recording OUT/rerun/<scenario>.rrd (3D scene, time series, layout; open with mbd view)")
     p.add_argument("--log-rate", type=positive, default=None, metavar="HZ",
                    help="rate of the NPZ log (400 Hz divided by a whole number; default: the scenario's "
                         "[log] rate_hz, else 400); the metrics always use the full rate")
@@ -64,7 +67,7 @@ def run(args) -> int:
     doc = run_sil(scenario_names(args.scenario), controllers(args.controller), args.plant, args.variant, args.seed,
                   Path(args.out), parse_assignments(args.set), not args.no_plots, backend=backends.get(args.backend),
                   nominal_file=Path(args.nominal) if args.nominal else None, ulog=args.ulog,
-                  log_rate_hz=args.log_rate,
+                  rerun=args.rerun, log_rate_hz=args.log_rate,
                   log_signals=tuple(args.log_signals.split(",")) if args.log_signals is not None else None)
     return incomplete(doc, args.out)
 
@@ -76,4 +79,5 @@ def refly(args) -> int:
         raise ModelError("--campaign RESULTS --draw K --scenario S: all three, one scenario")
     out = None if args.out == OUT else Path(args.out)
     return run_refly(Path(args.campaign), args.draw, args.scenario,
-                     None if args.controller == "both" else controllers(args.controller), out, not args.no_plots)
+                     None if args.controller == "both" else controllers(args.controller), out, not args.no_plots,
+                     rerun=args.rerun)
