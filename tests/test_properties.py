@@ -389,10 +389,10 @@ def test_valid_campaigns_give_draws_in_bounds_and_flights_that_can_be_flown(monk
     sp = space("tde")
     files: dict = {}          # the controllers' values from the files, read once (a pure function of them)
 
-    def values_of(ctrls, variant="refined", *rest):
-        key = (tuple(ctrls), variant) + rest
+    def values_of(ctrls, variant="refined", *rest, **kw):
+        key = (tuple(ctrls), variant) + rest + tuple(sorted((k, repr(v)) for k, v in kw.items()))
         if key not in files:
-            files[key] = controller_values(ctrls, variant, *rest)
+            files[key] = controller_values(ctrls, variant, *rest, **kw)
         return copy.deepcopy(files[key])
     monkeypatch.setattr(campaign, "controller_values", values_of)
 
