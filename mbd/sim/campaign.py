@@ -33,11 +33,12 @@ import numpy as np
 import mbd.models
 from mbd.core.errors import ModelError, unknown_key
 from mbd.core.paramfile import read_toml
-from mbd.core.paramset import NOMINAL, TRUTH, mismatch
+from mbd.core.paramset import NOMINAL, TRUTH, mismatch, section
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.parameters import space
 from mbd.models.variants import VARIANTS
 from mbd.models.vehicle import PLANTS
+from mbd.sim import feasibility
 from mbd.sim.flights import apply_overrides, controller_values, scenario_values
 from mbd.sim.metrics import flight_metrics
 from mbd.sim.result import SimResult
@@ -46,7 +47,7 @@ from mbd.sim.signals import signals
 from mbd.sim.simulator import Simulator
 
 CAMPAIGN_DIR = Path(mbd.models.__file__).resolve().parent / "campaigns"
-FORMAT = 1                      # bump when the meaning of a row changes
+FORMAT = 2                      # bump when the meaning of a row changes (2: feasibility columns)
 SAMPLINGS = ("random", "lhs", "sobol")
 DISTS = {"uniform": ({"low", "high"}, set()),
          "loguniform": ({"low", "high"}, set()),
@@ -664,7 +665,7 @@ def code_hash() -> str:
     import mbd.sim.metrics
     import mbd.sim.scenario
     h = hashlib.sha256()
-    for mod in (mbd.sim.flights, mbd.sim.metrics, mbd.sim.scenario):
+    for mod in (mbd.sim.flights, mbd.sim.metrics, mbd.sim.scenario, feasibility):
         h.update(Path(mod.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
     h.update(f"{np.__version__} {scipy.__version__} {casadi.__version__}".encode())
@@ -746,6 +747,7 @@ def fly_draw(c: Campaign, d: int, u: np.ndarray, scenarios=None, controllers=Non
                     row["payload.mass_kg"] = sc.data["payload"][-1]["mass_kg"]
                 for k, v in mismatch(vals).items():
                     row[f"mismatch.{k}"] = v
+                row.update(feasibility.scenario_feasibility(sc, section(vals, TRUTH)).row())   # from the truth alone
                 sim = campaign_simulator(c.plant, ctrl, vals)
                 names = sim.loop.exo.names
                 if names not in exo_cache:

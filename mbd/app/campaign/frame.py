@@ -47,3 +47,10 @@ class Frame:
 
     def flag(self, ctrl: str, name: str) -> np.ndarray:
         return np.array([bool(v) for v in self.cols[ctrl][name]])
+
+    def feasible(self) -> tuple[np.ndarray, np.ndarray]:
+        """(feasible, infeasible) draws: the truth vehicle can or cannot fly the scenario
+        (mbd/sim/feasibility.py); a draw without a verdict (a scenario that could not be drawn) is neither."""
+        cols = [self.cols[ctrl]["feasible"] for ctrl in self.cols]
+        return (np.logical_and.reduce([np.array([v is True for v in col], dtype=bool) for col in cols]),
+                np.logical_and.reduce([np.array([v is False for v in col], dtype=bool) for col in cols]))

@@ -1,5 +1,6 @@
 """Campaign plots per scenario: CDF of each headline metric per controller, each headline metric
-against every drawn quantity (sensitivity), and a failure map over the two most influential ones."""
+against every drawn quantity (sensitivity), a failure map over the two most influential ones, and the
+failures against the feasibility margins (feasible and infeasible draws apart)."""
 from __future__ import annotations
 
 import math
@@ -116,11 +117,47 @@ def failure_map_figure(c, sc, fr: Frame, summ: dict, path: Path) -> Path | None:
     return _save(fig, path)
 
 
+def feasibility_figure(c, sc, fr: Frame, summ: dict, path: Path) -> Path | None:
+    """Failures over the feasibility margins (mbd/sim/feasibility.py): thrust needed / available against
+    the shutdown's fall / height (fault scenarios) or the reference's rate x motor lag; infeasible draws grey."""
+    from mbd.sim.feasibility import RATE_TAU_MAX, THRUST_MARGIN
+    fs = summ.get("feasibility")
+    if fs is None:
+        return None
+    feas, _ = fr.feasible()
+    ctrl0 = c.controllers[0]
+    x, _, _ = _clip_top(np.nan_to_num(fr.values(ctrl0, "feasibility.thrust_ratio"), nan=np.inf))
+    drop = np.nan_to_num(fr.values(ctrl0, "feasibility.drop_ratio"), nan=np.inf)   # None: cannot brake
+    ky, ylim = ("feasibility.drop_ratio", 1.0) if np.any(drop > 0) else ("feasibility.rate_tau", RATE_TAU_MAX)
+    y, _, _ = _clip_top(np.nan_to_num(fr.values(ctrl0, ky), nan=np.inf))
+    fig, axes = plt.subplots(1, len(c.controllers), figsize=(4.6 * len(c.controllers), 4.0), squeeze=False)
+    fig.suptitle(f"{sc.name}: failures against what the truth vehicle can do (grey: infeasible draws)", fontsize=10)
+    for i, ctrl in enumerate(c.controllers):
+        ax = axes[0][i]
+        fail = fr.flag(ctrl, "failed")
+        for mask, col, lab in ((feas, "0.55", "feasible, flew"), (~feas, "0.85", "infeasible, flew")):
+            ax.scatter(x[mask & ~fail], y[mask & ~fail], s=6, color=col, linewidths=0, label=lab)
+        ax.scatter(x[feas & fail], y[feas & fail], s=22, marker="x", color="tab:red", linewidths=1.0,
+                   label="feasible, failed")
+        ax.scatter(x[~feas & fail], y[~feas & fail], s=16, marker="x", color="0.6", linewidths=0.8,
+                   label="infeasible, failed")
+        ax.axvline(1 - THRUST_MARGIN, color="k", lw=0.8, ls="--")
+        ax.axhline(ylim, color="k", lw=0.8, ls="--")
+        st = fs["controllers"][ctrl]
+        ax.set_title(f"{_label(ctrl)}: failed {st['feasible']['failures']}/{st['feasible']['n']} feasible, "
+                     f"{st['infeasible']['failures']}/{st['infeasible']['n']} infeasible", fontsize=8)
+        ax.set_xlabel("peak thrust needed / available"); ax.set_ylabel(ky.split(".", 1)[1]); ax.grid(alpha=0.3)
+        ax.legend(fontsize=6, loc="upper left")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def scenario_plots(c, sc, table, summ: dict, folder: Path) -> list[Path]:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     fr = Frame(table, sc.name, c.controllers)
     out = [cdf_figure(c, sc, fr, summ, folder / f"cdf_{sc.name}.png"),
            sensitivity_figure(c, sc, fr, summ, folder / f"sensitivity_{sc.name}.png"),
-           failure_map_figure(c, sc, fr, summ, folder / f"failures_{sc.name}.png")]
+           failure_map_figure(c, sc, fr, summ, folder / f"failures_{sc.name}.png"),
+           feasibility_figure(c, sc, fr, summ, folder / f"feasibility_{sc.name}.png")]
     return [p for p in out if p is not None]

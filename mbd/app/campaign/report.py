@@ -14,7 +14,9 @@ Conventions (also in the README):
   noise): B better / worse / tied, share of draws where B is better, two-sided sign-test p-value over
   the untied draws (binomial, p = 0.5); failures: draws where only A, only B or both failed, with the
   exact McNemar p-value;
-- sensitivity: Spearman's rank correlation of a metric (or of failing) with each drawn quantity.
+- sensitivity: Spearman's rank correlation of a metric (or of failing) with each drawn quantity;
+- feasibility (rows with a ``feasible`` column, mbd/sim/feasibility.py): failures, headline quantiles and
+  the paired comparison again among the feasible draws, and failures among the infeasible ones, apart.
 """
 from __future__ import annotations
 
@@ -116,22 +118,7 @@ def summarise(c: Campaign, table) -> dict:
                              "errors": int(sum(1 for e in fr.cols[ctrl]["error"] if e))},
                 "metrics": {m: quantiles(fr.metric(ctrl, m), m in HIGHER_IS_BETTER) for m in present},
             }
-        paired = {}
-        a = c.controllers[0]
-        for b in c.controllers[1:]:
-            pm = {}
-            for m in present:
-                xa, xb = fr.metric(a, m), fr.metric(b, m)
-                if m in HIGHER_IS_BETTER:
-                    xa, xb = -xa, -xb
-                better, worse = int(np.sum(xb < xa)), int(np.sum(xb > xa))
-                pm[m] = {"better": better, "worse": worse, "ties": fr.n - better - worse,
-                         "share_better": better / fr.n if fr.n else 0.0, "p_sign": sign_test(better, worse)}
-            fa, fb = fr.flag(a, "failed"), fr.flag(b, "failed")
-            only_a, only_b = int(np.sum(fa & ~fb)), int(np.sum(fb & ~fa))
-            paired[f"{b}_vs_{a}"] = {"metrics": pm, "failures": {
-                f"only_{a}": only_a, f"only_{b}": only_b, "both": int(np.sum(fa & fb)),
-                "p_mcnemar": sign_test(only_a, only_b)}}
+        paired = paired_comparisons(c, fr, present, np.ones(fr.n, dtype=bool))
         params = [k for k in c.keys_for(sc.name) if k in c.dims]
         sens = {}
         for m in head + ["failed"]:
@@ -145,6 +132,48 @@ def summarise(c: Campaign, table) -> dict:
         out[sc.name] = {"title": sc.title, "duration_s": sc.duration_s, "headline": head, "controllers": per,
                         "paired": paired, "sensitivity": sens, "influence_basis": basis,
                         "influential": influential, "parameters": params}
+        if "feasible" in table.column_names:
+            out[sc.name]["feasibility"] = feasibility_summary(c, fr, head)
+    return out
+
+
+def paired_comparisons(c: Campaign, fr: Frame, metrics: list[str], mask: np.ndarray) -> dict:
+    """Every later controller against the first, over the draws in ``mask``: per metric better / worse /
+    tied with the sign test, and the failed draws with the exact McNemar test."""
+    n = int(mask.sum())
+    out = {}
+    a = c.controllers[0]
+    for b in c.controllers[1:]:
+        pm = {}
+        for m in metrics:
+            xa, xb = fr.metric(a, m)[mask], fr.metric(b, m)[mask]
+            if m in HIGHER_IS_BETTER:
+                xa, xb = -xa, -xb
+            better, worse = int(np.sum(xb < xa)), int(np.sum(xb > xa))
+            pm[m] = {"better": better, "worse": worse, "ties": n - better - worse,
+                     "share_better": better / n if n else 0.0, "p_sign": sign_test(better, worse)}
+        fa, fb = fr.flag(a, "failed") & mask, fr.flag(b, "failed") & mask
+        only_a, only_b = int(np.sum(fa & ~fb)), int(np.sum(fb & ~fa))
+        out[f"{b}_vs_{a}"] = {"metrics": pm, "failures": {
+            f"only_{a}": only_a, f"only_{b}": only_b, "both": int(np.sum(fa & fb)),
+            "p_mcnemar": sign_test(only_a, only_b)}}
+    return out
+
+
+def feasibility_summary(c: Campaign, fr: Frame, head: list[str]) -> dict:
+    """Failures and headline quantiles among feasible and infeasible draws apart; paired among feasible."""
+    feas, infeas = fr.feasible()
+    out = {"n_feasible": int(feas.sum()), "n_infeasible": int(infeas.sum()),
+           "n_unknown": int(fr.n - feas.sum() - infeas.sum()), "controllers": {}}
+    for ctrl in c.controllers:
+        fail = fr.flag(ctrl, "failed")
+        per = {}
+        for name, mask in (("feasible", feas), ("infeasible", infeas)):
+            n, k = int(mask.sum()), int((fail & mask).sum())
+            per[name] = {"n": n, "failures": k, "rate": k / n if n else 0.0, "ci95": list(wilson(k, n)),
+                         "metrics": {m: quantiles(fr.metric(ctrl, m)[mask], m in HIGHER_IS_BETTER) for m in head}}
+        out["controllers"][ctrl] = per
+    out["paired"] = paired_comparisons(c, fr, head, feas)
     return out
 
 
@@ -184,6 +213,36 @@ def scenario_tables(c: Campaign, s: str, summ: dict) -> list[str]:
     return lines
 
 
+def feasibility_tables(c: Campaign, summ: dict) -> list[str]:
+    """Failures and headline quantiles among feasible and infeasible draws apart (markdown lines)."""
+    fs = summ.get("feasibility")
+    if fs is None:
+        return []
+    head = summ["headline"]
+    lines = [f"Feasible draws (the truth vehicle can fly the reference; mbd/sim/feasibility.py): {fs['n_feasible']}, "
+             f"infeasible {fs['n_infeasible']}" + (f", unknown {fs['n_unknown']}" if fs["n_unknown"] else "") + ":", "",
+             "| controller | draws | failures (95 % CI) | " + " | ".join(f"{m} median / p90 / worst" for m in head)
+             + " |", "|---|---|---|" + "---|" * len(head)]
+    for ctrl in c.controllers:
+        for name in ("feasible", "infeasible"):
+            st = fs["controllers"][ctrl][name]
+            if not st["n"]:
+                continue
+            cells = [ctrl, name, f"{st['failures']}/{st['n']} = {_pct(st['rate'])} ({_pct(st['ci95'][0])} .. "
+                                 f"{_pct(st['ci95'][1])})"]
+            cells += [f"{_fmt(st['metrics'][m]['median'])} / {_fmt(st['metrics'][m]['p90'])} / "
+                      f"{_fmt(st['metrics'][m]['worst'])}" for m in head]
+            lines.append("| " + " | ".join(cells) + " |")
+    for pair, pr in fs["paired"].items():
+        b, a = pair.split("_vs_")
+        f = pr["failures"]
+        lines += ["", f"Among feasible draws, {b} against {a}: failed only {a} {f[f'only_{a}']}, only {b} "
+                      f"{f[f'only_{b}']}, both {f['both']} (McNemar p = {_p(f['p_mcnemar'])}); "
+                  + "; ".join(f"{m}: {b} better on {_pct(x['share_better'])} (p {_p(x['p_sign'])})"
+                              for m, x in pr["metrics"].items()) + "."]
+    return lines
+
+
 def markdown(c: Campaign, summary: dict, info: dict, plots: dict) -> str:
     L = [f"# Robustness campaign `{c.name}`: {c.title}", ""]
     if c.raw.get("description"):
@@ -201,6 +260,9 @@ def markdown(c: Campaign, summary: dict, info: dict, plots: dict) -> str:
           "* A flight fails when it goes non-finite, touches the ground from the air, loses the track or (fault "
           "scenarios) does not recover. Quantiles are over all draws; a flight without a value counts as the worst "
           "(inf). Failure intervals: Wilson 95 %. Paired: sign test over untied draws; failures: exact McNemar.",
+          "* Feasible: the truth vehicle alone can fly the scenario's reference (thrust-to-weight against the peak "
+          "thrust it needs, motor lag against its rate, height against a shutdown's fall; mbd/sim/feasibility.py); "
+          "failures among feasible and infeasible draws are given apart.",
           "", "## Drawn quantities", "", "| quantity | distribution | applies to |", "|---|---|---|"]
     for k in sorted(c.dists):
         d = c.dists[k]
@@ -223,6 +285,7 @@ def markdown(c: Campaign, summary: dict, info: dict, plots: dict) -> str:
         s = sc.name
         summ = summary[s]
         L += ["", f"## {sc.title} (`{s}`, {sc.duration_s:g} s)", ""] + scenario_tables(c, s, summ)
+        L += [""] + feasibility_tables(c, summ) if "feasibility" in summ else []
         fault = "recovery_s" in summ["controllers"][c.controllers[0]]["metrics"]
         L += ["", ("What happened (a lost track that recovers is no failure in a fault scenario): " if fault
                    else "Failures by kind: ") + "; ".join(
@@ -263,6 +326,7 @@ def brief(c: Campaign, summary: dict) -> str:
     L = []
     for sc in c.scenarios:
         L += ["", f"{sc.title} ({sc.duration_s:g} s):"] + scenario_tables(c, sc.name, summary[sc.name])
+        L += feasibility_tables(c, summary[sc.name])
         for pair, pr in summary[sc.name]["paired"].items():
             b, a = pair.split("_vs_")
             L.append("  paired: " + "; ".join(f"{m}: {b} better on {_pct(pr['metrics'][m]['share_better'])} "
