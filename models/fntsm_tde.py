@@ -69,8 +69,9 @@ PARAMS = (
     gain("k2_rp", "rad^(1-rho)/s^2", 0.0, 1e4, "power reaching gain, roll and pitch", (1.0, 1000.0, "log")),
     gain("k2_y", "rad^(1-rho)/s^2", 0.0, 1e4, "power reaching gain, yaw", (0.5, 300.0, "log")),
     gain("rho_a", "1", 0.05, 0.99, "reaching-law exponent, 0 < rho_a < 1", (0.3, 0.95, "lin")),
-    # 0 < J_bar < 2 J; tuned below 2 x 0.7 J (a lighter, smaller vehicle as in models/tuning.py MASS_RANGE):
-    # 0.0078 (Jxx 0.0056) and 0.0146 kg m^2 (Jzz 0.0104)
+    # 0 < J_bar < 2 J (unfiltered TDE); tuned below 2 x 0.7 J: 0.0075 (Jxx 0.0056) and 0.014 kg m^2 (Jzz 0.0104).
+    # The service ranges reach 0.5 J, where J_bar / J may exceed 2: the estimate here is low-passed over
+    # tau_tde_a >> L, which the raw bound does not cover, and the campaigns show no failures there (README)
     gain("J_bar_rp", "kg*m^2", 1e-6, 10.0, "TDE inertia gain, roll and pitch (0 < J_bar < 2 J)",
          (0.002, 0.0075, "lin")),
     gain("J_bar_y", "kg*m^2", 1e-6, 10.0, "TDE inertia gain, yaw", (0.004, 0.014, "lin")),

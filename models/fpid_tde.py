@@ -35,8 +35,13 @@ from mbd.models.math3d import clamp, lowpass_alpha, quat_normalised, quat_to_rot
 from mbd.models.setpoint import ATTITUDE_MAPS, attitude_from_force, limit_force
 
 PERIOD_S = 0.004
-MEM_MODES = ("requested", "measured_axis")
-MEM_REQUESTED, MEM_MEASURED_AXIS = range(2)
+MEM_MODES = ("requested", "measured_axis", "measured_axis_slow_z")
+MEM_REQUESTED, MEM_MEASURED_AXIS, MEM_MEASURED_AXIS_SLOW_Z = range(3)
+M_BAR_MODES = ("fixed", "scheduled")
+M_BAR_FIXED, M_BAR_SCHEDULED = range(2)
+# the effective-mass estimate learns only while the thrust gives at least this share of g along the body z
+# axis (a shutdown or a free fall would read as an unbounded mass)
+M_EFF_MIN_ACC_G = 0.5
 
 PARAMS = (
     gain("KP_xy", "1/s", 0.0, 100.0, "surface gain on position error, x and y", (0.5, 20.0, "log")),
@@ -48,20 +53,29 @@ PARAMS = (
     gain("beta_p_xy", "m^(1-rho)/s^(2-rho)", 0.0, 100.0, "power reaching gain, x and y", (0.01, 10.0, "log")),
     gain("beta_p_z", "m^(1-rho)/s^(2-rho)", 0.0, 100.0, "power reaching gain, z", (0.01, 10.0, "log")),
     gain("rho_p", "1", 0.05, 0.99, "reaching-law exponent, 0 < rho_p < 1", (0.3, 0.95, "lin")),
-    # stability needs 0 < m_bar < 2 m; tuned below 2 x 0.7 x 0.752 kg = 1.05 kg, the lightest vehicle of
-    # the tuning flights (models/tuning.py MASS_RANGE)
-    gain("m_bar", "kg", 0.01, 100.0, "TDE gain (0 < m_bar < 2 m)", (0.3, 1.0, "lin")),
+    # stability needs 0 < m_bar < 2 m. Scheduled (the default), m_bar is the gain at the nominal mass and
+    # follows the effective mass, so the bound holds for every vehicle when m_bar < 2 x 0.752 kg; tuned
+    # below 1.2 kg (m_bar / m at most 1.6, room for the estimate's bias in a vertical gust)
+    gain("m_bar", "kg", 0.01, 100.0, "TDE gain (0 < m_bar < 2 m); scheduled: its value at the nominal mass",
+         (0.3, 1.2, "lin")),
+    gain("tau_slow", "s", 0.01, 100.0, "time constant of the slow estimates: the effective mass (scheduled "
+         "m_bar) and the unrealised vertical thrust (memory measured_axis_slow_z)", (0.2, 5.0, "log")),
+    limit("m_eff_lo", "1", 0.1, 1.0, "scheduled m_bar: lowest effective mass, share of the nominal mass"),
+    limit("m_eff_hi", "1", 1.0, 10.0, "scheduled m_bar: highest effective mass, share of the nominal mass"),
     gain("tau_tde_p", "s", 0.0, 1.0, "low-pass time constant of the estimate (0: none)", (0.002, 0.2, "log")),
     gain("Ie_max", "m/s", 0.0, 1e3, "clamp of the surface integral term |KI I_e|", (0.1, 5.0, "log")),
     limit("tilt_max", "rad", 0.1, 1.45, "tilt limit of the force set-point"),
     limit("T_min_frac", "1", 0.0, 0.5, "lowest collective thrust as a share of 4 F_max"),
     limit("T_max_frac", "1", 0.5, 1.0, "highest collective thrust as a share of 4 F_max"),
     gain("tau_sp", "s", 0.0, 1.0, "filter of the differenced attitude set-point", (0.005, 0.5, "log")),
-    switch("mem_mode", MEM_MODES, "measured_axis",
-           "TDE memory: the requested force, or the thrust along the measured body z axis (4a)"),
+    switch("mem_mode", MEM_MODES, "measured_axis_slow_z",
+           "TDE memory: the requested force, the thrust along the measured body z axis (4a), or that plus the "
+           "low-passed vertical thrust the attitude loop did not realise (steady turns at high tilt)"),
     lag_model_switch("thrust"),
     acc_source_switch("the TDE"),
     switch("attitude_map", ATTITUDE_MAPS, "exact", "set-point mapping: exact, or paper-literal Eq. 19"),
+    switch("m_bar_mode", M_BAR_MODES, "scheduled", "TDE gain: m_bar as set, or scaled by the effective mass "
+           "(thrust per specific force) estimated online over the nominal mass, so that m_bar / m holds"),
     sp_rate_switch(),
 ) + nominal("g", "m", "F_max", "tau_motor")
 
@@ -80,6 +94,8 @@ STATES = (
     + (Signal("sp_prev_q_w", "1", "last attitude set-point quaternion, scalar", 1.0),)
     + vec3("sp_prev_q", "1", "last attitude set-point quaternion, vector")
     + vec3("spw", "rad/s", "set-point angular rate, in its axes")
+    + (Signal("m_ratio", "1", "effective mass over the nominal (commanded thrust per measured specific force)", 1.0),
+       Signal("Dz", "N", "low-passed vertical thrust the attitude loop did not realise"))
 )
 OUTPUTS = SETPOINT_QUAT + SETPOINT_BODY_RATES + vec3("s_pos", "m/s", "PID-type sliding surface") + vec3("Phat_out", "N", "TDE estimate") + (
     Signal("pos_limited", "1", "1 when thrust or tilt limit acted"),)
@@ -93,7 +109,7 @@ def fpid_tde_position() -> DiscreteBlock:
     X, U, P = Symbols("x", STATES), Symbols("u", REFERENCE + MEAS_NAV), Symbols("p", PARAMS)
     L = PERIOD_S
     first = X["k"] == 0
-    g, mb = P["g"], P["m_bar"]
+    g = P["g"]
     p, v = U.v("meas_pos_x", "meas_pos_y", "meas_pos_z"), U.v("meas_vel_x", "meas_vel_y", "meas_vel_z")
     q = quat_normalised(U.v("meas_q_w", "meas_q_x", "meas_q_y", "meas_q_z"))
     R = quat_to_rot(q)   # no trigonometric call
@@ -110,9 +126,27 @@ def fpid_tde_position() -> DiscreteBlock:
     lag_end, lag_mean = lag_response(T_prev, T_lag, L, P["tau_motor"])
     # an accelerometer sample sees the thrust now; a velocity difference its mean
     T_seen = ca.if_else(P["lag_model"] == 1, ca.if_else(use_imu, lag_end, lag_mean), T_prev)
+    # effective mass over the nominal one: the thrust the controller believes it gave per specific force the
+    # accelerometer felt along the body z axis (payload and motor thrust scale included), low-passed; the
+    # TDE gain keeps its ratio to the vehicle's mass (section 3: 0 < m_bar < 2 m) whatever the vehicle
+    # (as a gradient step on T_seen / m - r f_z: no division; r relaxes toward T_seen / (m f_z) with the time
+    # constant tau_slow g / f_z, at hover tau_slow)
+    f_z = U["meas_acc_z"]
+    learn = (f_z > M_EFF_MIN_ACC_G * g) * ca.logic_not(first)
+    r_prev = X["m_ratio"]
+    step = lowpass_alpha(L, P["tau_slow"]) / g
+    m_ratio = clamp(r_prev + learn * step * (T_seen * (1 / P["m"]) - r_prev * f_z), P["m_eff_lo"], P["m_eff_hi"])
+    mb = ca.if_else(P["m_bar_mode"] == M_BAR_SCHEDULED, P["m_bar"] * m_ratio, P["m_bar"])
     F_req_prev = X.v("F_req_x", "F_req_y", "F_req_z")
-    F_mem = ca.if_else(P["mem_mode"] == MEM_MEASURED_AXIS, T_seen * R[:, 2],
-                       F_req_prev * (T_seen / ca.fmax(T_prev, 1e-9)))
+    F_measured = T_seen * R[:, 2]
+    # the vertical share of the thrust the attitude loop did not realise (requested minus measured axis),
+    # low-passed: steady in a steady turn at high tilt, where the measured-axis memory leaves it to the
+    # feedback terms (a height bias); its fast part (attitude transients) stays out of the estimate
+    # (no start value needed: the first step remembers no thrust, so both are 0)
+    Dz = X["Dz"] + lowpass_alpha(L, P["tau_slow"]) * (F_req_prev[2] - F_measured[2] - X["Dz"])
+    F_mem = ca.if_else(P["mem_mode"] == MEM_MEASURED_AXIS, F_measured,
+                       ca.if_else(P["mem_mode"] == MEM_REQUESTED, F_req_prev * (T_seen / ca.fmax(T_prev, 1e-9)),
+                                  ca.vertcat(F_measured[0], F_measured[1], F_measured[2] + Dz)))
     alpha = lowpass_alpha(L, P["tau_tde_p"])
     Phat_prev = X.v("Phat_x", "Phat_y", "Phat_z")
     Phat0 = ca.vertcat(0, 0, mb * g)  # F[-1] = (0, 0, m_bar g), a[-1] = 0
@@ -153,6 +187,7 @@ def fpid_tde_position() -> DiscreteBlock:
         "spd_phi": spd[0], "spd_theta": spd[1], "spd_psi": spd[2],
         "sp_prev_q_w": q_d[0], "sp_prev_q_x": q_d[1], "sp_prev_q_y": q_d[2], "sp_prev_q_z": q_d[3],
         "spw_x": spw[0], "spw_y": spw[1], "spw_z": spw[2],
+        "m_ratio": m_ratio, "Dz": Dz,
     }, "fpid_tde states")
     y = pack(OUTPUTS, {
         "sp_thrust": T, "sp_phi": phi_d, "sp_theta": theta_d, "sp_psi": U["ref_psi"],

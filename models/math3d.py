@@ -179,15 +179,15 @@ def quat_canonical(q):
     return ca.if_else(q[0] >= 0, 1, -1) * q
 
 
-def rotation_vector(q, n_min=1e-6):
+def rotation_vector(q, n_min=1e-30):
     """The rotation vector (axis times angle, |.| <= pi) of a unit quaternion, taken the short way:
-    ``2 atan2(|q_v|, |w|) q_v / |q_v|`` with the sign of ``w``; ``2 q_v / w`` near the identity, where
-    the two agree to third order (one ``atan2`` in all)."""
+    ``2 atan2(|q_v|, |w|) q_v / |q_v|`` with the sign of ``w`` (one ``atan2`` in all). No branch near the
+    identity: ``atan2(n, w) / n`` is accurate down to the smallest normal ``n`` (it is ``1 / w`` to first
+    order), and ``n_min`` (a normal float) only keeps ``n = 0`` from dividing by zero, where ``q_v = 0``."""
     qc = quat_canonical(q)
     v = ca.vertcat(qc[1], qc[2], qc[3])
     n = ca.norm_2(v)
-    k = ca.if_else(n > n_min, 2 * ca.atan2(n, qc[0]) / ca.fmax(n, n_min), 2 / ca.fmax(qc[0], n_min))
-    return k * v
+    return (2 * ca.atan2(n, qc[0]) / ca.fmax(n, n_min)) * v
 
 
 def shortest_rotation(a, b, eps=1e-6):

@@ -21,6 +21,7 @@ VARIANTS: dict[str, dict[str, float | str]] = {
         "fpid_tde.ks_xy": 0.0, "fpid_tde.ks_z": 0.0,  # reaching law of Eqs. 11, 15, 16 (no linear term)
         "fpid_tde.attitude_map": "literal",    # small-angle set-point mapping, Eq. 19 corrected
         "fpid_tde.sp_rate": "zero",            # no set-point rates
+        "fpid_tde.m_bar_mode": "fixed",        # the TDE gain as a constant
         "fntsm_tde.att_form": "euler_axis",    # per-axis Euler TDE (Eq. 27 with W = I)
         "fntsm_tde.lag_model": "off",
         "fntsm_tde.tau_tde_a": 0.0,

@@ -240,11 +240,20 @@ def check_exact_mapping(geo, y, F, psi_d):
                                rtol=1e-11, atol=1e-12)
 
 
+def refined_force(geo, v, KP, KI, ks, beta, d, Ie, mb, Phat):
+    """The refined law's force set-point by hand: surface with the clamped integral, m_bar times the
+    reaching law plus the estimate."""
+    e = np.subtract(d["ref_pos"], d["meas_pos"])
+    ed = np.subtract(d["ref_vel"], d["meas_vel"])
+    s = ed + KP * e + np.clip(KI * Ie, -v["Ie_max"], v["Ie_max"])
+    return mb * (np.array(d["ref_acc"]) + KP * ed + KI * e + ks * s + beta * geo.sig(s, v["rho_p"])) + Phat
+
+
 def test_fpid_tde_step_is_the_papers_recursion(fpid, geo):
     """Literal switches (requested-force memory, no lag model, differenced velocity, raw estimate):
     s = ed + KP e + KI Ie and F[k] = F[k-1] + m_bar (a_d - a[k-1] + KP ed + KI e + ks s + beta sig(s)^rho),
     a[k-1] = (v[k] - v[k-1]) / L with L = 4 ms; then the exact thrust/attitude mapping."""
-    over = dict(mem_mode=0, lag_model=0, acc_source=0, tau_tde_p=0.0, Ie_max=1000.0, sp_rate=1)
+    over = dict(mem_mode=0, lag_model=0, acc_source=0, tau_tde_p=0.0, Ie_max=1000.0, sp_rate=1, m_bar_mode=0)
     v, KP, KI, ks, beta = fpid_gains(fpid, **over)
     mb, rho = v["m_bar"], v["rho_p"]
     F_prev = np.array([0.5, -0.3, 7.2])
@@ -350,10 +359,11 @@ def test_fpid_tde_surface_integral_is_clamped(fpid):
 
 def test_fpid_tde_refined_memory_along_measured_axis(fpid, geo):
     """Refined: memory T_seen R(measured) e3 with T_seen the lag model at the end of the period,
-    acceleration R f_b - g e3 from the accelerometer, estimate low-passed with tau_tde_p."""
-    refined = dict(mem_mode=1, lag_model=1, acc_source=1)
+    acceleration R f_b - g e3 from the accelerometer, estimate low-passed with tau_tde_p (the TDE gain fixed:
+    its schedule is tested below)."""
+    refined = dict(mem_mode=1, lag_model=1, acc_source=1, m_bar_mode=0)
     v, KP, KI, ks, beta = fpid_gains(fpid, **refined)
-    mb, g, tau_m, tau_p, rho = v["m_bar"], v["g"], v["tau_motor"], v["tau_tde_p"], v["rho_p"]
+    mb, g, tau_m, tau_p = v["m_bar"], v["g"], v["tau_motor"], v["tau_tde_p"]
     T_prev, T_lag = 7.6, 7.0
     Phat_prev = np.array([0.4, -0.2, 7.1])
     Ie = np.array([0.01, -0.02, 0.03])
@@ -367,14 +377,52 @@ def test_fpid_tde_refined_memory_along_measured_axis(fpid, geo):
     a = R @ np.array([0.3, -0.2, 10.1]) - [0, 0, g]
     alpha = L_POS / (tau_p + L_POS)
     Phat = Phat_prev + alpha * (lag_end * R[:, 2] - mb * a - Phat_prev)
-    e = np.subtract(d["ref_pos"], d["meas_pos"])
-    ed = np.subtract(d["ref_vel"], d["meas_vel"])
-    s = ed + KP * e + np.clip(KI * Ie, -v["Ie_max"], v["Ie_max"])
-    F = mb * (np.array(d["ref_acc"]) + KP * ed + KI * e + ks * s + beta * geo.sig(s, rho)) + Phat
+    F = refined_force(geo, v, KP, KI, ks, beta, d, Ie, mb, Phat)
     np.testing.assert_allclose(vec(y, "Phat_out"), Phat, rtol=1e-12)
     np.testing.assert_allclose(vec(xn, "F_req"), F, rtol=1e-12)
     check_exact_mapping(geo, y, F, 0.2)
     assert xn["T_lag"] == pytest.approx(lag_end, rel=1e-12)
+
+
+def test_fpid_tde_scheduled_gain_and_unrealised_lift(fpid, geo):
+    """The refined default: m_bar scaled by the effective-mass ratio r, a gradient step toward
+    T_seen / (m f_z) while the accelerometer feels at least g / 2 along the body z axis, clamped to
+    [m_eff_lo, m_eff_hi]; the memory adds to the measured-axis thrust the low-passed vertical force the
+    attitude loop did not realise, Dz += a (F_req_z[k-1] - T_seen R33 - Dz), both with tau_slow."""
+    v, KP, KI, ks, beta = fpid_gains(fpid)
+    mb0, g, m, tau_m, tau_p, tau_s = v["m_bar"], v["g"], v["m"], v["tau_motor"], v["tau_tde_p"], v["tau_slow"]
+    T_prev, T_lag, r_prev, Dz_prev = 7.6, 7.0, 1.1, 0.3
+    Phat_prev = np.array([0.4, -0.2, 7.1])
+    Ie = np.array([0.01, -0.02, 0.03])
+    F_prev = np.array([1.0, -0.5, 8.0])
+    x = fpid.x(k=7, **named("F_req", F_prev), T_prev=T_prev, T_lag=T_lag, **named("v_prev", (5.0, 5.0, 5.0)),
+               **named("Ie", Ie), **named("Phat", Phat_prev), m_ratio=r_prev, Dz=Dz_prev)
+    att = (0.03, -0.02, 0.25)
+    f_b = np.array([0.3, -0.2, 10.1])
+    u, d = fpid_u(fpid, att=att, meas_acc=tuple(f_b))
+    xn, y = fpid.step(x, u, fpid.p())
+    R = geo.rot_zyx(*att)
+    T_seen = T_prev + (T_lag - T_prev) * math.exp(-L_POS / tau_m)
+    a_s = L_POS / (tau_s + L_POS)
+    r = float(np.clip(r_prev + a_s / g * (T_seen / m - r_prev * f_b[2]), v["m_eff_lo"], v["m_eff_hi"]))
+    assert r != r_prev and xn["m_ratio"] == pytest.approx(r, rel=1e-12)
+    mb = mb0 * r
+    Dz = Dz_prev + a_s * (F_prev[2] - T_seen * R[2, 2] - Dz_prev)
+    assert xn["Dz"] == pytest.approx(Dz, rel=1e-12)
+    a = R @ f_b - [0, 0, g]
+    alpha = L_POS / (tau_p + L_POS)
+    Phat = Phat_prev + alpha * (T_seen * R[:, 2] + [0, 0, Dz] - mb * a - Phat_prev)
+    F = refined_force(geo, v, KP, KI, ks, beta, d, Ie, mb, Phat)
+    np.testing.assert_allclose(vec(y, "Phat_out"), Phat, rtol=1e-12)
+    np.testing.assert_allclose(vec(xn, "F_req"), F, rtol=1e-12)
+    # free fall (a shutdown): the accelerometer feels less than g / 2 and the ratio holds
+    u, _ = fpid_u(fpid, att=att, meas_acc=(0.0, 0.0, 0.4 * g))
+    xn, _ = fpid.step(x, u, fpid.p())
+    assert xn["m_ratio"] == r_prev
+    # a thrust it cannot explain (far above anything the accelerometer feels): clamped at m_eff_hi
+    x_hi = fpid.x(k=7, **named("F_req", F_prev), T_prev=80.0, T_lag=80.0, m_ratio=v["m_eff_hi"])
+    xn, _ = fpid.step(x_hi, fpid_u(fpid, att=att, meas_acc=(0.0, 0.0, 0.6 * g))[0], fpid.p())
+    assert xn["m_ratio"] == v["m_eff_hi"]
 
 
 def test_fpid_tde_steady_hover_is_a_fixed_point(fpid, vehicle):
