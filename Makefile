@@ -56,7 +56,7 @@ tune: $(STAMP)   ## tune both controllers with the same optimiser and budget; re
 bench: $(STAMP)  ## benchmark: wall time and real-time factor of each experiment (medians), compile time apart
 	$(PY) -m mbd bench $(ARGS)
 
-campaign: $(STAMP) ## robustness campaign (models/campaigns/default.toml) on Dask; rows, report, plots in results/campaign/default
+campaign: $(STAMP) ## robustness campaign on Dask (CAMPAIGN=default or service, models/campaigns/); rows, report, plots in results/campaign/<name>
 	$(PY) -m mbd campaign $(CAMPAIGN) $(ARGS)
 
 campaign-bench: $(STAMP) ## flights per second of the same campaign with 1 and with 2 Dask workers

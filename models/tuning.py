@@ -8,12 +8,17 @@ are tuned with the rate gains. The tuning flights are not the reported experimen
 """
 from __future__ import annotations
 
-# nominal vehicle: steps, circles up to 64 deg of tilt, a shutdown; off nominal (the truth plant only:
-# the controllers keep their nominal model): light with slow motors, heavy, a payload step; and the
-# regime of the spiral's end on another path (over 70 deg of tilt), where the yaw weight is chosen
-TUNING_FLIGHTS = ("tune_steps", "tune_circle", "tune_fast_circle", "tune_drop",
-                  "tune_light_slow", "tune_heavy", "tune_payload", "tune_steep_circle")
+# nominal vehicle: steps, circles up to 64 deg of tilt, a shutdown, and the regime of the spiral's end on
+# another path (over 70 deg of tilt), where the yaw weight is chosen
+TUNING_FLIGHTS = ("tune_steps", "tune_circle", "tune_fast_circle", "tune_drop", "tune_steep_circle")
+# off nominal: vehicles drawn from the ranges of the service campaign (models/campaigns/service.toml: mass,
+# inertia, motor lag and thrust, a weak motor, drag, yaw-torque ratio, ground effect), each flying one of
+# these maneuvers with the controllers at their nominal model. The draws come from SERVICE_SEED, which no
+# reported campaign uses (default 20261216, service 20261222), and the flights' noise from the tuning
+# scenarios' own seeds; a vehicle that cannot fly its maneuver (mbd/sim/feasibility.py) is passed over.
+SERVICE_CAMPAIGN = "service"
+SERVICE_SEED = 20261231
+SERVICE_FLIGHTS = (("tune_steps", 2), ("tune_fast_circle", 2), ("tune_steep_circle", 1), ("tune_drop", 1),
+                   ("tune_long_drop", 1), ("tune_payload", 1))
 BUDGET_EVALS = 1920         # evaluations per controller (population 24 x 80 generations)
 POPULATION = 24
-# the mass range the tuning flights span: the TDE gains keep the theory's bound over it
-MASS_RANGE = (0.7, 1.3)

@@ -38,3 +38,28 @@ def test_cost_penalises_a_lost_track():
     assert flight_cost({**base, "max_error": 4.0}) > flight_cost(base) + 19
     assert flight_cost({**base, "finite": False}) == 1e3
     assert flight_cost({**base, "mixer_saturated_share": 0.5}) == pytest.approx(flight_cost(base) + 0.5)
+
+
+def test_off_nominal_tuning_vehicles_come_from_the_service_ranges_with_a_seed_of_their_own():
+    from mbd.app.tune import service_vehicles
+    from mbd.models.tuning import SERVICE_CAMPAIGN, SERVICE_FLIGHTS, SERVICE_SEED
+    from mbd.sim.campaign import CAMPAIGN_DIR, load_campaign
+    from mbd.sim.feasibility import scenario_feasibility
+    from mbd.sim.scenario import load_scenario
+    assert not {name for name, _ in SERVICE_FLIGHTS} & set(PAPER_EXPERIMENTS)
+    shipped = [load_campaign(p) for p in sorted(CAMPAIGN_DIR.glob("*.toml"))]
+    assert SERVICE_SEED not in {c.seed for c in shipped}             # no reported campaign's draws
+    c = load_campaign(SERVICE_CAMPAIGN)
+    got = service_vehicles()
+    assert [name for name, _ in got] == [name for name, n in SERVICE_FLIGHTS for _ in range(n)]
+    nominal = c.values[c.controllers[0]]
+    for name, truth in got:
+        for k, v in truth.items():
+            d = c.dists.get(k)
+            if d is not None and d.kind == "uniform":
+                lo, hi = (d.low * nominal[k], d.high * nominal[k]) if d.relative else (d.low, d.high)
+                assert lo <= v <= hi, (name, k, v)
+        assert scenario_feasibility(load_scenario(name), {k[6:]: v for k, v in truth.items()}).feasible
+    # they are off nominal, and differ from each other
+    assert all(truth["truth.m"] != nominal["truth.m"] for _, truth in got)
+    assert len({truth["truth.tau_motor"] for _, truth in got}) == len(got)

@@ -6,8 +6,9 @@ scale declared beside it in the law (log or linear; the unit cube is the
 bounds), limits are not tuned; it starts from the committed gains with a step
 of 0.15 of each interval and the same population and budget for both
 controllers. The cost is the same function of the same tuning flights
-(models/tuning.py: TUNING_FLIGHTS, nominal and mismatched vehicles, never the
-reported experiments) for both controllers:
+(models/tuning.py: TUNING_FLIGHTS on the nominal vehicle, SERVICE_FLIGHTS on
+vehicles drawn from the service campaign's ranges with a seed of their own;
+never the reported experiments) for both controllers:
 
     sum over flights of  |RMSE position| [m] + 0.01 * mean RMSE attitude [deg]
                        + 1.0 * mean motor-command increment [N]
@@ -28,7 +29,15 @@ from mbd.core.errors import ModelError
 from mbd.core.paramfile import read_toml, write_params
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.parameters import gain_table, gains_file, load_gains
-from mbd.models.tuning import BUDGET_EVALS, POPULATION, TUNING_FLIGHTS
+from mbd.models.tuning import (
+    BUDGET_EVALS,
+    POPULATION,
+    SERVICE_CAMPAIGN,
+    SERVICE_FLIGHTS,
+    SERVICE_SEED,
+    TUNING_FLIGHTS,
+)
+from mbd.sim.feasibility import scenario_feasibility
 from mbd.sim.flights import controller_values, scenario_values, simulator
 from mbd.sim.metrics import flight_metrics
 from mbd.sim.scenario import load_scenario
@@ -58,6 +67,31 @@ def flight_cost(m: dict) -> float:
     return float(c)
 
 
+def service_vehicles() -> list[tuple[str, dict[str, float]]]:
+    """The off-nominal tuning flights: (maneuver, truth.* values) for every entry of SERVICE_FLIGHTS, each
+    vehicle the next draw of the service campaign's truth-plant ranges under SERVICE_SEED that can fly the
+    maneuver (the campaign's gusts, payload and sensor draws apply to its own scenarios only)."""
+    from mbd.core.paramfile import read_toml
+    from mbd.sim.campaign import campaign_path, design, draw_values, drawn, parse_campaign
+    path = campaign_path(SERVICE_CAMPAIGN)
+    wanted = [name for name, n in SERVICE_FLIGHTS for _ in range(n)]
+    c = parse_campaign(dict(read_toml(path), seed=SERVICE_SEED, draws=16 * len(wanted)), str(path))
+    u = design(c)
+    ctrl, d, out = c.controllers[0], 0, []
+    for name in wanted:
+        sc = load_scenario(name)
+        while True:
+            if d == c.draws:
+                raise ModelError(f"{path}: no feasible vehicle for tuning flight {name} in {c.draws} draws")
+            vals = draw_values(c, sc, ctrl, drawn(c, u[d]))
+            d += 1
+            truth = {k: v for k, v in vals.items() if k.startswith("truth.")}
+            if scenario_feasibility(sc, {k[6:]: v for k, v in truth.items()}).feasible:
+                out.append((name, truth))
+                break
+    return out
+
+
 class Objective:
     """Cost of a gain set on the tuning flights; signals computed once."""
 
@@ -65,9 +99,10 @@ class Objective:
         self.values = controller_values((controller,))[controller]
         self.sim = simulator("truth", controller, "casadi", self.values)
         self.flights = []
-        for name in TUNING_FLIGHTS:
+        plan = [(name, {}) for name in TUNING_FLIGHTS] + service_vehicles()
+        for name, truth in plan:
             sc = load_scenario(name)
-            vals = scenario_values(sc, self.values, controller)
+            vals = {**scenario_values(sc, self.values, controller), **truth}
             exo = signals(sc, self.sim.loop.exo.names, self.sim.loop.dt)
             x0 = self.sim.initial_state(vals, sc.start_position, sc.start_yaw)
             self.flights.append((sc, vals, exo, x0))
@@ -146,9 +181,11 @@ def run_tune(controllers=("pid", "tde"), evals=None, seed=0, write=True, echo=pr
             old = {k: v.get("source", "") for k, v in _entries(ctrl).items()}
             sources = {k: (f"make tune (seed {seed}, {evals} evaluations, cost {c1:.4f})" if k in best
                            else old.get(k, "fixed")) for k in gains}
+            drawn = ", ".join(f"{name} x {n}" for name, n in SERVICE_FLIGHTS)
             header = (f"{kind.label} gains. Written by `make tune` (mbd/app/tune.py): CMA-ES, "
-                      f"{evals} evaluations,\nseed {seed}, on the tuning flights {', '.join(TUNING_FLIGHTS)}. "
-                      f"Entries not tuned keep their source.")
+                      f"{evals} evaluations,\nseed {seed}, on the tuning flights {', '.join(TUNING_FLIGHTS)} "
+                      f"(nominal vehicle) and\n{drawn} (vehicles drawn from the {SERVICE_CAMPAIGN} campaign's "
+                      f"ranges, seed {SERVICE_SEED}). Entries not tuned keep their source.")
             write_params(gains_file(ctrl), gain_table(ctrl), gains, sources, header)
     return out
 
