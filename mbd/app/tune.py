@@ -6,8 +6,9 @@ scale declared beside it in the law (log or linear; the unit cube is the
 bounds), limits are not tuned; it starts from the committed gains with a step
 of 0.15 of each interval and the same population and budget for both
 controllers. The cost is the same function of the same tuning flights
-(models/tuning.py: TUNING_FLIGHTS, nominal and mismatched vehicles, never the
-reported experiments) for both controllers:
+(models/tuning.py: TUNING_FLIGHTS on the nominal vehicle, SERVICE_FLIGHTS on
+vehicles drawn from the service campaign's ranges with a seed of their own;
+never the reported experiments) for both controllers:
 
     sum over flights of  |RMSE position| [m] + 0.01 * mean RMSE attitude [deg]
                        + 1.0 * mean motor-command increment [N]
@@ -29,7 +30,15 @@ from mbd.core.inputfile import read_toml
 from mbd.core.paramfile import write_params
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.parameters import gain_table, gains_file, load_gains
-from mbd.models.tuning import BUDGET_EVALS, POPULATION, TUNING_FLIGHTS
+from mbd.models.tuning import (
+    BUDGET_EVALS,
+    POPULATION,
+    SERVICE_CAMPAIGN,
+    SERVICE_FLIGHTS,
+    SERVICE_SEED,
+    TUNING_FLIGHTS,
+)
+from mbd.sim.feasibility import scenario_feasibility
 from mbd.sim.flights import FlightRun
 from mbd.sim.metrics import flight_metrics
 from mbd.sim.scenario import load_scenario
@@ -59,15 +68,48 @@ def flight_cost(m: dict) -> float:
     return float(c)
 
 
+def service_vehicles() -> list[tuple[str, dict[str, float]]]:
+    """The off-nominal tuning flights: (maneuver, truth.* values) for every entry of SERVICE_FLIGHTS, each
+    vehicle the next draw of the service campaign's truth-plant ranges under SERVICE_SEED that can fly the
+    maneuver (the campaign's gusts, payload and sensor draws apply to its own scenarios only)."""
+    from mbd.sim.campaign import design, drawn, parse_campaign
+    from mbd.sim.campaign.draws import draw_values
+    from mbd.sim.campaign.spec import campaign_path
+    path = campaign_path(SERVICE_CAMPAIGN)
+    wanted = [name for name, n in SERVICE_FLIGHTS for _ in range(n)]
+    c = parse_campaign(dict(read_toml(path), seed=SERVICE_SEED, draws=16 * len(wanted)), str(path))
+    u = design(c)
+    ctrl, d, out = c.controllers[0], 0, []
+    for name in wanted:
+        sc = load_scenario(name)
+        while True:
+            if d == c.draws:
+                raise ModelError(f"{path}: no feasible vehicle for tuning flight {name} in {c.draws} draws")
+            vals = draw_values(c, sc, ctrl, drawn(c, u[d]))
+            d += 1
+            truth = {k: v for k, v in vals.items() if k.startswith("truth.")}
+            if scenario_feasibility(sc, {k[6:]: v for k, v in truth.items()}).feasible:
+                out.append((name, truth))
+                break
+    return out
+
+
+def tuning_plan() -> list[tuple[str, dict[str, float] | None]]:
+    """Every tuning flight as (scenario, draw): the nominal flights, then the service vehicles."""
+    return [(name, None) for name in TUNING_FLIGHTS] + service_vehicles()
+
+
 class Objective:
     """Cost of a gain set on the tuning flights (``flights``: scenario names or Scenarios, with the run's
     ``values``, default the committed files); signals computed once."""
 
-    def __init__(self, controller: str, flights=TUNING_FLIGHTS, values: dict | None = None):
+    def __init__(self, controller: str, flights=None, values: dict | None = None):
         self.values = values if values is not None else controller_values((controller,))[controller]
         self.flights = []
-        for name in flights:
-            run = FlightRun(load_scenario(name) if isinstance(name, str) else name, controller, self.values)
+        for item in tuning_plan() if flights is None else flights:
+            name, draw = item if isinstance(item, tuple) else (item, None)
+            run = FlightRun(load_scenario(name) if isinstance(name, str) else name, controller, self.values,
+                            draw=draw)
             self.sim = run.sim
             self.flights.append((run.sc, run.values, run.exo(), run.x0))
         self.evals = 0
@@ -145,9 +187,11 @@ def run_tune(controllers=("pid", "tde"), evals=None, seed=0, write=True, echo=pr
             old = {k: v.get("source", "") for k, v in _entries(ctrl).items()}
             sources = {k: (f"make tune (seed {seed}, {evals} evaluations, cost {c1:.4f})" if k in best
                            else old.get(k, "fixed")) for k in gains}
+            drawn = ", ".join(f"{name} x {n}" for name, n in SERVICE_FLIGHTS)
             header = (f"{kind.label} gains. Written by `make tune` (mbd/app/tune.py): CMA-ES, "
-                      f"{evals} evaluations,\nseed {seed}, on the tuning flights {', '.join(TUNING_FLIGHTS)}. "
-                      f"Entries not tuned keep their source.")
+                      f"{evals} evaluations,\nseed {seed}, on the tuning flights {', '.join(TUNING_FLIGHTS)} "
+                      f"(nominal vehicle) and\n{drawn} (vehicles drawn from the {SERVICE_CAMPAIGN} campaign's "
+                      f"ranges, seed {SERVICE_SEED}). Entries not tuned keep their source.")
             write_params(gains_file(ctrl), gain_table(ctrl), gains, sources, header)
     return out
 

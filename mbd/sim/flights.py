@@ -65,12 +65,14 @@ class FlightRun:
     """
 
     def __init__(self, sc: Scenario, controller: str, values: Mapping[str, float], plant: str = "truth",
-                 backend: BackendKind = CASADI, seed: int | None = None, sim: Simulator | None = None):
+                 backend: BackendKind = CASADI, seed: int | None = None, sim: Simulator | None = None,
+                 draw: Mapping[str, float] | None = None):
         """``values``: the run's values of ``controller`` (mbd.sim.values.controller_values); the flight
-        flies ``flight_values(values, sc)`` on the cached simulator of its switch set, or on ``sim``."""
+        flies ``flight_values(values, sc, draw)`` (``draw``: absolute truth.* / nominal.* values over the
+        scenario's, as a campaign draw) on the cached simulator of its switch set, or on ``sim``."""
         self.sc, self.controller = sc, controller
         self.seed = sc.seed if seed is None else seed
-        self.values = flight_values(values, sc)
+        self.values = flight_values(values, sc, draw)
         self.sim = sim = sim or simulator(plant, controller, backend, self.values)
         self.signals = Signals(sc, sim.loop.exo.names, sim.loop.dt, seed)
         self.params = sim.param_vector(self.values)

@@ -9,7 +9,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from mbd.core.paramset import TRUTH, mismatch
+from mbd.core.paramset import TRUTH, mismatch, section
+from mbd.sim import feasibility
 from mbd.sim.campaign.design import draw_seed, drawn
 from mbd.sim.campaign.draws import draw_scenario, draw_values
 from mbd.sim.campaign.spec import Campaign
@@ -80,6 +81,7 @@ def fly_draw(c: Campaign, d: int, u: np.ndarray, scenarios=None, controllers=Non
                     row["payload.mass_kg"] = sc.data["payload"][-1]["mass_kg"]
                 for k, v in mismatch(vals).items():
                     row[f"mismatch.{k}"] = v
+                row.update(feasibility.scenario_feasibility(sc, section(vals, TRUTH)).row())   # from the truth alone
                 sim = simulator(c.plant, ctrl, CASADI, vals)
                 names = sim.loop.exo.names
                 if names not in exo_cache:

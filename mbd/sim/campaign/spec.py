@@ -27,7 +27,7 @@ from mbd.sim.scenario import Scenario, load_scenario, parse_scenario
 from mbd.sim.values import controller_values, flight_values
 
 CAMPAIGN_DIR = Path(mbd.models.__file__).resolve().parent / "campaigns"
-FORMAT = 1                      # bump when the meaning of a row changes
+FORMAT = 2                      # bump when the meaning of a row changes (2: feasibility columns)
 SAMPLINGS = ("random", "lhs", "sobol")
 TOP_KEYS = {"name", "title", "description", "scenarios", "controllers", "draws", "seed", "sampling", "batch",
             "plant", "variant", "duration_s", "set", "vary", "report"}
