@@ -168,7 +168,8 @@ def test_campaign_rows_report_and_plots_carry_the_verdict(tmp_path):
     from mbd.app.campaign.plots import scenario_plots
     from mbd.app.campaign.report import feasibility_tables, summarise
     from mbd.core.paramset import TRUTH, section
-    from mbd.sim.campaign import design, draw_scenario, draw_values, drawn, fly_draw, parse_campaign
+    from mbd.sim.campaign import design, drawn, fly_draw, parse_campaign
+    from mbd.sim.campaign.draws import draw_scenario, draw_values
     c = parse_campaign(tomllib.loads(CAMPAIGN), "feas.toml")
     u = design(c)
     rows = [r for d in range(c.draws) for r in fly_draw(c, d, u[d])]
