@@ -23,7 +23,7 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)   ## create .venv and install the toolchain (editable)
 
-sil: $(STAMP)    ## fly the paper's experiments with both controllers; table, JSON, NPZ, ULog and plots in results/sil
+sil: $(STAMP)    ## fly the paper's experiments with every registered law; table, JSON, NPZ, ULog and plots in results/sil
 	$(PY) -m mbd sil --ulog --out $(OUT) $(ARGS)
 
 sil-literal: $(STAMP) ## the same with the paper-literal laws (section 4a refinements off)
@@ -50,7 +50,7 @@ pil: $(STAMP)    ## run them on an emulated STM32F405 (QEMU netduinoplus2) again
 hil: $(STAMP)    ## closed loop: the float controllers' firmware on QEMU netduinoplus2 flies the plant over MAVLink 2; results/hil
 	$(PY) -m mbd hil $(ARGS)
 
-tune: $(STAMP)   ## tune both controllers with the same optimiser and budget; rewrites models/params/gains_*.toml
+tune: $(STAMP)   ## tune every law with the same optimiser and budget; rewrites models/params/gains_*.toml
 	$(PY) -m mbd tune $(ARGS)
 
 bench: $(STAMP)  ## benchmark: wall time and real-time factor of each experiment (medians), compile time apart

@@ -34,19 +34,9 @@ from mbd.core.hoist import split
 from mbd.core.integrators import rk4_tick
 from mbd.core.paramset import NOMINAL, TRUTH, section
 from mbd.core.schedule import schedule
-from mbd.models.controllers import CONTROLLERS, TICK_S
+from mbd.models.controllers import CONTROLLERS, MOTOR_COMMANDS, MOTOR_LIMIT, TICK_S
 from mbd.models.parameters import default_values, load_nominal, load_vehicle
 from mbd.models.vehicle import PLANTS
-
-DESIGN_SECTIONS = {
-    "fpid_tde": "section 3 (FPID-TDE: surface Eq. 7, reaching law Eq. 8, TDE Eqs. 11/15/16), 4a (memory, lag model, "
-                "accelerometer, filter, integral clamp), set-point mapping (section 3)",
-    "fntsm_tde": "section 4 (FNTSM surface Eq. 21, reaching law Eq. 23, TDE Eq. 27), 4a (body-rate form, lag model, "
-                 "filter, mixer priorities), mixer (section 2 mixing)",
-    "pid_pos": "section 6 (PX4-style position P, velocity PID), set-point mapping (section 3)",
-    "pid_att": "section 6 (attitude P on the quaternion error, body-rate PID), mixer (section 2 mixing, 4a priorities)",
-}
-
 
 @dataclass(frozen=True)
 class Variant:
@@ -130,11 +120,11 @@ def controller_model(key: str, variant: Variant, precision: str) -> Model:
         steps.append(StepDesc(b.name, b.doc, b.period_s, sched.every_of(b.name),
                               FunctionDesc.of(sp.step, sp.n_derived), FunctionDesc.of(sp.derive, sp.n_derived),
                               tuple(src), _signals(b.states), _signals(b.outputs), tuple(params), switches))
-    att = blocks[-1]
-    desc = ControllerDesc(prefix, key, variant.name, precision, CONTROLLERS[key].label, sched, _signals(inputs),
-                          tuple(o for st in steps for o in st.outputs),
-                          tuple(s.name for s in att.outputs if s.name.startswith("cmd_F_")), (att.name, "F_max"),
-                          tuple(steps), tuple((b.name, DESIGN_SECTIONS.get(b.name, "")) for b in blocks))
+    law = CONTROLLERS[key]
+    sections = dict(law.sections)
+    desc = ControllerDesc(prefix, key, variant.name, precision, law.label, sched, _signals(inputs),
+                          tuple(o for st in steps for o in st.outputs), MOTOR_COMMANDS, (law.motor, MOTOR_LIMIT),
+                          tuple(steps), tuple((b.name, sections.get(b.name, "")) for b in blocks))
     validate(desc)
     math, stats = controller_math(desc, splits)
     fns = [f for sp in splits.values() for f in (sp.derive, sp.step)]

@@ -149,7 +149,7 @@ class StepDesc:
 @dataclass(frozen=True)
 class ControllerDesc:
     prefix: str
-    key: str                # tde | pid
+    key: str                # the law (a registered name)
     variant: str            # refined | literal | s<hash> (a switch set of a study)
     precision: str          # f64 | f32
     label: str

@@ -9,7 +9,7 @@ from pathlib import Path
 import jinja2
 
 from mbd.codegen.description import ControllerDesc, LoopDesc, PlantDesc, SystemDesc
-from mbd.core.paths import TEMPLATES
+from mbd.core import paths
 from mbd.models.controllers import CONTROLLERS
 
 
@@ -25,7 +25,8 @@ def lit(real: str):
     return fmt
 
 
-def env(folder: Path = TEMPLATES) -> jinja2.Environment:
+def env(folder: Path | None = None) -> jinja2.Environment:
+    folder = folder or paths.templates()
     return jinja2.Environment(loader=jinja2.FileSystemLoader(str(folder)), undefined=jinja2.StrictUndefined,
                               keep_trailing_newline=True, trim_blocks=False, lstrip_blocks=False)
 
@@ -134,7 +135,16 @@ def report_context(sysdesc: SystemDesc, models, files: dict[str, str]) -> dict:
     ctrl = [c for c in sysdesc.controllers.values() if c.precision == "f64"]
     plants = [p for p in sysdesc.plants.values() if p.precision == "f64"]
     return dict(rows=rows, sizes=sizes, controllers=[view(c) for c in ctrl], plants=[view(p) for p in plants],
-                generator=sysdesc.generator, unfolded=unfolded_counts(sysdesc))
+                generator=sysdesc.generator, unfolded=unfolded_counts(sysdesc), design_map=design_map(sysdesc))
+
+
+def design_map(sysdesc: SystemDesc) -> list[tuple[str, str, str]]:
+    """Where the design page lives in the code: the rows each law of the tree states, in registry order."""
+    keys = {c.key for c in sysdesc.controllers.values()}
+    rows: list[tuple[str, str, str]] = []
+    for key in (k for k in CONTROLLERS if k in keys):
+        rows += [r for r in CONTROLLERS[key].design_map if r not in rows]
+    return rows
 
 
 def unfolded_counts(sysdesc: SystemDesc) -> dict[str, int]:

@@ -25,7 +25,7 @@ import numpy as np
 
 from mbd import backends
 from mbd.core.errors import ModelError
-from mbd.models.controllers import CONTROLLERS
+from mbd.models.controllers import CONTROLLERS, run_order
 from mbd.sim.flights import FlightRun
 from mbd.sim.metrics import flight_metrics, true_euler
 from mbd.sim.result import SimResult
@@ -41,7 +41,7 @@ def scenarios() -> dict[str, str]:
 
 
 def controllers() -> dict[str, str]:
-    """Controller key -> label."""
+    """Law name -> label, for every law the current project registers (mbd.models.controllers)."""
     return {k: c.label for k, c in CONTROLLERS.items()}
 
 
@@ -157,14 +157,16 @@ class Flight:
                 f"{m['rmse_x']:.3f}/{m['rmse_y']:.3f}/{m['rmse_z']:.3f} m)")
 
 
-def fly(scenario: str | Path | Scenario = "hover_gusts", controller: str = "tde",
+def fly(scenario: str | Path | Scenario = "hover_gusts", controller: str | None = None,
         overrides: Mapping[str, object] | None = None, seed: int | None = None, plant: str = "truth",
         variant: str = "refined", backend: str = "casadi", nominal: str | Path | None = None) -> Flight:
     """Fly ``scenario`` (a name of ``mbd.scenarios()``, a .toml path or a Scenario) with ``controller``
-    (``tde`` or ``pid``). ``overrides``: qualified key -> value, as ``--set``; ``seed``: instead of the
-    scenario's; ``plant``: ``truth`` or ``euler``; ``variant``: ``refined`` or ``literal``; ``backend``:
-    ``casadi``, ``c``, ``c-float``, ``fmi2``, ``fmi3``; ``nominal``: a nominal-model parameter file."""
+    (a name of ``mbd.controllers()``; default the first registered). ``overrides``: qualified key -> value,
+    as ``--set``; ``seed``: instead of the scenario's; ``plant``: ``truth`` or ``euler``; ``variant``:
+    ``refined`` or ``literal``; ``backend``: ``casadi``, ``c``, ``c-float``, ``fmi2``, ``fmi3``; ``nominal``:
+    a nominal-model parameter file."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    controller = controller or next(iter(CONTROLLERS))
     values = controller_values((controller,), variant, Path(nominal) if nominal else None,
                                {k: v for k, v in (overrides or {}).items()})[controller]
     run = FlightRun(sc, controller, values, plant, backends.get(backend), seed)
@@ -173,9 +175,10 @@ def fly(scenario: str | Path | Scenario = "hover_gusts", controller: str = "tde"
     return Flight(res, sc, run.values)
 
 
-def compare(scenario: str | Path | Scenario = "hover_gusts", controllers=("pid", "tde"), **kw) -> dict[str, Flight]:
-    """The same scenario flown by each controller: controller -> Flight (``kw`` as for ``fly``)."""
-    return {c: fly(scenario, c, **kw) for c in controllers}
+def compare(scenario: str | Path | Scenario = "hover_gusts", controllers=None, **kw) -> dict[str, Flight]:
+    """The same scenario flown by each law (default: every registered law, the baseline first): law -> Flight
+    (``kw`` as for ``fly``)."""
+    return {c: fly(scenario, c, **kw) for c in run_order(controllers)}
 
 
 def load(path: str | Path, scenario: str | Path | Scenario | None = None) -> Flight:

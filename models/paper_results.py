@@ -5,6 +5,9 @@ A figure is a number, a short text where the paper gives only words, or None.
 """
 from __future__ import annotations
 
+# the laws the two figures of a row are of (in that order), and what the table calls them
+PAPER_LAWS = {"pid": "PID", "tde": "proposed"}
+
 RMSE_POS = (("rmse_x", "m"), ("rmse_y", "m"), ("rmse_z", "m"))
 RMSE_ATT = (("rmse_roll", "deg"), ("rmse_pitch", "deg"), ("rmse_yaw", "deg"))
 

@@ -1,18 +1,19 @@
 """Where parameter values come from, under qualified keys (mbd.core.paramset).
 
-- ``truth.*``: the vehicle file (models/params/vehicle.toml), changed by a
+- ``truth.*``: the project's vehicle file (``[tool.mbd] vehicle``, else the built-in
+  models/params/vehicle.toml), changed by a
   scenario's ``plant_overrides`` and ``--set truth.*``;
 - ``nominal.*``: what the controllers believe: by default the vehicle file's
   values of the nominal-model keys, or a nominal-model file (any subset of
   those keys), changed by ``--set nominal.*``;
-- ``<block>.*``: the controller's gains file (gains and limits), its switches
-  at their defaults, then the variant's values.
+- ``<block>.*``: the law's gains file (gains and limits; the registry's
+  ``Law.gains``), its switches at their defaults, then the variant's values.
 """
 from __future__ import annotations
 
-from functools import lru_cache
 from pathlib import Path
 
+from mbd.core import paths
 from mbd.core.errors import ModelError
 from mbd.core.paramfile import load_params
 from mbd.core.params import Param
@@ -21,13 +22,18 @@ from mbd.models.controllers import CONTROLLERS
 from mbd.models.variants import VARIANTS
 from mbd.models.vehicle import NOMINAL_PARAMS, PLANTS, VEHICLE, VEHICLE_PARAMS
 
-PARAMS_DIR = Path(__file__).resolve().parent / "params"
-VEHICLE_FILE = PARAMS_DIR / "vehicle.toml"
+PARAMS_DIR = Path(__file__).resolve().parent / "params"     # the built-in files (package data)
+VEHICLE_FILE = PARAMS_DIR / "vehicle.toml"                   # the built-in vehicle
 
 
-def load_vehicle(path: Path = VEHICLE_FILE) -> dict[str, float]:
-    """The vehicle's physical values by plain name (the truth plant's)."""
-    return load_params(path, VEHICLE)
+def vehicle_file() -> Path:
+    """The project's vehicle file, else the built-in one."""
+    return paths.project().vehicle or VEHICLE_FILE
+
+
+def load_vehicle(path: Path | None = None) -> dict[str, float]:
+    """The vehicle's physical values by plain name (the truth plant's): ``path``, else the project's file."""
+    return load_params(path or vehicle_file(), VEHICLE)
 
 
 def load_nominal(path: Path | None = None, vehicle: dict[str, float] | None = None) -> dict[str, float]:
@@ -46,14 +52,14 @@ def gain_table(controller: str) -> dict[str, Param]:
 
 
 def gains_file(controller: str) -> Path:
-    return PARAMS_DIR / CONTROLLERS[controller].gains_file
+    return CONTROLLERS[controller].gains_file
 
 
 def load_gains(controller: str, path: Path | None = None) -> dict[str, float]:
     return load_params(path or gains_file(controller), gain_table(controller))
 
 
-@lru_cache(maxsize=None)
+@paths.per_project
 def space(controller: str) -> ParamSpace:
     """Every key a flight of ``controller`` accepts (truth.*, nominal.*, its blocks'); built once per process
     (building it builds the controller's CasADi blocks). Shared: read it, never change it."""
@@ -84,5 +90,5 @@ def default_values(controller: str, variant: str = "refined", vehicle: dict[str,
     return values
 
 
-__all__ = ["PARAMS_DIR", "VEHICLE_FILE", "PLANTS", "load_vehicle", "load_nominal", "gain_table", "gains_file",
-           "load_gains", "space", "variant_values", "default_values"]
+__all__ = ["PARAMS_DIR", "VEHICLE_FILE", "PLANTS", "vehicle_file", "load_vehicle", "load_nominal", "gain_table",
+           "gains_file", "load_gains", "space", "variant_values", "default_values"]

@@ -7,6 +7,8 @@ Helpers are handed to the tests through fixtures (no test imports this file).
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 from types import SimpleNamespace
 
 import casadi as ca
@@ -20,6 +22,10 @@ from mbd.models.vehicle import arm_moment, euler_plant, truth_plant
 from mbd.sim.scenario import parse_scenario
 from mbd.sim.signals import signals
 from mbd.sim.simulator import Simulator
+
+# The project the tests fly is this repository, whatever folder a test changes into (mbd.core.paths);
+# a test of another project sets MBD_PROJECT itself (monkeypatch) and calls mbd.core.paths.forget().
+os.environ["MBD_PROJECT"] = str(Path(__file__).resolve().parents[1])
 
 
 # --- small numpy geometry (independent of the CasADi code under test) -------

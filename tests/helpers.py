@@ -44,3 +44,46 @@ def missing_tool(what: str, ci_hint: str = "see .ci/run") -> None:
     if os.environ.get("CI") == "true":
         pytest.fail(f"{what} (CI must have it: {ci_hint})")
     pytest.skip(what)
+
+
+# --- the back-to-back checks every registered law gets (tests/test_codegen.py, test_fmu.py, test_project.py) ---
+# C float against C double: (absolute, relative) on RMSE x/y/z and roll/pitch/yaw; absolute on the others
+FLOAT_TOL = {"position_rmse_m": (0.01, 0.02),
+             "attitude_rmse_deg": (0.1, 0.02),
+             "descent_m": 0.01, "recovery_s": 0.05, "track_loss_s": 0.5}
+
+
+def _close(a, b, abs_tol, rel_tol):
+    return abs(a - b) <= abs_tol + rel_tol * abs(a)
+
+
+def c_matches_casadi(sc, controller, values, backend="c", tol=1e-9):
+    """The generated C (``c``; an FMU pair: ``fmi2``/``fmi3``) flies ``sc`` as the CasADi rollout: every logged
+    signal within ``tol`` of its largest magnitude (up to ground contact)."""
+    from mbd import backends
+    from mbd.sim.flights import fly
+    from mbd.sim.rollout import CASADI
+    ra = fly(sc, controller, values, backend=CASADI)
+    a, b = until_ground_contact(ra, ra.log, fly(sc, controller, values, backend=backends.get(backend)).log)
+    rel, worst = max_rel_diff(a, b)
+    assert len(a) > 100 and rel <= tol, f"{sc.name}/{controller} {backend}: {ra.names[worst]} differs by {rel:.3g}"
+
+
+def float_within_tolerance(sc, controller, values):
+    """The float build's metrics within FLOAT_TOL of the double build's."""
+    from mbd import backends
+    from mbd.sim.flights import fly
+    from mbd.sim.metrics import flight_metrics
+    md, mf = (flight_metrics(fly(sc, controller, values, backend=backends.get(b)), sc) for b in ("c", "c-float"))
+    for k in ("rmse_x", "rmse_y", "rmse_z"):
+        assert _close(md[k], mf[k], *FLOAT_TOL["position_rmse_m"]), (sc.name, controller, k, md[k], mf[k])
+    for k in ("rmse_roll", "rmse_pitch", "rmse_yaw"):
+        assert _close(md[k], mf[k], *FLOAT_TOL["attitude_rmse_deg"]), (sc.name, controller, k, md[k], mf[k])
+    if "descent" in md:
+        assert md["recovered"] == mf["recovered"], sc.name
+        assert abs(md["descent"] - mf["descent"]) <= FLOAT_TOL["descent_m"], sc.name
+        if md["recovered"]:
+            assert abs(md["recovery_s"] - mf["recovery_s"]) <= FLOAT_TOL["recovery_s"], sc.name
+    assert (md["track_loss_s"] is None) == (mf["track_loss_s"] is None), sc.name
+    if md["track_loss_s"] is not None:
+        assert abs(md["track_loss_s"] - mf["track_loss_s"]) <= FLOAT_TOL["track_loss_s"], sc.name

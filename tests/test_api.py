@@ -32,7 +32,7 @@ def test_the_readme_example_runs(tmp_path, monkeypatch, capsys):
     exec(compile(readme_example(), "README.md (Python API)", "exec"), ns)
     f = ns["f"]
     assert isinstance(f, mbd.Flight) and ns["unit"] == "m" and np.array_equal(ns["z"], f["p_z"])
-    assert set(ns["both"]) == {"pid", "tde"} and ns["both"]["tde"].meta["seed"] == 3
+    assert set(ns["both"]) == set(mbd.controllers()) and ns["both"]["tde"].meta["seed"] == 3
     assert f.meta["seed"] == 3 and f.values["fpid_tde.m_bar"] == 0.5
     for name in ("crash.png", "crash_tde.ulg", "crash_tde.npz"):
         assert (tmp_path / name).stat().st_size > 10_000, name
@@ -76,7 +76,7 @@ def test_errors_name_what_is_wrong():
         f["Phat_out_x"]
     with pytest.raises(mbd.ModelError, match="two flights"):
         f.plot(f)
-    assert set(mbd.controllers()) == {"tde", "pid"} and "spiral" in mbd.scenarios()
+    assert {"tde", "pid"} <= set(mbd.controllers()) and "spiral" in mbd.scenarios()     # the paper's laws, at least
 
 
 def test_to_dataframe_without_pandas_says_what_to_install(monkeypatch):

@@ -10,31 +10,30 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from helpers import max_rel_diff, until_ground_contact
+from helpers import c_matches_casadi, float_within_tolerance, max_rel_diff, until_ground_contact
 
 from mbd import backends
-from mbd.app.sil import PAPER_EXPERIMENTS
 from mbd.codegen import describe as describe_mod
 from mbd.codegen import generate as gen
 from mbd.codegen.cmath import MATH_FUNCTIONS
 from mbd.codegen.description import validate
 from mbd.core.errors import ModelError
 from mbd.core.fsutil import MARKER
+from mbd.core.paths import generated as generated_dir
+from mbd.models.controllers import CONTROLLERS
 from mbd.sim.flights import fly
-from mbd.sim.metrics import flight_metrics
 from mbd.sim.rollout import CASADI
-from mbd.sim.scenario import load_scenario
+from mbd.sim.scenario import PAPER_EXPERIMENTS, load_scenario
 from mbd.sim.values import controller_values
 
 ROOT = Path(__file__).resolve().parent.parent
-GENERATED = ROOT / "generated"
+GENERATED = generated_dir()
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion", "-Werror"]
-CONTROLLER_MODELS = {"tde": "fntsm_tde", "tde_f32": "fntsm_tde", "pid": "pid_att", "pid_f32": "pid_att"}
+LAWS = tuple(CONTROLLERS)          # every registered law gets every check
+# each generated controller (both precisions) -> (its folder, the block that holds the motor limit)
+CONTROLLER_MODELS = {f"{k}{suffix}": (k, CONTROLLERS[k].motor) for k in LAWS for suffix in ("", "_f32")}
 
-# Float controller (backend c-float) against the double one (backend c): stated tolerances.
-FLOAT_TOL = {"position_rmse_m": (0.01, 0.02),     # (absolute, relative) on RMSE x/y/z
-             "attitude_rmse_deg": (0.1, 0.02),    # on RMSE roll/pitch/yaw
-             "descent_m": 0.01, "recovery_s": 0.05, "track_loss_s": 0.5}
+# Float controller (backend c-float) against the double one (backend c): the tolerances of helpers.FLOAT_TOL.
 
 
 @pytest.fixture(scope="module")
@@ -89,8 +88,7 @@ def test_both_variants_compile_with_the_strict_warning_set(tmp_path):
                          text=True)
     assert res.returncode == 0, res.stderr[-3000:]
     libs = sorted(p.name for p in tmp_path.glob("*.a"))
-    assert libs == sorted(f"lib{m}.a" for m in ("tde", "tde_f32", "pid", "pid_f32", "truth", "truth_f32",
-                                                "euler", "euler_f32"))
+    assert libs == sorted(f"lib{m}.a" for m in (*CONTROLLER_MODELS, "truth", "truth_f32", "euler", "euler_f32"))
     for lib in tmp_path.glob("*.a"):
         syms = subprocess.run(["nm", str(lib)], capture_output=True, text=True, check=True).stdout
         # no mutable globals (data or bss), no heap
@@ -98,21 +96,22 @@ def test_both_variants_compile_with_the_strict_warning_set(tmp_path):
         assert not re.search(r"\bU (malloc|calloc|realloc|free)\b", syms), (lib.name, "heap use")
 
 
-def test_two_controllers_and_both_precisions_link_into_one_library():
+def test_every_law_and_both_precisions_link_into_one_library():
     info = gen.build_host_library()
     syms = subprocess.run(["nm", "-D", "--defined-only", str(info.path)], capture_output=True, text=True,
                           check=True).stdout
-    for prefix in ("tde", "tde_f32", "pid", "pid_f32"):
+    for prefix in CONTROLLER_MODELS:
         assert re.search(rf"\bT {prefix}_tick$", syms, re.M)
 
 
 @pytest.mark.parametrize("model", sorted(CONTROLLER_MODELS))
 def test_robust_to_bad_sensor_data_under_sanitizers(tmp_path, model):
     """NaN, Inf and huge inputs, random sequences, NULL and bad parameters, under ASan and UBSan."""
-    folder = GENERATED / model.split("_")[0]
+    key, motor_block = CONTROLLER_MODELS[model]
+    folder = GENERATED / key
     exe = tmp_path / f"rob_{model}"
     cmd = ["cc", *STRICT[:4], "-g", "-O1", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
-           f"-DFC={model}", f"-DFC_UPPER={model.upper()}", f"-DFMAX_BLOCK={CONTROLLER_MODELS[model]}",
+           f"-DFC={model}", f"-DFC_UPPER={model.upper()}", f"-DFMAX_BLOCK={motor_block}",
            f"-I{folder}", str(ROOT / "tests" / "c" / "fc_robustness.c"), str(folder / f"{model}.c"),
            str(folder / f"{model}_math.c"), "-lm", "-o", str(exe)]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
@@ -130,16 +129,13 @@ def _flights():
     return out
 
 
-@pytest.mark.parametrize("controller", ["tde", "pid"])
+@pytest.mark.parametrize("controller", LAWS)
 def test_double_c_backend_matches_the_simulation(controller):
-    """Every flight of `make sil`: the generated double C equals the CasADi rollout to 1e-9 relative
-    on every logged signal (up to ground contact, for the shutdowns that end on the ground)."""
+    """Every flight of `make sil`, every registered law: the generated double C equals the CasADi rollout to
+    1e-9 relative on every logged signal (up to ground contact, for the shutdowns that end on the ground)."""
     values = controller_values((controller,))[controller]
     for sc in _flights():
-        ra = fly(sc, controller, values, backend=CASADI)
-        a, b = until_ground_contact(ra, ra.log, fly(sc, controller, values, backend=backends.get("c")).log)
-        rel, worst = max_rel_diff(a, b)
-        assert rel <= 1e-9, f"{sc.name}: {ra.names[worst]} differs by {rel:.3g}"
+        c_matches_casadi(sc, controller, values)
 
 
 def test_double_c_backend_matches_on_the_euler_plant_and_literal_laws():
@@ -155,27 +151,11 @@ def test_double_c_backend_matches_on_the_euler_plant_and_literal_laws():
         assert rc.meta["switches"]["fntsm_tde.att_form"] == ("euler_axis" if variant == "literal" else "quaternion")
 
 
-def _close(a, b, abs_tol, rel_tol):
-    return abs(a - b) <= abs_tol + rel_tol * abs(a)
-
-
-@pytest.mark.parametrize("controller", ["tde", "pid"])
+@pytest.mark.parametrize("controller", LAWS)
 def test_float_backend_metrics_stay_within_tolerances(controller):
     values = controller_values((controller,))[controller]
     for sc in _flights():
-        md, mf = (flight_metrics(fly(sc, controller, values, backend=backends.get(b)), sc) for b in ("c", "c-float"))
-        for k in ("rmse_x", "rmse_y", "rmse_z"):
-            assert _close(md[k], mf[k], *FLOAT_TOL["position_rmse_m"]), (sc.name, k, md[k], mf[k])
-        for k in ("rmse_roll", "rmse_pitch", "rmse_yaw"):
-            assert _close(md[k], mf[k], *FLOAT_TOL["attitude_rmse_deg"]), (sc.name, k, md[k], mf[k])
-        if "descent" in md:
-            assert md["recovered"] == mf["recovered"], sc.name
-            assert abs(md["descent"] - mf["descent"]) <= FLOAT_TOL["descent_m"], sc.name
-            if md["recovered"]:
-                assert abs(md["recovery_s"] - mf["recovery_s"]) <= FLOAT_TOL["recovery_s"], sc.name
-        assert (md["track_loss_s"] is None) == (mf["track_loss_s"] is None), sc.name
-        if md["track_loss_s"] is not None:
-            assert abs(md["track_loss_s"] - mf["track_loss_s"]) <= FLOAT_TOL["track_loss_s"], sc.name
+        float_within_tolerance(sc, controller, values)
 
 
 # --- bad model input and interrupted runs --------------------------------------

@@ -4,7 +4,7 @@ Needs gcc-arm-none-eabi, libnewlib-arm-none-eabi and qemu-system-arm (and newlib
 build with the target's math library). Without them these tests are skipped with the apt-get line to
 run, except in CI (CI=true), where a missing tool is a failure.
 
-One PIL session (both controllers, the crash recovery and the spiral, a corrupted record, each run twice
+One PIL session (every registered law, the crash recovery and the spiral, a corrupted record, each run twice
 on the target) is shared by the tests; they check the arrays it returns, not only its report.
 """
 from __future__ import annotations
@@ -21,8 +21,9 @@ from mbd.app.pil import run as pil
 from mbd.codegen.firmware import cross
 from mbd.codegen.firmware import toolchain as tools
 from mbd.codegen.generate import committed
+from mbd.models.controllers import CONTROLLERS as REGISTERED
 
-CONTROLLERS = ("tde", "pid")
+CONTROLLERS = tuple(REGISTERED)          # every registered law runs on the target
 
 
 @pytest.fixture(scope="module")
@@ -152,10 +153,9 @@ def test_pil_within_float_tolerances_of_the_double_controller(session):
         t, h, ctrl = d["target"], d["host"]["double"], d["ctrl"]
         ok, _ = _within(t.y, h.y, fs=pil.TOL_DOUBLE_FS)
         assert ok.all(), (name, rec, [ctrl.outputs[j] for j in np.argwhere(~ok)[:3, 1]])
-        motors = [ctrl.outputs.index(f"cmd_F_{i}") for i in range(1, 5)]
+        motors = [ctrl.outputs.index(m) for m in ctrl.desc.motor_outputs]
         assert np.abs(t.y[:, motors] - h.y[:, motors]).max() <= pil.TOL_DOUBLE_MOTOR * ctrl.f_max
-        sp = [ctrl.outputs.index(s) for s in ("sp_phi", "sp_theta", "sp_psi")]
-        assert np.degrees(np.abs(t.y[:, sp].astype(np.float64) - h.y[:, sp]).max()) <= pil.TOL_DOUBLE_ANGLE_DEG
+        assert pil.setpoint_angle_deg(ctrl, t.y, h.y) <= pil.TOL_DOUBLE_ANGLE_DEG
         assert np.array_equal(t.status, h.status), (name, rec)
 
 

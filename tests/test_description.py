@@ -13,10 +13,15 @@ import pytest
 from mbd.app.pil.records import Controller
 from mbd.codegen.description import SystemDesc
 from mbd.codegen.fmu.build import build_fmus
-from mbd.codegen.generate import GENERATED, committed
+from mbd.codegen.generate import committed
 from mbd.core.errors import ModelError
+from mbd.core.paths import generated
+from mbd.models.controllers import CONTROLLERS
 from mbd.sim.flights import simulator
 from mbd.sim.rollout import CASADI
+
+GENERATED = generated()
+LAW = next(iter(CONTROLLERS))
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +32,7 @@ def desc() -> SystemDesc:
 def test_the_description_is_checked_against_its_hash(desc, tmp_path):
     data = json.loads((GENERATED / "description.json").read_text())
     assert data["description_hash"] == desc.hash
-    data["controllers"]["tde"]["schedule"]["every"] = [8, 4]        # a hand edit
+    data["controllers"][LAW]["schedule"]["every"][0] += 1        # a hand edit
     bad = tmp_path / "description.json"
     bad.write_text(json.dumps(data))
     with pytest.raises(ModelError, match="does not match its hash"):
@@ -79,8 +84,8 @@ def test_generated_c_has_the_descriptions_schedule_status_and_field_order(desc, 
 
 
 def test_fmu_model_descriptions_are_the_descriptions_tables(desc, tmp_path):
-    fmus = build_fmus(tmp_path, versions=(2,), prefixes=("tde", "truth"), echo=lambda *a: None)
-    for prefix in ("tde", "truth"):
+    fmus = build_fmus(tmp_path, versions=(2,), prefixes=(LAW, "truth"), echo=lambda *a: None)
+    for prefix in (LAW, "truth"):
         root = ET.fromstring(zipfile.ZipFile(fmus[(prefix, 2)]).read("modelDescription.xml"))
         got = [(v.get("name"), v.get("causality"), v.get("variability"), v.find("Real").get("unit"))
                for v in root.find("ModelVariables")]
@@ -102,7 +107,7 @@ def test_fmu_model_descriptions_are_the_descriptions_tables(desc, tmp_path):
 
 def test_the_pil_program_reads_its_interface_from_the_description(desc):
     tree = committed()
-    for name in ("tde", "pid"):
+    for name in CONTROLLERS:
         c = Controller.of(tree, name)
         d = desc.controller(name, "refined", "f32")
         assert c.inputs == [s.name for s in d.inputs] and c.outputs == [s.name for s in d.outputs]

@@ -22,8 +22,9 @@ from fmpy.validation import validate_fmu
 from helpers import max_rel_diff, until_ground_contact
 
 from mbd import backends
-from mbd.codegen.fmu.build import FMU_MODELS, SHELL_HEADERS, SHELL_SOURCES, build_fmus
+from mbd.codegen.fmu.build import SHELL_HEADERS, SHELL_SOURCES, build_fmus, fmu_models
 from mbd.codegen.generate import committed
+from mbd.models.controllers import CONTROLLERS
 from mbd.models.vehicle import truth_plant
 from mbd.sim.flights import simulator
 from mbd.sim.scenario import load_scenario
@@ -48,7 +49,7 @@ def fmus(tmp_path_factory):
 
 def test_six_fmus_are_built(fmus):
     assert sorted(p.name for p in fmus.values()) == sorted(
-        f"mbd_{k}_fmi{v}.fmu" for k in FMU_MODELS for v in (2, 3))
+        f"mbd_{k}_fmi{v}.fmu" for k in fmu_models() for v in (2, 3))
 
 
 def test_fmpy_validate_finds_no_problems(fmus):
@@ -116,7 +117,7 @@ def _flights():
 
 
 @pytest.mark.parametrize("version", [2, 3])
-@pytest.mark.parametrize("controller", ["tde", "pid"])
+@pytest.mark.parametrize("controller", tuple(CONTROLLERS))     # every registered law
 def test_cosimulation_reproduces_the_simulation(controller, version):
     """Our master with the two FMUs computes the SIL flights bit for bit (checked to 1e-9 relative;
     the 1 s shutdown up to its ground impact, where the controller refuses the accelerometer by design)."""

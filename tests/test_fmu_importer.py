@@ -22,6 +22,7 @@ from helpers import max_rel_diff, until_ground_contact
 from mbd import backends
 from mbd.codegen.fmu.build import build_fmus
 from mbd.codegen.generate import committed
+from mbd.models.controllers import CONTROLLERS
 from mbd.sim.flights import simulator
 from mbd.sim.rollout import CASADI
 from mbd.sim.scenario import load_scenario
@@ -40,7 +41,7 @@ def importer(tmp_path_factory):
     cc = shutil.which("cc") or shutil.which("gcc")
     subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", str(ROOT / "tests" / "c" / "fmi2_importer.c"),
                     "-ldl", "-o", str(exe)], check=True, capture_output=True, text=True)
-    fmus = build_fmus(tmp / "fmu", versions=(2,), prefixes=("tde", "pid", "truth"), echo=lambda *a: None)
+    fmus = build_fmus(tmp / "fmu", versions=(2,), echo=lambda *a: None)       # every registered law, the plant
     return exe, fmus, tmp
 
 
@@ -100,7 +101,7 @@ def _fly(importer, controller: str, sc, seconds=None):
     return sim, exo, p, x0, log
 
 
-@pytest.mark.parametrize("controller", ["tde", "pid"])
+@pytest.mark.parametrize("controller", tuple(CONTROLLERS))     # every registered law
 def test_an_importer_sharing_no_code_with_fmpy_flies_the_sil(importer, controller):
     """The crash recovery (motors off and on again) and the start of the spiral through dlopen and the FMI 2.0
     C API only: equal to the SIL to 1e-9 relative, as our fmpy-based master."""

@@ -22,7 +22,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = {"mbd": ROOT / "mbd", "mbd.models": ROOT / "models", "mbd.codegen": ROOT / "codegen"}
+PACKAGES = {"mbd": ROOT / "mbd", "mbd.models": ROOT / "models", "mbd.codegen": ROOT / "codegen",
+            "mbd.templates": ROOT / "templates"}
 # each layer and the layers it may import (besides itself)
 ALLOWED = {
     "mbd.core": set(),
@@ -52,7 +53,7 @@ def _modules() -> dict[str, Path]:
             rel = path.relative_to(folder).with_suffix("")
             parts = [p for p in rel.parts if p != "__init__"]
             name = ".".join([pkg, *parts])
-            if pkg == "mbd" and parts[:1] in (["models"], ["codegen"]):
+            if pkg == "mbd" and parts[:1] in (["models"], ["codegen"], ["templates"]):
                 continue
             mods[name] = path
     return mods

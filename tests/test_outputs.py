@@ -272,10 +272,10 @@ def test_cosim_swaps_summary_npz_ssp_and_ssp_json_as_a_whole(tmp_path, monkeypat
     out = ours(tmp_path / "cosim", "cosim")
     (out / "summary.json").write_text("old")
 
-    def flights(out, backend, echo, into):       # the flights part (tested elsewhere), fast
+    def flights(scenarios, controllers, out, backend, echo, into):   # the flights part (tested elsewhere), fast
         (into / "summary.json").write_text("new")
         return {"experiments": {"hover_gusts": {c: {"rmse_x": 0, "rmse_y": 0, "rmse_z": 0, "rmse_roll": 0}
-                                                for c in ("pid", "tde")}}, "meta": {}}
+                                                for c in controllers}}, "meta": {}}
     calls = []
 
     def interrupted(ssp, *a):

@@ -6,9 +6,11 @@ import sys
 import numpy as np
 import pytest
 
-from mbd.app.sil import PAPER_EXPERIMENTS, run_sil
+from mbd.app.sil import run_sil
 from mbd.app.writers.report import compare
+from mbd.models.controllers import CONTROLLERS
 from mbd.models.paper_results import HIGHER_IS_BETTER, NOT_RANKED, ROWS
+from mbd.sim.scenario import PAPER_EXPERIMENTS
 
 
 @pytest.fixture(scope="module")
@@ -20,8 +22,9 @@ def test_summary_has_every_experiment_and_controller(sil_out):
     out, doc = sil_out
     data = json.loads((out / "summary.json").read_text())
     for name in PAPER_EXPERIMENTS:
-        assert set(data["experiments"][name]) == {"pid", "tde"}
-    assert data["meta"]["variant"] == "refined"
+        assert set(data["experiments"][name]) == set(CONTROLLERS)
+    assert data["meta"]["variant"] == "refined" and data["meta"]["baseline"] == "pid"
+    assert data["meta"]["controllers"][0] == "pid"        # the baseline flies and reports first
 
 
 def test_table_has_a_row_for_each_paper_figure(sil_out):
@@ -32,10 +35,10 @@ def test_table_has_a_row_for_each_paper_figure(sil_out):
     for r in doc["table"]:   # each verdict follows from the two figures in its row
         a, b = r["ours_pid"], r["ours_tde"]
         if r["metric"] in NOT_RANKED:
-            assert r["proposed_better_ours"] == "-"
+            assert r["better_ours_tde"] == "-"
         elif isinstance(a, float) and isinstance(b, float) and a != b:
             better = b > a if r["metric"] in HIGHER_IS_BETTER else b < a
-            assert r["proposed_better_ours"] == ("yes" if better else "no"), r
+            assert r["better_ours_tde"] == ("yes" if better else "no"), r
     md = (out / "table.md").read_text()
     assert "HIL crash recovery (4.1.2)" in md and "Motor-off sweep" in md
 

@@ -1,6 +1,6 @@
 """`make cross`: the float flight controllers cross-compiled for a Cortex-M4F flight controller.
 
-Builds ``lib<prefix>.a`` of each float controller (generated/, ``tde_f32`` and ``pid_f32``) with
+Builds ``lib<prefix>.a`` of each float controller (generated/: ``<law>_f32`` of every registered law) with
 ``arm-none-eabi-gcc -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard`` through the generated
 Makefile (its strict warning set), into ``build/cross/`` with the header beside it, ready to drop into
 firmware. Reports, from the build itself:
@@ -25,9 +25,8 @@ from pathlib import Path
 from mbd.codegen.firmware.toolchain import TARGET_FLAGS, ToolMissing, compiler_version, require_cross, run  # noqa: F401
 from mbd.codegen.generate import Tree, committed
 from mbd.core.fsutil import output_dir
-from mbd.core.paths import ROOT, build_dir
+from mbd.core import paths
 
-BUILD = build_dir("cross")
 # -O2 as the generated Makefile; sections per function so that firmware links only what it calls
 CFLAGS = ("-O2", "-fno-math-errno", "-ffunction-sections", "-fdata-sections", "-fstack-usage", "-fcallgraph-info=su")
 FORBIDDEN = re.compile(r"^(__aeabi_d\w*|__aeabi_[fi]2d|__aeabi_l2d|__aeabi_ul2d|__(add|sub|mul|div|neg|extendsf|"
@@ -48,9 +47,10 @@ class CrossLib:
     obj_dir: Path      # objects, .su and .ci files
 
 
-def build_lib(prefix: str, out: Path = BUILD, tree: Tree | None = None) -> CrossLib:
+def build_lib(prefix: str, out: Path | None = None, tree: Tree | None = None) -> CrossLib:
     """Cross-compile one float controller with the generated Makefile (fresh objects every time)."""
     require_cross()
+    out = out if out is not None else paths.build_dir("cross")
     tree = tree or committed()
     folder = tree.desc.controllers[prefix].key
     out = Path(out).resolve()
@@ -176,8 +176,7 @@ def report_lib(cl: CrossLib) -> dict:
     entry = f"{cl.prefix}_tick"
     depth, path, external = deepest_path(entry, frames, edges)
     und = undefined_symbols(cl.lib)
-    return {"prefix": cl.prefix, "library": str(cl.lib.relative_to(ROOT)) if cl.lib.is_relative_to(ROOT)
-            else str(cl.lib), "header": cl.header.name, "size": size_table(cl.lib),
+    return {"prefix": cl.prefix, "library": paths.shown(cl.lib), "header": cl.header.name, "size": size_table(cl.lib),
             "stack": stack_table(cl.obj_dir),
             "tick_stack": {"entry": entry, "bytes": depth, "path": path, "outside": external},
             "attributes": build_attributes(cl.lib), "undefined": und, "forbidden": forbidden(und)}
@@ -210,17 +209,20 @@ def render(rep: dict) -> str:
     return "\n".join(L) + "\n"
 
 
-def run_cross(out: Path | str = BUILD, controllers=None, quiet: bool = False) -> dict:
-    """Build every float controller for the target; write and print the size and stack report. The
-    libraries, headers, objects and reports are built in a temporary folder and swapped in whole."""
-    out = Path(out)
+def run_cross(out: Path | str | None = None, controllers=None, quiet: bool = False) -> dict:
+    """Build the float controller of every registered law (or of ``controllers``) for the target; write and
+    print the size and stack report into ``out`` (default the project's ``build/cross``). The libraries,
+    headers, objects and reports are built in a temporary folder and swapped in whole."""
+    out = Path(out) if out is not None else paths.build_dir("cross")
     tree = committed()
+    prefixes = (float_controllers(tree) if controllers is None
+                else [tree.desc.controller(c, "refined", "f32").prefix for c in controllers])
     with output_dir(out, "cross") as tmp:
-        libs = [report_lib(build_lib(p, tmp, tree)) for p in (controllers or float_controllers(tree))]
+        libs = [report_lib(build_lib(p, tmp, tree)) for p in prefixes]
         final = out.resolve()
         for lib in libs:       # name the library where it will be, not where it was built
             name = Path(lib["library"]).name
-            lib["library"] = str((final / name).relative_to(ROOT)) if final.is_relative_to(ROOT) else str(final / name)
+            lib["library"] = paths.shown(final / name)
         rep = {"compiler": compiler_version(), "flags": list(TARGET_FLAGS) + list(CFLAGS), "libraries": libs}
         (tmp / "report.json").write_text(json.dumps(rep, indent=1) + "\n")
         text = render(rep)

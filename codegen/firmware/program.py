@@ -27,8 +27,9 @@ from mbd.codegen.firmware.toolchain import (
     run,
 )
 from mbd.codegen.generate import Tree
+from mbd.core.paths import package_dir
 
-TARGET_SRC = Path(__file__).resolve().parent
+TARGET_SRC = package_dir("mbd.codegen.firmware")    # the firmware's C sources and linker script (package data)
 STRICT = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion", "-Werror")
 
 # newlib float math compiled for the host (libm/math and libm/common, classic fdlibm code)

@@ -25,12 +25,11 @@ from mbd.codegen.description import ControllerDesc, PlantDesc
 from mbd.codegen.generate import Tree, committed
 from mbd.core import cbuild
 from mbd.core.fsutil import atomic_write_bytes, output_dir
-from mbd.core.paths import TEMPLATES, build_dir
+from mbd.core import paths
+from mbd.models.controllers import CONTROLLERS
 
-FMU_TEMPLATES = TEMPLATES / "fmu"
 FMI_HEADERS = Path(fmpy.__file__).parent / "c-code"
-OUT_DIR = build_dir("fmu")
-FMU_MODELS = ("tde", "pid", "truth")     # prefixes of the committed tree: controllers and the truth plant
+FMU_PLANTS = ("truth",)          # the plants made into FMUs (beside every registered law)
 HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
            3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
 BINARY_DIR = {2: fmpy.platform, 3: fmpy.platform_tuple}
@@ -40,9 +39,23 @@ SHELL_SOURCES = {2: ("fmi2_shell.c", "fmu_core.c"), 3: ("fmi3_shell.c", "fmu_cor
 SHELL_HEADERS = ("fmu_core.h", "fmu_model.h")
 
 
+def fmu_templates() -> Path:
+    return paths.templates() / "fmu"
+
+
+def out_dir() -> Path:
+    """Where `make fmu` writes: the project's ``build/fmu``."""
+    return paths.build_dir("fmu")
+
+
+def fmu_models(controllers=None) -> tuple[str, ...]:
+    """Prefixes of the committed tree made into FMUs: every registered law (or ``controllers``), the truth plant."""
+    return tuple(CONTROLLERS if controllers is None else controllers) + FMU_PLANTS
+
+
 @dataclass(frozen=True)
 class FmuSpec:
-    prefix: str       # model prefix in the tree: tde | pid | truth | tde_literal ...
+    prefix: str       # model prefix in the tree: a law (its name), a plant (truth), a variant (tde_literal) ...
     fmi_version: int  # 2 | 3
 
     @property
@@ -135,7 +148,7 @@ def _guid(model_hash: str) -> str:
 def render_fmu(spec: FmuSpec, tree: Tree, root: Path) -> None:
     """Write the unzipped FMU into ``root`` (modelDescription, sources, binary)."""
     desc = tree.desc.model(spec.prefix)
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(FMU_TEMPLATES)), undefined=jinja2.StrictUndefined,
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(fmu_templates())), undefined=jinja2.StrictUndefined,
                              keep_trailing_newline=True)
     kind = desc.kind
     folder = desc.key if kind == "controller" else "plant"
@@ -153,7 +166,7 @@ def render_fmu(spec: FmuSpec, tree: Tree, root: Path) -> None:
     (src / "model.c").write_text(env.get_template("model.c.j2").render(**ctx))
     (src / "config.h").write_text(env.get_template("config.h.j2").render(**ctx))
     for f in (*SHELL_SOURCES[spec.fmi_version], *SHELL_HEADERS):
-        shutil.copy(FMU_TEMPLATES / f, src)
+        shutil.copy(fmu_templates() / f, src)
     for h in HEADERS[spec.fmi_version]:
         shutil.copy(FMI_HEADERS / h, src)
     for f in (f"{api}.h", f"{api}.c", f"{api}_math.c"):
@@ -184,10 +197,12 @@ def zip_dir(root: Path, target: Path, include_binaries: bool = True) -> None:
     atomic_write_bytes(target, buf.getvalue())
 
 
-def write_fmus(folder: Path, versions=(2, 3), prefixes=FMU_MODELS, tree: Tree | None = None,
+def write_fmus(folder: Path, versions=(2, 3), prefixes=None, tree: Tree | None = None,
                echo=print) -> dict[tuple[str, int], Path]:
-    """FMUs of the models ``prefixes`` of a generated tree written into the existing ``folder``."""
+    """FMUs of the models ``prefixes`` (default :func:`fmu_models`) of a generated tree written into the
+    existing ``folder``."""
     tree = tree or committed()
+    prefixes = fmu_models() if prefixes is None else prefixes
     paths = {}
     for prefix in prefixes:
         for v in versions:
@@ -200,9 +215,11 @@ def write_fmus(folder: Path, versions=(2, 3), prefixes=FMU_MODELS, tree: Tree | 
     return paths
 
 
-def build_fmus(out: Path = OUT_DIR, versions=(2, 3), prefixes=FMU_MODELS, tree: Tree | None = None,
+def build_fmus(out: Path | None = None, versions=(2, 3), prefixes=None, tree: Tree | None = None,
                echo=print) -> dict[tuple[str, int], Path]:
-    """`make fmu`: the FMUs into ``out``, swapped in as a whole (mbd.core.fsutil)."""
+    """`make fmu`: the FMUs into ``out`` (default the project's ``build/fmu``), swapped in as a whole
+    (mbd.core.fsutil)."""
+    out = Path(out) if out is not None else out_dir()
     with output_dir(out, "fmu") as tmp:
         written = write_fmus(tmp, versions, prefixes, tree, echo)
     return {k: Path(out) / p.name for k, p in written.items()}

@@ -35,7 +35,7 @@ def _compile_times(plant: str, controller: str) -> tuple[float, float, Simulator
         return sim.backend.emit_s, sim.backend.compile_s, sim
 
 
-def step_costs(repeats: int = 5, n_steps: int = 20000, echo=print) -> dict:
+def step_costs(repeats: int = 5, n_steps: int = 20000, echo=print, controllers=None) -> dict:
     """ns per position and attitude step: generated C (host) beside CasADi called from Python."""
     import ctypes
 
@@ -49,18 +49,19 @@ def step_costs(repeats: int = 5, n_steps: int = 20000, echo=print) -> dict:
     echo(f"  per-step cost, medians of {repeats}: generated C on the host ({n_steps} steps in a C loop) "
          f"and CasADi from Python (one call per step)")
     echo(f"  {'controller':12s} {'loop':12s} {'C double':>10s} {'C float':>10s} {'CasADi/Python':>14s} {'ratio':>7s}")
-    for key in CONTROLLERS:
+    for key in controllers or CONTROLLERS:
         sim_blocks = {b.name: b for b in Simulator("truth", key).blocks}
+        n_loops = len(desc.controller(key).steps)
         res = {}
         for prefix in (key, f"{key}_f32"):
             fn = getattr(lib, f"mbd_bench_{prefix}")
             fn.argtypes = [ctypes.c_long, ctypes.POINTER(ctypes.c_double)]
             runs = []
             for _ in range(repeats):
-                ns = (ctypes.c_double * 2)()
+                ns = (ctypes.c_double * n_loops)()
                 fn(n_steps, ns)
                 runs.append(list(ns))
-            res[prefix] = [statistics.median(r[i] for r in runs) for i in range(2)]
+            res[prefix] = [statistics.median(r[i] for r in runs) for i in range(n_loops)]
         for i, st in enumerate(desc.controller(key).steps):
             blk = sim_blocks[st.block]
             x = ca.DM(blk.x0())
@@ -92,7 +93,7 @@ def _spread(rtfs) -> str:
 
 
 def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print, baseline: str | None = None,
-              extras: bool = True) -> dict:
+              extras: bool = True, controllers=None) -> dict:
     """Real-time factor of each experiment, median of ``repeats`` (spread: slowest and fastest repeat).
 
     ``baseline``: a git revision timed in the same run, one repeat here and one there in turn
@@ -100,7 +101,8 @@ def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print, bas
     if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
         raise ModelError(f"--repeats {repeats!r}: allowed an integer >= 1")
     flights_of = {sc.name: sc for sc in load_scenarios(scenarios)}     # every input checked before any work
-    values = controller_values(tuple(CONTROLLERS))
+    controllers = tuple(controllers or CONTROLLERS)
+    values = controller_values(controllers)
     out: dict = {"repeats": repeats, "experiments": {}, "compile": {}}
     base = None
     if baseline is not None:
@@ -111,7 +113,7 @@ def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print, bas
          + (f"; baseline {base.sha[:12]} timed in turn" if base else ""))
     try:
         sims = {}
-        for ctrl in CONTROLLERS:
+        for ctrl in controllers:
             emit_s, cc_s, sim = _compile_times(plant, ctrl)
             sims[ctrl] = sim
             out["compile"][ctrl] = {"emit_s": emit_s, "compile_s": cc_s}
@@ -152,38 +154,42 @@ def run_bench(scenarios, repeats: int = 5, plant: str = "truth", echo=print, bas
         if base:
             base.close()
     if extras:
-        out["cosim"] = cosim_speed(echo=echo)
-        out["steps"] = step_costs(repeats, echo=echo)
-        out["hil"] = hil_speed(echo=echo)
+        out["cosim"] = cosim_speed(echo=echo, controllers=controllers)
+        out["steps"] = step_costs(repeats, echo=echo, controllers=controllers)
+        out["hil"] = hil_speed(echo=echo, controllers=controllers)
     return out
 
 
-def hil_speed(scenario: str = "hover_gusts", seconds: float = 2.0, repeats: int = 3, echo=print) -> dict | None:
+def hil_speed(scenario: str = "hover_gusts", seconds: float = 2.0, repeats: int = 3, echo=print,
+              controllers=None) -> dict | None:
     """Real-time factor of the HIL closed loop (firmware on QEMU, lockstep over MAVLink 2), medians of
     ``repeats`` flights of the first ``seconds`` of ``scenario``; None without the PIL toolchain."""
     from mbd.app.hil.lockstep import fly
-    from mbd.app.hil.run import BUILD, HilRun, shortened
+    from mbd.app.hil.run import HilRun, shortened
+    from mbd.core.paths import build_dir
     from mbd.codegen.firmware.hil.build import build
     from mbd.codegen.firmware.toolchain import ToolMissing
     from mbd.codegen.generate import committed
 
     sc = shortened(load_scenario(scenario), seconds)
-    values = controller_values(tuple(CONTROLLERS))
+    controllers = tuple(controllers or CONTROLLERS)
+    values = controller_values(controllers)
     tree = committed()
+    hil_build = build_dir("hil")
     echo("")
     try:
-        progs = {c: build(tree, tree.desc.controller(c, "refined", "f32").prefix, BUILD) for c in CONTROLLERS}
+        progs = {c: build(tree, tree.desc.controller(c, "refined", "f32").prefix, hil_build) for c in controllers}
     except ToolMissing as e:
         echo(f"  HIL: skipped ({e})")
         return None
     echo(f"  HIL closed loop (firmware on QEMU netduinoplus2, MAVLink 2 lockstep) of {scenario}, first {seconds:g} s, "
          f"medians of {repeats} (spread):")
     out = {}
-    for ctrl in CONTROLLERS:
+    for ctrl in controllers:
         rtfs, steps = [], []
         for _ in range(repeats):
-            run = HilRun(sc, ctrl, values[ctrl], None, progs[ctrl], BUILD / "bench", None, None)
-            f = fly(progs[ctrl], run, BUILD / "bench" / ctrl)
+            run = HilRun(sc, ctrl, values[ctrl], None, progs[ctrl], hil_build / "bench", None, None)
+            f = fly(progs[ctrl], run, hil_build / "bench" / ctrl)
             rtfs.append(seconds / f.wall_s)
             steps.append(1e3 * f.wall_s / f.steps)
         med = statistics.median(rtfs)
@@ -196,14 +202,15 @@ def hil_speed(scenario: str = "hover_gusts", seconds: float = 2.0, repeats: int 
     return out
 
 
-def cosim_speed(scenario: str = "hover_gusts", repeats: int = 3, echo=print) -> dict:
+def cosim_speed(scenario: str = "hover_gusts", repeats: int = 3, echo=print, controllers=None) -> dict:
     """Wall time and real-time factor of the co-simulated experiment (FMUs, our master) beside the SIL."""
     sc = load_scenario(scenario)
-    values = controller_values(tuple(CONTROLLERS))
+    controllers = tuple(controllers or CONTROLLERS)
+    values = controller_values(controllers)
     out = {}
     echo("")
     echo(f"  co-simulation of {scenario} ({sc.duration_s:g} s), medians of {repeats}:")
-    for ctrl in CONTROLLERS:
+    for ctrl in controllers:
         row = {}
         for backend in ("casadi", "fmi2", "fmi3"):
             sim = Simulator(plant="truth", controller=ctrl, backend=backends.get(backend))

@@ -13,12 +13,14 @@ controller_values, flight_values; before them ``mbd.sim.flights``: controller_va
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 from mbd.core.errors import ModelError
-from mbd.core.paths import BUILD, ROOT
+from mbd.core import paths
+from mbd.core.paths import SOURCE_ROOT as ROOT      # the toolchain's own checkout (git)
 
 # Runs under the baseline's code: imports resolve to the checkout given as argv[1], never to this tree.
 WORKER = r'''
@@ -81,7 +83,7 @@ def checkout(rev: str) -> tuple[str, Path]:
     except (subprocess.CalledProcessError, OSError):
         raise ModelError(f"--baseline {rev}: not a commit of this repository (allowed: a git revision, "
                          f"e.g. a commit hash, a tag or HEAD~3)") from None
-    path = BUILD / "bench" / sha[:12]
+    path = paths.build_dir("bench", sha[:12])
     if not (path / "mbd" / "sim" / "flights.py").exists():
         path.parent.mkdir(parents=True, exist_ok=True)
         res = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "--force", str(path), sha],
@@ -100,8 +102,9 @@ class Baseline:
 
     def __init__(self, rev: str):
         self.sha, self.path = checkout(rev)
+        env = {k: v for k, v in os.environ.items() if k != paths.ENV}    # the checkout is its own project
         self.proc = subprocess.Popen([sys.executable, "-c", WORKER, str(self.path)], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, text=True, cwd=self.path)
+                                     stdout=subprocess.PIPE, text=True, cwd=self.path, env=env)
         if json.loads(self._line()).get("ready") is not True:
             raise RuntimeError("baseline worker did not start")
 

@@ -1,15 +1,21 @@
 """Command line: `mbd <command>`, one module per command (mbd.app.commands) assembled here, and the one
-way every command fails: bad input is one line and exit code 2, an interruption exit code 130."""
+way every command fails: bad input is one line and exit code 2, an interruption exit code 130.
+
+Every command but `init` takes ``--project DIR`` (mbd.core.paths): it is read before the parser is made,
+so that the help of ``--controller`` and ``--scenario`` lists that project's laws and scenarios."""
 from __future__ import annotations
 
 import argparse
 import signal
 import sys
 
-from mbd.app.commands import bench, campaign, codegen, cosim, cross, fmu, hil, pil, scenarios, sil, tune
+from mbd.app.commands import bench, campaign, codegen, cosim, cross, fmu, hil, init, pil, scenarios, sil, tune
+from mbd.core import paths
 from mbd.core.errors import ModelError, shown
 
-COMMANDS = (sil, campaign, tune, bench, codegen, fmu, cosim, cross, pil, hil, scenarios)
+COMMANDS = (init, sil, campaign, tune, bench, codegen, fmu, cosim, cross, pil, hil, scenarios)
+PROJECT_HELP = ("the project: a folder whose pyproject.toml has a [tool.mbd] table (default: the nearest one from "
+                "the current folder up; without one, the current folder with the toolchain's defaults)")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -29,11 +35,29 @@ def parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="mbd", description="Model-based design toolchain for multirotor control")
     sub = ap.add_subparsers(dest="cmd", required=True)
     for command in COMMANDS:
-        command.add(sub)
+        p = command.add(sub)
+        if command is not init:
+            p.add_argument("--project", default=None, metavar="DIR", help=PROJECT_HELP)
     return ap
 
 
+def _project(argv) -> None:
+    """``--project DIR`` (or ``--project=DIR``) of the command line, set before the parser is made."""
+    argv = list(argv)
+    for i, a in enumerate(argv):
+        if a == "--project" and i + 1 < len(argv):
+            paths.set_project(argv[i + 1])
+        elif a.startswith("--project="):
+            paths.set_project(a.split("=", 1)[1])
+
+
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        _project(argv)
+    except ModelError as exc:
+        print(f"error: {shown(exc)}", file=sys.stderr)
+        return 2
     args = parser().parse_args(argv)
     if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
         signal.signal(signal.SIGTERM, _terminate)

@@ -24,7 +24,8 @@ from mbd.core.paths import results_dir
 from mbd.sim.flights import FlightRun
 from mbd.sim.metrics import flight_metrics
 from mbd.sim.result import SimResult
-from mbd.sim.scenario import load_scenario
+from mbd.models.controllers import run_order
+from mbd.sim.scenario import experiments, load_scenario
 from mbd.sim.values import controller_values
 
 
@@ -33,19 +34,26 @@ def ssp_flight(sc, ctrl: str, values: dict) -> FlightRun:
     return FlightRun(sc, ctrl, values)
 
 
-def run_cosim(out: Path = results_dir("cosim"), fmi_version: int = 2, ssp_scenario: str = "hover_gusts",
-              echo=print) -> dict:
-    """`make cosim`: every experiment with controller and plant FMUs, plus the SSP run of one. Summary,
-    NPZ, plots, SSP files and ssp.json are written into one temporary folder swapped in whole."""
+def run_cosim(out: Path | None = None, fmi_version: int = 2, ssp_scenario: str | None = None,
+              echo=print, scenarios=None, controllers=None) -> dict:
+    """`make cosim`: every experiment (default the project's) of every law (default every registered one) with
+    controller and plant FMUs, plus the SSP run of one (default the first experiment). Summary, NPZ, plots,
+    SSP files and ssp.json are written into one temporary folder (default the project's results/cosim)
+    swapped in whole."""
+    out = Path(out) if out is not None else results_dir("cosim")
+    scenarios = experiments() if scenarios is None else tuple(scenarios)
+    ssp_scenario = ssp_scenario or scenarios[0]
+    controllers = run_order(controllers)
     echo(f"co-simulation: controller FMU + plant FMU (FMI {fmi_version}.0), our master, 0.5 ms steps")
     sc = load_scenario(ssp_scenario)
     with output_dir(out, "cosim") as tmp, tempfile.TemporaryDirectory(prefix="mbd-cosim-fmu-") as fmu_dir:
-        doc = run_sil(out=out, backend=backends.get(f"fmi{fmi_version}"), echo=echo, into=tmp)
+        doc = run_sil(scenarios, controllers, out=out, backend=backends.get(f"fmi{fmi_version}"), echo=echo,
+                      into=tmp)
         echo(f"\nSSP ({ssp_scenario}, fmpy.ssp, FMI 2.0): Jacobi master")
         desc = committed().desc
-        values = controller_values(("pid", "tde"))
+        values = controller_values(controllers)
         rows = {}
-        for ctrl in ("pid", "tde"):
+        for ctrl in controllers:
             plant = desc.plant("truth")
             lp = desc.loop(plant.prefix, desc.controller(ctrl).prefix)
             paths = write_fmus(Path(fmu_dir), versions=(2,), prefixes=(lp.controller, plant.prefix),
@@ -58,7 +66,8 @@ def run_cosim(out: Path = results_dir("cosim"), fmi_version: int = 2, ssp_scenar
             t, log, wall = run_ssp(ssp, lp, plant, exo, params, x0)
             m_ssp = flight_metrics(SimResult(t, log, lp.layout.log.names, lp.layout.log.units, np.zeros(0), wall),
                                    sc)
-            m_sil = doc["experiments"][ssp_scenario][ctrl]
+            m_sil = doc["experiments"].get(ssp_scenario, {}).get(ctrl) or flight_metrics(
+                FlightRun(sc, ctrl, values[ctrl], backend=backends.get(f"fmi{fmi_version}")).result(), sc)
             rows[ctrl] = {"ssp": m_ssp, "master": m_sil, "ssp_wall_s": wall}
             echo(f"  {ctrl}: RMSE x/y/z master {m_sil['rmse_x']:.4f}/{m_sil['rmse_y']:.4f}/{m_sil['rmse_z']:.4f} m, "
                  f"SSP {m_ssp['rmse_x']:.4f}/{m_ssp['rmse_y']:.4f}/{m_ssp['rmse_z']:.4f} m; roll RMSE "

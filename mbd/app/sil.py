@@ -1,4 +1,5 @@
-"""`make sil`: the paper's experiments flown by both controllers, table beside the paper's."""
+"""`make sil`: the project's experiments (the paper's, by default) flown by every registered law, the table
+of every law against the project's baseline beside the paper's figures."""
 from __future__ import annotations
 
 import sys
@@ -11,11 +12,11 @@ from mbd.app.writers.npz import LogSpec, record
 from mbd.app.writers.ulog import write_flight_ulog
 from mbd.core.fsutil import discard, swap_in, temp_dir_beside
 from mbd.core.paths import results_dir
-from mbd.models.controllers import CONTROLLERS
+from mbd.models.controllers import CONTROLLERS, baseline, run_order
 from mbd.sim.backend import BackendKind
 from mbd.sim.flights import FlightRun, check_setups, simulator
 from mbd.sim.rollout import CASADI
-from mbd.sim.scenario import PAPER_EXPERIMENTS, load_scenarios
+from mbd.sim.scenario import PAPER_EXPERIMENTS, experiments, load_scenarios  # noqa: F401 (re-exported)
 from mbd.sim.values import controller_values
 
 
@@ -100,11 +101,13 @@ def _log_specs(flights, controllers, plant, backend, values, log_rate_hz, log_si
     return specs
 
 
-def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="truth", variant="refined",
-            seed=None, out: Path = results_dir("sil"), overrides=None, make_plots=True,
+def run_sil(scenarios=None, controllers=None, plant="truth", variant="refined",
+            seed=None, out: Path | None = None, overrides=None, make_plots=True,
             echo=print, backend: BackendKind = CASADI, nominal_file: Path | None = None, into: Path | None = None,
             ulog: bool = False, log_rate_hz: float | None = None, log_signals: tuple[str, ...] | None = None) -> dict:
-    """Fly ``scenarios`` with ``controllers``; ``overrides``: ``key=value`` text by qualified key;
+    """Fly ``scenarios`` (default: the project's experiments) with ``controllers`` (default: every registered
+    law; flown and reported baseline first) into ``out`` (default the project's ``results/sil``);
+    ``overrides``: ``key=value`` text by qualified key;
     ``ulog``: also write each flight as ``ulog/<flight>.ulg`` (mbd.app.writers.ulog); ``log_rate_hz``,
     ``log_signals``: what the NPZ files keep, over each scenario's ``[log]`` (mbd.app.writers.npz).
     Each flight streams: its log goes to disk chunk by chunk, memory stays bounded whatever its length.
@@ -112,9 +115,10 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
     Every input is checked before the first flight; the output folder is swapped in whole (or, with
     ``into``, written into that folder, which the caller swaps). ``meta.complete`` is false when a
     flight went non-finite (listed in ``meta.non_finite``): the command then exits non-zero."""
-    out = Path(out)
-    values = controller_values(controllers, variant, nominal_file, overrides)
-    flights = load_scenarios(scenarios)
+    out = Path(out) if out is not None else results_dir("sil")
+    values = controller_values(run_order(controllers), variant, nominal_file, overrides)
+    controllers = tuple(values)
+    flights = load_scenarios(experiments() if scenarios is None else scenarios)
     check_setups(flights, values)
     specs = _log_specs(flights, controllers, plant, backend, values, log_rate_hz, log_signals)
     tmp = into if into is not None else temp_dir_beside(out, "sil")
@@ -122,6 +126,7 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
     run = _Run(tmp, values, plant, backend, seed, variant, specs, ulog, echo)
     summary: dict = {}
     models: dict = {}
+    drawn: dict = {}
     try:
         for sc in flights:
             summary[sc.name], models[sc.name], runs_for_plot = {}, {}, {}
@@ -129,15 +134,13 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
                 summary[sc.name][ctrl], runs_for_plot[ctrl], meta = run.scenario(sc, ctrl)
                 models[sc.name][ctrl] = meta["model"] | {"switches": meta["switches"]}
             if make_plots:
-                if sc.sweep_values:
-                    plots.sweep_figure(sc, runs_for_plot, tmp / "plots" / f"{sc.name}.png")
-                else:
-                    plots.experiment_figures(sc, runs_for_plot, tmp / "plots", attitude=sc.name != "hover_gusts")
+                drawn.update(_plots(sc, runs_for_plot, tmp / "plots"))
         meta = {"plant": plant, "variant": variant, "seed": seed, "backend": backend.name,
                 "controllers": list(controllers), "labels": {c: CONTROLLERS[c].label for c in controllers},
+                "baseline": baseline(),
                 "overrides": dict(overrides or {}), "nominal_file": str(nominal_file) if nominal_file else None,
                 "wall_s": time.perf_counter() - t_start, "rollout_s": run.timing,
-                "complete": not run.non_finite, "non_finite": run.non_finite}
+                "complete": not run.non_finite, "non_finite": run.non_finite, "plots": drawn}
         doc, table, sweep = _write_tables(tmp, meta, summary, models)
         if into is None:
             swap_in(tmp, out)
@@ -154,11 +157,21 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
     return doc
 
 
+def _plots(sc, runs: dict, folder: Path) -> dict[str, list[str]]:
+    """The figures of one experiment: file name -> the laws it draws."""
+    if sc.sweep_values:
+        plots.sweep_figure(sc, runs, folder / f"{sc.name}.png")
+        return {f"{sc.name}.png": list(runs)}
+    files = plots.experiment_figures(sc, runs, folder, attitude=sc.name != "hover_gusts")
+    return {p.name: [c for c in runs if p.stem == f"{sc.name}_{c}_law"] or list(runs) for p in files}
+
+
 def _write_tables(tmp: Path, meta: dict, summary: dict, models: dict) -> tuple[dict, str, str]:
     """summary.json and table.md: (the summary document, the comparison table, the sweep table)."""
-    rows = report.table_rows(summary)
-    table = report.markdown_table(rows)
-    sweep = report.sweep_table(summary)
+    laws, base = meta["controllers"], meta["baseline"]
+    rows = report.table_rows(summary, laws, base)
+    table = report.markdown_table(rows, laws, base)
+    sweep = report.sweep_table(summary, laws)
     doc = {"meta": meta, "experiments": summary, "models": models, "table": rows}
     (tmp / "summary.json").write_text(dumps(doc))
     md = [f"# SIL results ({meta['plant']} plant, {meta['variant']} laws, {meta['backend']} backend)", "", table, ""]

@@ -1,4 +1,4 @@
-"""`make tune`: both controllers tuned by one optimiser, one cost, one budget.
+"""`make tune`: every registered law (or those of --controller) tuned by one optimiser, one cost, one budget.
 
 The optimiser is CMA-ES (the ``cma`` package, seeded) in the normalised gain
 space: every parameter of kind ``gain`` is searched over the interval and
@@ -7,7 +7,7 @@ bounds), limits are not tuned; it starts from the committed gains with a step
 of 0.15 of each interval and the same population and budget for both
 controllers. The cost is the same function of the same tuning flights
 (models/tuning.py: TUNING_FLIGHTS, nominal and mismatched vehicles, never the
-reported experiments) for both controllers:
+reported experiments) for every law:
 
     sum over flights of  |RMSE position| [m] + 0.01 * mean RMSE attitude [deg]
                        + 1.0 * mean motor-command increment [N]
@@ -24,9 +24,10 @@ import time
 
 import numpy as np
 
+from mbd.core import paths
 from mbd.core.errors import ModelError
 from mbd.core.paramfile import read_toml, write_params
-from mbd.models.controllers import CONTROLLERS
+from mbd.models.controllers import CONTROLLERS, run_order
 from mbd.models.parameters import gain_table, gains_file, load_gains
 from mbd.models.tuning import BUDGET_EVALS, POPULATION, TUNING_FLIGHTS
 from mbd.sim.flights import FlightRun
@@ -128,10 +129,18 @@ def optimise(controller: str, evals: int = BUDGET_EVALS, seed: int = 0, echo=pri
     return _from_unit(space, best_u), start_cost, best_c
 
 
-def run_tune(controllers=("pid", "tde"), evals=None, seed=0, write=True, echo=print) -> dict:
+def run_tune(controllers=None, evals=None, seed=0, write=True, echo=print) -> dict:
+    """Tune ``controllers`` (default: every registered law) and rewrite their gains files (with ``write``:
+    only files inside the project; a law installed as a package keeps its own)."""
     evals = BUDGET_EVALS if evals is None else evals
     if isinstance(evals, bool) or not isinstance(evals, int) or evals < 2:
         raise ModelError(f"--evals {evals!r}: allowed an integer >= 2 (the start and at least one candidate)")
+    controllers = run_order(controllers)
+    for ctrl in controllers if write else ():
+        f = gains_file(ctrl).resolve()
+        if not f.is_relative_to(paths.root()):
+            raise ModelError(f"--controller {ctrl}: its gains file {f} is not in the project {paths.root()} "
+                             f"(allowed: --dry-run, or a law whose gains file the project holds)")
     out = {}
     for ctrl in controllers:
         t0 = time.perf_counter()

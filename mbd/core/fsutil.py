@@ -6,8 +6,8 @@ build cache):
 - **Only our own folders are replaced.** Every folder this tool makes holds a marker file
   (``.mbd-output``, naming the kind of output). ``--out`` may point at nothing, at an empty folder
   or at a folder with the marker of the same kind; anything else (a folder of the user's, a regular
-  file, a symbolic link, ``.``, ``..``, the repository root, ``$HOME``, a folder that contains one of
-  them) is refused with a one-line ModelError before any work starts. Inside the repository's
+  file, a symbolic link, ``.``, ``..``, the project's root, ``$HOME``, a folder that contains one of
+  them) is refused with a one-line ModelError before any work starts. Inside the project's
   ``build/`` (the tool's own, removed by ``make clean``) folders from before the markers are replaced.
 - **Old or new at every instant, even under SIGKILL.** The new output is written into a hidden
   sibling ``.<name>.tmp-<pid>-<random>`` (same file system) and swapped in with one
@@ -45,7 +45,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from mbd.core.errors import ModelError
-from mbd.core.paths import BUILD, ROOT
+from mbd.core import paths
 
 try:                    # POSIX; without it leftovers are recognised by their dead PID alone
     import fcntl
@@ -136,7 +136,7 @@ def marker_text(kind: str) -> str:
 
 
 def _protected() -> list[Path]:
-    out = [Path("/"), Path.cwd().resolve(), ROOT]
+    out = [Path("/"), Path.cwd().resolve(), paths.root()]
     try:
         out.append(Path.home().resolve())
     except (KeyError, RuntimeError):   # no home directory known
@@ -153,7 +153,7 @@ def check_out(out: Path, kind: str) -> Path:
     target = absolute.parent.resolve() / absolute.name
     for p in _protected():
         if p == target or p.is_relative_to(target):
-            what = {Path("/"): "the file-system root", ROOT: "the repository root",
+            what = {Path("/"): "the file-system root", paths.root(): "the project's root",
                     Path.cwd().resolve(): "the current folder"}.get(p, "the home folder")
             raise ModelError(f"--out {text!r}: refusing to replace {target}: it is or contains {what} "
                              f"(allowed: a new folder, or one made by mbd)")
@@ -170,9 +170,9 @@ def check_out(out: Path, kind: str) -> Path:
             empty = not any(os.scandir(target))
         except OSError as exc:
             raise ModelError(f"--out {text!r}: cannot read it ({exc.strerror})") from None
-        # the repository's build/ is the tool's own (ignored by git, removed by `make clean`): its folders
+        # the project's build/ is the tool's own (ignored by git, removed by `make clean`): its folders
         # from before the markers are replaced; anywhere else a folder without the marker is the user's
-        if not empty and not target.is_relative_to(BUILD):
+        if not empty and not target.is_relative_to(paths.project().build):
             raise ModelError(f"--out {text!r}: exists and was not made by mbd (no {MARKER} marker); refusing to "
                              f"replace it (allowed: a new or empty folder, or one made by mbd; an output of an "
                              f"mbd older than the markers has to be removed once by hand)")

@@ -9,13 +9,14 @@ switch set per process (campaign workers share them too).
 """
 from __future__ import annotations
 
-from functools import lru_cache
 from typing import Iterable, Mapping
 
 import numpy as np
 
+from mbd.core import paths
 from mbd.core.errors import ModelError
 from mbd.core.paramset import NOMINAL, TRUTH, mismatch, section
+from mbd.models.controllers import baseline
 from mbd.models.parameters import space
 from mbd.sim.backend import BackendKind
 from mbd.sim.result import SimResult
@@ -26,14 +27,16 @@ from mbd.sim.simulator import Simulator
 from mbd.sim.values import flight_values
 
 
-@lru_cache(maxsize=None)
+@paths.per_project
 def _simulator(plant: str, controller: str, backend: BackendKind, switches: tuple) -> Simulator:
     return Simulator(plant, controller, dict(switches), backend=backend)
 
 
-def simulator(plant: str = "truth", controller: str = "tde", backend: BackendKind = CASADI,
+def simulator(plant: str = "truth", controller: str | None = None, backend: BackendKind = CASADI,
               values: Mapping[str, float] | None = None) -> Simulator:
-    """One compiled simulator per (plant, controller, backend, switch set of ``values``), built on first use."""
+    """One compiled simulator per (project, plant, controller (default the baseline), backend, switch set of
+    ``values``), built on first use."""
+    controller = controller or baseline()
     sp = space(controller)
     sw = tuple(sorted((k, int(v)) for k, v in (values or {}).items()
                       if k in sp.table and sp.table[k].kind == "switch"))

@@ -3,10 +3,10 @@
 Definitions (also in the README):
 
 - RMSE per axis over the scenario's metrics window: position against the
-  reference [m]; roll and pitch against the position loop's attitude
-  set-point, yaw against the reference yaw (wrapped) [deg]; thrust axis: the
-  angle between the body z axis and the set-point's (``sp_q``; from the
-  Euler set-point where a log has none) [deg], which yaw does not enter.
+  reference [m]; roll and pitch against the law's attitude set-point (its
+  ZYX angles: mbd.sim.views.setpoint_euler), yaw against the reference yaw
+  (wrapped) [deg]; thrust axis: the angle between the body z axis and the
+  set-point's (``sp_q``) [deg], which yaw does not enter.
 - Fault metrics (scenarios with ``metrics.fault_metrics``), t_f = first motor
   shutdown, t_on = motors back on:
   descent = z(t_f) - min z after t_f [m]; peak downward speed = max -v_z
@@ -40,45 +40,18 @@ import numpy as np
 
 from mbd.sim.result import SimResult
 from mbd.sim.scenario import Scenario, reference
+from mbd.sim.views import Columns, motor_commands, setpoint_euler, true_euler
 
-
-def true_euler(res: SimResult) -> np.ndarray:
-    """(n, 3) true roll, pitch, yaw [rad] from the logged plant state."""
-    if res.has("q_w"):
-        w, x, y, z = (res[f"q_{c}"] for c in "wxyz")
-        phi = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-        theta = np.arcsin(np.clip(2 * (w * y - z * x), -1, 1))
-        psi = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-        return np.column_stack([phi, theta, psi])
-    return np.column_stack([res["phi"], res["theta"], np.arctan2(np.sin(res["psi"]), np.cos(res["psi"]))])
-
+__all__ = ["FlightMetrics", "flight_metrics", "thrust_axis_error", "true_euler"]
 
 
 def thrust_axis_error(c) -> np.ndarray:
     """Angle [rad] between the true body z axis and the attitude set-point's, per sample."""
     w, x, y, z = (c[f"q_{k}"] for k in "wxyz")
     zb = np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
-    if c.has("sp_q_w"):
-        w, x, y, z = (c[f"sp_q_{k}"] for k in "wxyz")
-        zd = np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
-    else:
-        f, t, p = c["sp_phi"], c["sp_theta"], c["sp_psi"]
-        zd = np.column_stack([np.cos(f) * np.sin(t) * np.cos(p) + np.sin(f) * np.sin(p),
-                              np.cos(f) * np.sin(t) * np.sin(p) - np.sin(f) * np.cos(p), np.cos(f) * np.cos(t)])
+    w, x, y, z = (c[f"sp_q_{k}"] for k in "wxyz")
+    zd = np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
     return np.arctan2(np.linalg.norm(np.cross(zb, zd), axis=1), np.sum(zb * zd, axis=1))
-
-
-class _Columns:
-    """A chunk's named columns (the SimResult interface that true_euler reads)."""
-
-    def __init__(self, names, log):
-        self._i, self.log = {n: k for k, n in enumerate(names)}, log
-
-    def __getitem__(self, name):
-        return self.log[:, self._i[name]]
-
-    def has(self, name):
-        return name in self._i
 
 
 _PENDING = object()
@@ -129,14 +102,15 @@ class FlightMetrics:
     def add(self, t: np.ndarray, log: np.ndarray) -> None:
         if not len(t):
             return
-        c = _Columns(self.names, log)
+        c = Columns(self.names, log)
         ref = reference(self.sc, t)
         pos = np.column_stack([c[f"p_{a}"] for a in "xyz"])
         vel = np.column_stack([c[f"v_{a}"] for a in "xyz"])
         eul = true_euler(c)
         err = pos - ref["pos"]
         win = (t >= self.lo) & (t <= self.hi)
-        att_err = eul - np.column_stack([c["sp_phi"], c["sp_theta"], ref["psi"]])
+        sp = setpoint_euler(c)
+        att_err = eul - np.column_stack([sp[:, 0], sp[:, 1], ref["psi"]])
         att_err[:, 2] = np.arctan2(np.sin(att_err[:, 2]), np.cos(att_err[:, 2]))
         self.sq[:3] += np.sum(err[win] ** 2, axis=0)
         self.sq[3:6] += np.sum(att_err[win] ** 2, axis=0)
@@ -159,7 +133,7 @@ class FlightMetrics:
             lost = np.nonzero(np.linalg.norm(err[:, :2], axis=1) > self.loss)[0]
             if lost.size:
                 self.track_loss_s = float(t[lost[0]])
-        cmds = np.column_stack([c[f"cmd_F_{i}"] for i in range(1, 5)])
+        cmds = motor_commands(c)
         d = np.diff(cmds if self.cmd_last is None else np.vstack([self.cmd_last, cmds]), axis=0)
         self.cmd_sum += float(np.sum(np.abs(d)))
         self.cmd_n += d.size

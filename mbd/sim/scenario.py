@@ -1,6 +1,7 @@
 """Scenarios as data files: what a flight is, checked against what is physical.
 
-A scenario file (TOML, models/scenarios/) says where the flight starts, what
+A scenario file (TOML: the built-in ones in models/scenarios/, a project's in its
+``[tool.mbd] scenarios`` folder, which win by name) says where the flight starts, what
 the reference is, which gusts, faults, payload events and sensor errors act,
 and which metrics window applies. ``mbd.sim.signals`` turns it and a seed
 into rows of exogenous inputs per plant tick, so a run is a pure function of
@@ -11,13 +12,13 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import mbd.models
+from mbd.core import paths
 from mbd.core.errors import ModelError, shown
 from mbd.core.paramfile import read_toml
 from mbd.core.paramset import TRUTH, ParamSpace, section
@@ -25,7 +26,7 @@ from mbd.models.common import ACC_RANGE_M_S2, POS_RANGE_M, VEL_RANGE_M_S
 from mbd.models.parameters import load_vehicle
 from mbd.models.vehicle import VEHICLE, VEHICLE_PARAMS
 
-SCENARIO_DIR = Path(mbd.models.__file__).resolve().parent / "scenarios"
+SCENARIO_DIR = Path(mbd.models.__file__).resolve().parent / "scenarios"   # the built-in ones (package data)
 
 # Schema: key -> (type, validator description, check)
 _NUM = (int, float)
@@ -42,7 +43,8 @@ REF_LIMITS = {"pos": POS_RANGE_M, "vel": VEL_RANGE_M_S, "acc": ACC_RANGE_M_S2}
 _TRUTH_SPACE = ParamSpace.of(VEHICLE_PARAMS, (), ())
 MIN_WINDOW_S = 0.01        # at least a few logged samples (the log runs at 400 Hz)
 NAME_RE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_@.-]{0,63}")
-# the paper's experiments (design page section 7), flown by `make sil`
+# the paper's experiments (design page section 7), flown by `make sil` (a project's default, unless its
+# [tool.mbd] experiments names others)
 PAPER_EXPERIMENTS = ("hover_gusts", "crash_recovery", "spiral", "motor_off_sweep")
 SIGNAL_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
 NAME_ALLOWED = ("1-64 letters, digits and _ @ . -, not starting with . or - "
@@ -301,7 +303,7 @@ def _check_reference(sc: Scenario, where: str) -> None:
                                         f"(allowed: at most {lim:g} {unit}, the controllers' input range)")
 
 
-@lru_cache(maxsize=1)
+@paths.per_project
 def _vehicle() -> tuple:
     return tuple(sorted(load_vehicle().items()))
 
@@ -324,10 +326,12 @@ def check_mass(sc: Scenario, m_kg: float, where: str) -> None:
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """A scenario by name (models/scenarios/<name>.toml) or by the path of a .toml file."""
+    """A scenario by name (the project's scenarios folder, then the built-in models/scenarios/) or by the
+    path of a .toml file."""
     text = str(name_or_path)
-    known = list_scenarios()
-    path = SCENARIO_DIR / f"{text}.toml" if text in known else Path(text)
+    files = scenario_files()
+    known = sorted(files)
+    path = files[text] if text in files else Path(text)
     if text not in known and (not path.suffix or not path.exists()):
         raise ModelError(f"scenario '{shown(text)}' not found (known: {', '.join(known)}; "
                          f"or the path of a .toml file)")
@@ -349,8 +353,19 @@ def load_scenarios(names) -> list[Scenario]:
     return out
 
 
+def scenario_files() -> dict[str, Path]:
+    """Every scenario file by name: the built-in ones, then the project's (which win by name)."""
+    folders = [SCENARIO_DIR] + ([paths.project().scenarios] if paths.project().scenarios else [])
+    return {p.stem: p for d in folders for p in sorted(d.glob("*.toml"))}
+
+
 def list_scenarios() -> list[str]:
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+    return sorted(scenario_files())
+
+
+def experiments() -> tuple[str, ...]:
+    """What `mbd sil` flies by default: the project's ``[tool.mbd] experiments``, else the paper's."""
+    return paths.project().experiments or PAPER_EXPERIMENTS
 
 
 # --- signals ---------------------------------------------------------------

@@ -18,7 +18,7 @@ import numpy as np
 from mbd.core.compose import ClosedLoop, compose
 from mbd.core.errors import ModelError
 from mbd.core.paramset import TRUTH, section, switches_of, vector
-from mbd.models.controllers import CONTROLLERS, TICK_S
+from mbd.models.controllers import CONTROLLERS, TICK_S, baseline
 from mbd.models.parameters import space
 from mbd.models.vehicle import PLANTS
 from mbd.sim.backend import BackendKind
@@ -27,13 +27,14 @@ from mbd.sim.rollout import CASADI
 
 
 class Simulator:
-    """A compiled closed loop of one plant kind and one controller kind with fixed switches.
+    """A compiled closed loop of one plant kind and one registered law (default the baseline) with fixed switches.
 
     ``switches``: ``block.name`` -> value (name or index); the rest at their defaults (refined).
     """
 
-    def __init__(self, plant: str = "truth", controller: str = "tde", switches: Mapping | None = None,
+    def __init__(self, plant: str = "truth", controller: str | None = None, switches: Mapping | None = None,
                  backend: BackendKind = CASADI, chunk_s: float = 5.0):
+        controller = controller or baseline()
         if plant not in PLANTS:
             raise ModelError(f"unknown plant '{plant}' (allowed: {', '.join(PLANTS)})")
         if controller not in CONTROLLERS:

@@ -48,12 +48,13 @@ def apply_overrides(values: dict[str, dict[str, float]], assignments: Mapping[st
 def controller_values(controllers: Iterable[str], variant: str = "refined", nominal_file=None,
                       overrides: Mapping[str, str] | None = None, where: str = "--set") -> dict[str, dict[str, float]]:
     """The run's layers of every controller: files, variant, then ``overrides`` (``--set``, named ``where``)."""
+    controllers = tuple(controllers)
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise unknown_key("--controller", c, CONTROLLERS)
     vehicle = load_vehicle()
     nominal = load_nominal(nominal_file, vehicle)
     out = {c: default_values(c, variant, vehicle, nominal) for c in controllers}
-    for c in out:
-        if c not in CONTROLLERS:
-            raise unknown_key("--controller", c, CONTROLLERS)
     apply_overrides(out, overrides or {}, where)
     return out
 

@@ -28,8 +28,9 @@ from mbd.codegen.firmware.program import NEWLIB_HOST_FLAGS, TARGET_SRC, newlib_h
 from mbd.codegen.firmware.toolchain import TARGET_FLAGS, compiler_version, require, run
 from mbd.codegen.generate import Tree
 from mbd.core.cbuild import DEFAULT_CFLAGS
+from mbd.core.paths import package_dir
 
-HIL_SRC = Path(__file__).resolve().parent
+HIL_SRC = package_dir("mbd.codegen.firmware.hil")   # the HIL firmware's C sources (package data)
 FIRMWARE_SRC = ("usart.c", "hil_link.c", "hil_main.c")
 SHARED_SRC = ("startup.c", "semihost.c", "counter.c")
 HOST_CFLAGS = tuple(f for f in DEFAULT_CFLAGS if f != "-shared")   # as the simulator's host library: same bits

@@ -14,7 +14,8 @@ import time
 from pathlib import Path
 
 from mbd.app.campaign import store
-from mbd.app.campaign.engine import RESULTS, central_rows, dask_client, fly_batches
+from mbd.app.campaign.engine import central_rows, dask_client, fly_batches
+from mbd.core.paths import results_dir
 from mbd.app.campaign.fingerprint import campaign_key, fingerprint
 from mbd.app.campaign.worker import warm_up
 from mbd.app.writers.jsonio import write_json
@@ -89,7 +90,7 @@ def run_campaign_bench(name_or_path="default", workers=(1, 2), repeats: int = 3,
             echo(f"  {n} workers / {base}: {med[n] / med[base]:.2f}x (medians), {max(rates[n]) / max(rates[base]):.2f}x "
                  f"(best of each); workers busy {100 * statistics.median(shares[n]):.0f} % vs "
                  f"{100 * statistics.median(shares[base]):.0f} % of their wall time (less: the cores were shared)")
-    path = Path(out) if out else RESULTS / f"bench_{c.name}.json"
+    path = Path(out) if out else results_dir("campaign", f"bench_{c.name}.json")
     write_json(path, doc)
     echo(f"wrote {path}")
     return doc

@@ -32,10 +32,10 @@ from mbd.app.campaign.fingerprint import campaign_key, fingerprint
 from mbd.app.campaign.worker import BatchJob, compile_models, run_batch, warm_up
 from mbd.app.writers.jsonio import write_json
 from mbd.core.errors import ModelError
+from mbd.core import paths
 from mbd.core.paths import results_dir
 from mbd.sim.campaign import Campaign, design, fly_draw, load_campaign
 
-RESULTS = results_dir("campaign")
 
 
 class Progress:
@@ -102,6 +102,8 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, echo=p
         # array afresh (about a fifth of a flight's time in page faults): keep freed memory instead.
         env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
         env.update(MALLOC_TRIM_THRESHOLD_=str(1 << 28), MALLOC_MMAP_THRESHOLD_=str(1 << 25))
+        if paths.project().file is not None:      # the workers fly the laws of this run's project
+            env[paths.ENV] = str(paths.root())
         with dask.config.set({"distributed.nanny.pre-spawn-environ": env}):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                                    silence_logs=logging.ERROR)
@@ -196,7 +198,7 @@ def prepare_campaign(c: Campaign, out: Path | None):
     u = design(c)
     central = central_rows(c)
     schema = store.schema_of(central, c.dists)
-    out = Path(out) if out else RESULTS / c.name
+    out = Path(out) if out else results_dir("campaign", c.name)
     rows_dir = store.prepare(out, key)
     write_json(out / "campaign.json", {"key": key, "name": c.name, "title": c.title, "file": c.where,
                                        "data": c.raw, "content": c.content(), "fingerprint": fp,
@@ -206,10 +208,10 @@ def prepare_campaign(c: Campaign, out: Path | None):
 
 def run_campaign(name_or_path=None, out: Path | None = None, scheduler: str | None = None,
                  workers: int | None = None, draws: int | None = None, echo=print, make_report: bool = True,
-                 make_plots: bool = True, on_batch=None, campaign: Campaign | None = None) -> dict:
+                 make_plots: bool = True, on_batch=None, campaign: Campaign | None = None, controllers=None) -> dict:
     """Fly a campaign (resuming what is done) and write its report; returns the run's facts."""
     t_start = time.perf_counter()
-    c = campaign or load_campaign(name_or_path, draws)
+    c = campaign or load_campaign(name_or_path, draws, controllers)
     fp, key, u, central, schema, out, rows_dir, compile_s = prepare_campaign(c, out)
     batches = c.batches()
     done = store.done_batches(rows_dir, key)

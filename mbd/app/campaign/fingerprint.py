@@ -20,6 +20,7 @@ import mbd.core
 import mbd.models
 import mbd.sim
 from mbd.codegen.generate import committed
+from mbd.core import paths
 from mbd.models.parameters import space
 from mbd.sim.campaign import Campaign
 
@@ -45,8 +46,8 @@ def model_hashes(c: Campaign) -> dict[str, str]:
 
 
 def code_hash() -> str:
-    """Hash of the sources that turn values into rows (mbd.sim, mbd.models, mbd.core) and the versions
-    of the libraries that draw the noise and the design or build the rollout."""
+    """Hash of the sources that turn values into rows (mbd.sim, mbd.models, mbd.core, the project's law
+    files) and the versions of the libraries that draw the noise and the design or build the rollout."""
     import casadi
     import scipy
     h = hashlib.sha256()
@@ -54,6 +55,9 @@ def code_hash() -> str:
         folder = Path(pkg.__file__).parent
         for path in sorted(folder.rglob("*.py")):
             h.update(str(path.relative_to(folder)).encode() + b"\0" + path.read_bytes())
+    for entry in paths.project().models:
+        if entry.endswith(".py"):
+            h.update(Path(entry).name.encode() + b"\0" + Path(entry).read_bytes())
     h.update(f"{np.__version__} {scipy.__version__} {casadi.__version__}".encode())
     return h.hexdigest()[:16]
 

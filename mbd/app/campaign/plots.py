@@ -12,17 +12,17 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mbd.app.campaign.frame import Frame  # noqa: E402
+from mbd.app.writers.plots import law_color  # noqa: E402
 from mbd.models.controllers import CONTROLLERS  # noqa: E402
-
-COLORS = {"pid": "tab:orange", "tde": "tab:blue"}
 
 
 def _color(ctrl: str, i: int) -> str:
-    return COLORS.get(ctrl, f"C{i + 2}")
+    """The law's colour of every plot (mbd.app.writers.plots)."""
+    return law_color(ctrl)
 
 
 def _label(ctrl: str) -> str:
-    return getattr(CONTROLLERS[ctrl], "label", ctrl)
+    return CONTROLLERS[ctrl].label if ctrl in CONTROLLERS else ctrl
 
 
 def _save(fig, path: Path) -> Path:

@@ -161,7 +161,7 @@ def _pct(x: float) -> str:
 
 
 def _label(ctrl: str) -> str:
-    return getattr(CONTROLLERS[ctrl], "label", ctrl)
+    return CONTROLLERS[ctrl].label if ctrl in CONTROLLERS else ctrl
 
 
 def _p(p: float) -> str:

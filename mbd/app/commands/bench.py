@@ -1,13 +1,15 @@
 """`mbd bench`: the simulator's speed (medians over repeats), optionally beside an older revision."""
 from __future__ import annotations
 
-from mbd.app.commands.common import int_in, scenario_names
+from mbd.app.commands.common import add_controller, controllers, int_in, scenario_names
 
 
 def add(sub):
     p = sub.add_parser("bench", help="benchmark the simulator (medians over repeats)")
     p.add_argument("--repeats", type=int_in(1, 1000), default=5)
-    p.add_argument("--scenario", default="paper")
+    p.add_argument("--scenario", default=None,
+                   help="default: the project's experiments; 'paper', or a comma list of names or .toml paths")
+    add_controller(p, "time")
     p.add_argument("--baseline", default=None, metavar="REV",
                    help="also time the same flights on git revision REV (checked out once into build/bench/), "
                         "one repeat here and one there in turn, and print the ratio")
@@ -18,5 +20,6 @@ def add(sub):
 
 def run(args) -> int:
     from mbd.app.bench import run_bench
-    run_bench(scenario_names(args.scenario), args.repeats, baseline=args.baseline, extras=not args.sil_only)
+    run_bench(scenario_names(args.scenario), args.repeats, baseline=args.baseline, extras=not args.sil_only,
+              controllers=controllers(args.controller))
     return 0

@@ -5,22 +5,50 @@ import argparse
 import math
 import sys
 
-from mbd.core.errors import ModelError
-from mbd.models.controllers import CONTROLLERS
+from mbd.core.errors import ModelError, shown
+from mbd.models.controllers import CONTROLLERS, run_order
+
+ALL = "all"
+
+
+def registered() -> str:
+    """The registered laws for a help text (the error, when the project's laws cannot be loaded)."""
+    try:
+        return ", ".join(CONTROLLERS)
+    except ModelError as exc:
+        return f"none: {shown(exc)}"
+
+
+def add_controller(p, what: str = "fly") -> None:
+    """``--controller`` of a command that flies or builds: a registered law, a comma list, or all."""
+    p.add_argument("--controller", default=ALL, metavar="NAME[,NAME...]",
+                   help=f"the laws to {what}: a comma list of registered laws ({registered()}) or {ALL} "
+                        f"(default; the baseline first)")
 
 
 def controllers(s: str) -> tuple[str, ...]:
-    """``--controller``: a name, a comma list, or ``both`` (every controller), PID first."""
-    names = list(CONTROLLERS) if s == "both" else [c.strip() for c in s.split(",")]
+    """``--controller``: a name, a comma list, or ``all`` (every registered law; ``both`` is the same);
+    in run order: the project's baseline first, then registration order."""
+    if s in (ALL, "both"):
+        return run_order()
+    names = [c.strip() for c in s.split(",")]
     for n in names:
         if n not in CONTROLLERS:
-            raise ModelError(f"--controller {n!r}: allowed {', '.join(CONTROLLERS)} or both")
-    return tuple(sorted(names, key=lambda n: list(CONTROLLERS).index(n) * -1))  # pid first
+            raise ModelError(f"--controller {shown(n)!r}: allowed {', '.join(CONTROLLERS)} or {ALL}")
+    return run_order(names)
 
 
-def scenario_names(text: str) -> tuple[str, ...]:
-    """``--scenario``: ``paper`` (the paper's experiments) or a comma list of names or .toml paths."""
-    from mbd.sim.scenario import PAPER_EXPERIMENTS
+def chosen(s: str) -> tuple[str, ...] | None:
+    """``--controller`` of a command whose default covers every law in its own order: None for all."""
+    return None if s in (ALL, "both") else controllers(s)
+
+
+def scenario_names(text: str | None) -> tuple[str, ...] | None:
+    """``--scenario``: none (the project's experiments), ``paper`` (the paper's experiments) or a comma list
+    of names or .toml paths."""
+    from mbd.sim.scenario import PAPER_EXPERIMENTS, experiments
+    if text is None:
+        return experiments()
     return PAPER_EXPERIMENTS if text == "paper" else tuple(text.split(","))
 
 

@@ -4,10 +4,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from mbd.app.commands.common import SEED, controllers
+from mbd.app.commands.common import SEED, add_controller, controllers
 from mbd.core.paths import results_dir
-
-OUT = str(results_dir("hil"))
 
 
 def add(sub):
@@ -18,7 +16,7 @@ def add(sub):
                                    "built with the target's libm, and what injected link faults did.")
     p.add_argument("--scenario", default=",".join(("hover_gusts", "crash_recovery")),
                    help="comma list of scenario names (default hover_gusts,crash_recovery)")
-    p.add_argument("--controller", default="both", help="tde, pid or both (default both)")
+    add_controller(p)
     p.add_argument("--seed", type=SEED, default=None, help="override every scenario's seed (0 .. 2^32-1)")
     p.add_argument("--seconds", type=float, default=None, help="fly only the first SECONDS of each scenario")
     p.add_argument("--faults", default=None, metavar="KIND=RATE,...",
@@ -26,7 +24,7 @@ def add(sub):
                         "duplicate, garbage (bytes after a frame), all; rates in [0, 1]; delay_max=STEPS; "
                         "outage=T0:T1 (sensor messages dropped, the clock kept)")
     p.add_argument("--fault-seed", type=SEED, default=0, help="seed of the fault draws (default 0)")
-    p.add_argument("--out", default=OUT, help=f"output folder (default {OUT})")
+    p.add_argument("--out", default=None, help="output folder (default: the project's results/hil)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.set_defaults(run=run)
     return p
@@ -39,7 +37,8 @@ def run(args) -> int:
     faults = LinkFaults.parse(args.faults, args.fault_seed)
     names = tuple(s for s in args.scenario.split(",") if s)
     try:
-        run_hil(names, controllers(args.controller), args.seed, Path(args.out), faults, args.seconds,
+        run_hil(names, controllers(args.controller), args.seed, Path(args.out) if args.out else results_dir("hil"),
+                faults, args.seconds,
                 not args.no_plots, echo=lambda *a: print(*a, flush=True))   # minutes per flight: show each
     except RuntimeError as exc:   # a tool missing (ToolMissing: exit 2, as make pil) or a check failed
         print(f"mbd hil: {exc}", file=sys.stderr)

@@ -4,25 +4,32 @@ from __future__ import annotations
 from pathlib import Path
 
 from mbd import backends
-from mbd.app.commands.common import SEED, controllers, incomplete, positive, scenario_names
+from mbd.app.commands.common import SEED, add_controller, controllers, incomplete, positive, scenario_names
 from mbd.core.errors import ModelError
 from mbd.core.paramset import parse_assignments
 from mbd.core.paths import results_dir
 from mbd.models.variants import VARIANT_DOCS, VARIANTS
 from mbd.models.vehicle import PLANTS
 
-OUT = str(results_dir("sil"))
+
+def scenario_help() -> str:
+    from mbd.sim.scenario import PAPER_EXPERIMENTS, list_scenarios
+    try:
+        known = ", ".join(list_scenarios())
+    except ModelError as exc:
+        known = str(exc)
+    return ("default: the project's experiments ([tool.mbd] experiments, else the paper's); 'paper' (the paper's "
+            "experiments: " + ", ".join(PAPER_EXPERIMENTS) + "), a comma list of names (" + known +
+            ") or a .toml path")
 
 
 def add(sub):
-    from mbd.sim.scenario import PAPER_EXPERIMENTS, list_scenarios
     p = sub.add_parser("sil", help="fly scenarios in the compiled SIL simulator",
-                       description="Fly scenarios with one or both controllers; print our figures beside the "
-                                   "paper's; write summary.json, table.md, time series (NPZ) and plots (PNG).")
-    p.add_argument("--scenario", default="paper",
-                   help="'paper' (the paper's experiments: " + ", ".join(PAPER_EXPERIMENTS) +
-                        "), a comma list of names (" + ", ".join(list_scenarios()) + ") or a .toml path")
-    p.add_argument("--controller", default="both", help="tde, pid or both (default both)")
+                       description="Fly scenarios with every registered law (or those of --controller); print "
+                                   "every law against the project's baseline beside the paper's figures; write "
+                                   "summary.json, table.md, time series (NPZ) and plots (PNG).")
+    p.add_argument("--scenario", default=None, help=scenario_help())
+    add_controller(p)
     p.add_argument("--plant", default="truth", choices=list(PLANTS),
                    help="truth: full rigid body (default); euler: the paper's design model")
     p.add_argument("--variant", default="refined", choices=list(VARIANTS),
@@ -30,7 +37,7 @@ def add(sub):
     p.add_argument("--seed", type=SEED, default=None, help="override every scenario's seed (0 .. 2^32-1)")
     p.add_argument("--backend", default="casadi", choices=list(backends.names()),
                    help="; ".join(f"{k.name}: {k.doc}" for k in backends.BACKENDS.values()))
-    p.add_argument("--out", default=OUT, help=f"output folder (default {OUT})")
+    p.add_argument("--out", default=None, help="output folder (default: the project's results/sil)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="set one parameter by its qualified key: a controller's gain, limit or switch "
                         "(fpid_tde.m_bar=0.4, fntsm_tde.att_form=euler_vector), the truth plant's value "
@@ -61,19 +68,21 @@ def run(args) -> int:
     if args.campaign or args.draw is not None:
         return refly(args)
     from mbd.app.sil import run_sil
+    out = Path(args.out) if args.out else results_dir("sil")
     doc = run_sil(scenario_names(args.scenario), controllers(args.controller), args.plant, args.variant, args.seed,
-                  Path(args.out), parse_assignments(args.set), not args.no_plots, backend=backends.get(args.backend),
+                  out, parse_assignments(args.set), not args.no_plots, backend=backends.get(args.backend),
                   nominal_file=Path(args.nominal) if args.nominal else None, ulog=args.ulog,
                   log_rate_hz=args.log_rate,
                   log_signals=tuple(args.log_signals.split(",")) if args.log_signals is not None else None)
-    return incomplete(doc, args.out)
+    return incomplete(doc, out)
 
 
 def refly(args) -> int:
     """`mbd sil --campaign RESULTS --draw K --scenario S`: one draw of a campaign again, with full logs."""
     from mbd.app.campaign.refly import run_refly
-    if not args.campaign or args.draw is None or args.scenario == "paper" or "," in args.scenario:
+    if not args.campaign or args.draw is None or args.scenario in (None, "paper") or "," in args.scenario:
         raise ModelError("--campaign RESULTS --draw K --scenario S: all three, one scenario")
-    out = None if args.out == OUT else Path(args.out)
+    out = None if args.out is None else Path(args.out)
     return run_refly(Path(args.campaign), args.draw, args.scenario,
-                     None if args.controller == "both" else controllers(args.controller), out, not args.no_plots)
+                     None if args.controller in ("all", "both") else controllers(args.controller), out,
+                     not args.no_plots)

@@ -1,12 +1,12 @@
-"""`mbd tune`: both controllers tuned with the same optimiser and budget."""
+"""`mbd tune`: every registered law (or those of --controller) tuned with the same optimiser and budget."""
 from __future__ import annotations
 
-from mbd.app.commands.common import SEED, controllers, int_in
+from mbd.app.commands.common import SEED, add_controller, controllers, int_in
 
 
 def add(sub):
-    p = sub.add_parser("tune", help="tune both controllers with the same optimiser and budget")
-    p.add_argument("--controller", default="both")
+    p = sub.add_parser("tune", help="tune the laws with the same optimiser and budget; rewrites their gains files")
+    add_controller(p, "tune")
     p.add_argument("--evals", type=int_in(2, 10**6, "the start and at least one candidate"),
                    default=None, help="evaluations per controller (default: the committed budget)")
     p.add_argument("--seed", type=SEED, default=0)

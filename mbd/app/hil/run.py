@@ -32,13 +32,12 @@ from mbd.core.errors import ModelError, unknown_key
 from mbd.core.fsutil import check_out, discard, swap_in, temp_dir_beside
 from mbd.core.paths import build_dir as build_folder
 from mbd.core.paths import results_dir
-from mbd.models.controllers import CONTROLLERS
+from mbd.models.controllers import CONTROLLERS, run_order
 from mbd.sim.flights import FlightRun
 from mbd.sim.scenario import Scenario, list_scenarios, load_scenario
 from mbd.sim.values import controller_values
 
 SCENARIOS = ("hover_gusts", "crash_recovery")
-BUILD = build_folder("hil")
 
 
 class HilRun(FlightRun):
@@ -167,11 +166,15 @@ def failures(d: dict) -> list[str]:
     return bad
 
 
-def run_hil(scenarios=SCENARIOS, controllers=("tde", "pid"), seed: int | None = None, out: Path = results_dir("hil"),
+def run_hil(scenarios=SCENARIOS, controllers=None, seed: int | None = None, out: Path | None = None,
             faults: LinkFaults = LinkFaults(), seconds: float | None = None, make_plots: bool = True,
-            build_dir: Path = BUILD, echo=print) -> dict:
+            build_dir: Path | None = None, echo=print) -> dict:
+    """Fly ``scenarios`` with the firmware of every registered law (or ``controllers``, baseline first) into
+    ``out`` (default the project's ``results/hil``), building into ``build_dir`` (its ``build/hil``)."""
+    controllers = run_order(controllers)
     flights = [shortened(sc, seconds) for sc in check_args(scenarios, controllers, seconds)]
-    out = Path(out)
+    out = Path(out) if out is not None else results_dir("hil")
+    build_dir = build_dir if build_dir is not None else build_folder("hil")
     check_out(out, "hil")
     require()
     values = controller_values(controllers)

@@ -60,9 +60,10 @@ def compare(y: np.ndarray, ref: np.ndarray, names: list[str], rel=None, fs=None,
 
 
 def kinds_of(ticks: np.ndarray, sch: Schedule) -> dict:
-    """Masks of ``ticks`` (counted from the start) by the loops due on them."""
+    """Masks of ``ticks`` (counted from the start) by the loops due on them: the fastest loop ("attitude"),
+    the slowest ("position"), both, none (a law of one rate has attitude ticks only)."""
     att = ticks % sch.every_of(sch.fastest) == 0
-    pos = ticks % sch.every_of(sch.slowest) == 0
+    pos = (ticks % sch.every_of(sch.slowest) == 0) if sch.slowest != sch.fastest else np.zeros(ticks.shape, bool)
     return {"idle": ~att & ~pos, "attitude": att & ~pos, "position": pos & ~att, "both": att & pos}
 
 
@@ -77,8 +78,9 @@ def count_stats(count: np.ndarray, ctrl: Controller) -> dict:
     st = {}
     for kind, m in kinds.items():
         c = count[m]
-        st[kind] = {"ticks": int(m.sum()), "min": int(c.min()), "median": float(np.median(c)), "max": int(c.max()),
-                    "max_at_tick": int(np.flatnonzero(m)[np.argmax(c)])}
+        st[kind] = ({"ticks": int(m.sum()), "min": int(c.min()), "median": float(np.median(c)), "max": int(c.max()),
+                     "max_at_tick": int(np.flatnonzero(m)[np.argmax(c)])} if m.any() else
+                    {"ticks": 0, "min": 0, "median": 0.0, "max": 0, "max_at_tick": -1})
     idle = st["idle"]["median"]
     worst = int(count.max())
     return {
@@ -116,7 +118,7 @@ def safety(o: Output, rec: Record, ctrl: Controller) -> dict:
     bad = must_refuse(rec.inputs, ctrl)
     refused = (o.status & ctrl.input_invalid) != 0
     held = np.all(o.y[1:][bad[1:]].view("<u4") == o.y[:-1][bad[1:]].view("<u4"))
-    motors = o.y[:, [ctrl.outputs.index(f"cmd_F_{i}") for i in range(1, 5)]]
+    motors = o.y[:, [ctrl.outputs.index(m) for m in ctrl.desc.motor_outputs]]
     return {"invalid_ticks": int(bad.sum()), "refused_exactly_there": bool(np.array_equal(refused, bad)),
             "outputs_held": bool(held), "all_finite": bool(np.isfinite(o.y).all()),
             "motors_in_range": bool(((motors >= 0) & (motors <= ctrl.f_max)).all()),

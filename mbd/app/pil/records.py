@@ -24,7 +24,7 @@ from mbd.sim.values import controller_values
 class Controller:
     """A float controller of a generated tree as the PIL sees it (all from the description)."""
 
-    name: str            # tde, pid
+    name: str            # the law (a registered name)
     prefix: str          # tde_f32
     desc: ControllerDesc
     inputs: list[str]

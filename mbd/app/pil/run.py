@@ -30,7 +30,8 @@ run checks that 100 NOPs count 100 and every record is run twice and must count 
 A corrupted record (NaN, +-Inf, +-1e30, out-of-range and extreme in-range values at chosen ticks) is
 run on target and host: same outputs and status, inputs refused and outputs held.
 
-Writes build/pil/REPORT.md and build/pil/report.json and prints the report.
+Every registered law is run (``--controller`` chooses). Writes build/pil/REPORT.md and build/pil/report.json
+of the project and prints the report.
 """
 from __future__ import annotations
 
@@ -47,10 +48,11 @@ from mbd.codegen.firmware.program import NEWLIB_HOST_FLAGS, build_host, build_ta
 from mbd.codegen.firmware.replay import run_host, run_target
 from mbd.codegen.firmware.toolchain import QEMU, QEMU_ARGS, ToolMissing, compiler_version, require, run
 from mbd.codegen.generate import committed
+from mbd.core import paths
 from mbd.core.fsutil import atomic_write_text
-from mbd.core.paths import ROOT, build_dir
+from mbd.models.controllers import CONTROLLERS
+from mbd.sim.views import Columns, setpoint_euler
 
-BUILD = build_dir("pil")
 # scenario, seconds replayed from t = 0 (the controller state must be the one of the flight)
 RECORDS = (("crash_recovery", 15.0), ("spiral", 20.0))
 CORRUPT_BASE = ("crash_recovery", 8.0)
@@ -62,11 +64,13 @@ TOL_DOUBLE_MOTOR = 1e-3   # double controller: motor commands, of F_max (6.45 mN
 TOL_DOUBLE_ANGLE_DEG = 0.1  # double controller: attitude set-points (tests/test_codegen.py FLOAT_TOL, attitude)
 
 
-def session(out: Path | str = BUILD, controllers=("tde", "pid"), records=RECORDS, repeat: bool = True,
+def session(out: Path | str | None = None, controllers=None, records=RECORDS, repeat: bool = True,
             log=print) -> dict:
-    """Build, run and compare everything; returns {'report': ..., 'data': ...} (data: arrays)."""
+    """Build, run and compare everything for ``controllers`` (default: every registered law, in registration
+    order) into ``out`` (default the project's ``build/pil``); returns {'report': ..., 'data': ...}."""
     require()
-    out = Path(out).resolve()
+    controllers = tuple(CONTROLLERS) if controllers is None else tuple(controllers)
+    out = Path(out if out is not None else paths.build_dir("pil")).resolve()
     out.mkdir(parents=True, exist_ok=True)
     try:
         newlib = newlib_host(out)
@@ -88,7 +92,7 @@ def session(out: Path | str = BUILD, controllers=("tde", "pid"), records=RECORDS
         if newlib is not None:
             hosts["newlib"] = build_host(tree, ctrl.prefix, "newlib", out, newlib)
         log(f"pil: {ctrl.prefix}: built target and host programs in {time.perf_counter() - t0:.1f} s")
-        crep = {"prefix": ctrl.prefix, "elf": str(elf.relative_to(ROOT)) if elf.is_relative_to(ROOT) else str(elf),
+        crep = {"prefix": ctrl.prefix, "elf": paths.shown(elf),
                 "symbols": elf_symbols(elf), "attitude_loop": ctrl.attitude, "position_loop": ctrl.position,
                 "records": {}}
         for rec in _records(ctrl, records):
@@ -155,9 +159,7 @@ def _record_report(ctrl: Controller, rec: Record, tgt, again, profiled, host: di
     r["vs_double"] = compare(tgt.y, host["double"].y, ctrl.outputs, fs=TOL_DOUBLE_FS,
                              motor_fs=TOL_DOUBLE_MOTOR * ctrl.f_max)
     r["vs_double"]["status_equal"] = bool(np.array_equal(tgt.status, host["double"].status))
-    sp = [ctrl.outputs.index(s) for s in ("sp_phi", "sp_theta", "sp_psi")]
-    r["vs_double"]["max_setpoint_angle_deg"] = float(np.degrees(np.max(np.abs(
-        tgt.y[:, sp].astype(np.float64) - host["double"].y[:, sp].astype(np.float64)))))
+    r["vs_double"]["max_setpoint_angle_deg"] = setpoint_angle_deg(ctrl, tgt.y, host["double"].y)
     if not rec.corrupted:
         # the simulator's own per-tick record, replayed on the host: must be reproduced exactly
         r["host_replays_sim_record"] = bool(np.array_equal(host["glibc"].y.view("<u4"), rec.sim_y.view("<u4"))
@@ -168,11 +170,23 @@ def _record_report(ctrl: Controller, rec: Record, tgt, again, profiled, host: di
     return r
 
 
-def run_pil(out: Path | str = BUILD, controllers=("tde", "pid"), quiet: bool = False) -> dict:
-    """Everything of `make pil`; writes and prints the report. Raises when a check fails."""
+def setpoint_angle_deg(ctrl: Controller, y: np.ndarray, ref: np.ndarray) -> float:
+    """The largest difference of the attitude set-point's ZYX angles [deg] between two replays (the law's own
+    angles where it outputs them, else of its quaternion: mbd.sim.views)."""
+    a = setpoint_euler(Columns(ctrl.outputs, y.astype(np.float64)))
+    b = setpoint_euler(Columns(ctrl.outputs, ref.astype(np.float64)))
+    d = np.abs(a - b)
+    if "sp_phi" not in ctrl.outputs:          # angles of a quaternion: the yaw's difference the short way
+        d = np.minimum(d, 2 * np.pi - d)
+    return float(np.degrees(np.max(d)))
+
+
+def run_pil(out: Path | str | None = None, controllers=None, quiet: bool = False) -> dict:
+    """Everything of `make pil`; writes and prints the report (default into the project's ``build/pil``).
+    Raises when a check fails."""
+    out = Path(out if out is not None else paths.build_dir("pil"))
     res = session(out, controllers, log=(lambda *a: None) if quiet else print)
     rep = res["report"]
-    out = Path(out)
     # the build folder keeps the extracted newlib sources between runs (not swapped whole); the reports
     # are replaced atomically one by one
     atomic_write_text(out / "report.json", json.dumps(rep, indent=1) + "\n")

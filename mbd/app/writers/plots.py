@@ -1,9 +1,10 @@
-"""PNG plots in the manner of the paper's Figs. 9-11 (reference vs both controllers).
+"""PNG plots in the manner of the paper's Figs. 9-11 (reference vs every law flown).
 
 Every figure names what was flown in its caption (scenario, controllers, variant, seed, plant, backend).
 ``experiment_figures`` draws all figures of one experiment: position per axis against the reference and
-attitude per axis against each controller's set-point; the proposed law's TDE estimates, sliding surfaces
-and mixer saturation; for the spiral also its 3-D path and the tracking error over time."""
+attitude per axis against each law's set-point (its ZYX angles, mbd.sim.views); a TDE law's estimates,
+sliding surfaces and mixer saturation; for the spiral also its 3-D path and the tracking error over time.
+Each law's line style comes from the registry (its colour, or one of a palette in registration order)."""
 from __future__ import annotations
 
 import sys
@@ -16,13 +17,37 @@ if "IPython" not in sys.modules:    # files only; in a notebook (mbd.api) keep t
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mbd.sim.metrics import true_euler  # noqa: E402
+from mbd.models.controllers import CONTROLLERS  # noqa: E402
 from mbd.sim.scenario import Scenario, reference  # noqa: E402
+from mbd.sim.views import setpoint_euler, true_euler  # noqa: E402
 
-STYLE = {"pid": dict(color="tab:orange", lw=1.0, label="cascaded PID"),
-         "tde": dict(color="tab:blue", lw=1.0, label="FPID-TDE + FNTSM-TDE")}
-SP_STYLE = {"pid": dict(color="saddlebrown", lw=0.8, ls="--", label="PID set-point"),
-            "tde": dict(color="navy", lw=0.8, ls="--", label="TDE set-point")}
+# colours of the laws that state none, in registration order (matplotlib's tab10 after its first two)
+PALETTE = ("tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
+
+
+def law_color(ctrl: str) -> str:
+    """The law's line colour: its own, else the next of the palette (a name no law has: grey)."""
+    if ctrl not in CONTROLLERS:
+        return "0.4"
+    law = CONTROLLERS[ctrl]
+    if law.color:
+        return law.color
+    free = [c for c in PALETTE if c not in {CONTROLLERS[k].color for k in CONTROLLERS}]
+    unstyled = [k for k in CONTROLLERS if not CONTROLLERS[k].color]
+    return free[unstyled.index(ctrl) % len(free)]
+
+
+def style(ctrl: str) -> dict:
+    """How a law's flight is drawn."""
+    label = CONTROLLERS[ctrl].label if ctrl in CONTROLLERS else ctrl
+    return dict(color=law_color(ctrl), lw=1.0, label=label)
+
+
+def setpoint_style(ctrl: str) -> dict:
+    """How a law's attitude set-point is drawn."""
+    law = CONTROLLERS.get(ctrl)
+    return dict(color=(law.setpoint_color if law else None) or law_color(ctrl), lw=0.8, ls="--",
+                label=f"{law.legend if law else ctrl} set-point")
 
 
 def caption(sc: Scenario, runs: dict) -> str:
@@ -33,7 +58,7 @@ def caption(sc: Scenario, runs: dict) -> str:
     def one(key, default="?"):
         vals = sorted({str(x.get(key, default)) for x in metas})
         return "/".join(vals) if vals else default
-    ctrls = ", ".join(STYLE[c]["label"] if c in STYLE else c for c in runs)
+    ctrls = ", ".join(style(c)["label"] for c in runs)
     return (f"scenario {sc.name} | controller(s): {ctrls} | variant {one('variant', 'refined')} | "
             f"seed {one('seed')} | {m.get('plant', 'truth')} plant | {m.get('backend', 'casadi')} backend")
 
@@ -73,17 +98,19 @@ def draw_experiment(sc: Scenario, runs: dict, attitude: bool = True):
         ax = axes[0][i]
         ax.plot(any_res.t, ref["pos"][:, i], "k--", lw=1.0, label="reference")
         for ctrl, res in runs.items():
-            ax.plot(res.t, res[f"p_{a}"], **STYLE[ctrl])
+            ax.plot(res.t, res[f"p_{a}"], **style(ctrl))
         _faults(ax, sc)
         ax.set_xlabel("t [s]"); ax.set_ylabel(f"{a} [m]"); ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=8)
     if attitude:
-        for i, (a, sp) in enumerate((("roll", "sp_phi"), ("pitch", "sp_theta"), ("yaw", "sp_psi"))):
+        sp = {ctrl: setpoint_euler(res) for ctrl, res in runs.items()}
+        for i, a in enumerate(("roll", "pitch", "yaw")):
             ax = axes[1][i]
             for ctrl, res in runs.items():
-                ax.plot(res.t, np.degrees(true_euler(res)[:, i]), **STYLE[ctrl])
-                ref = res[sp] if i < 2 else np.arctan2(np.sin(res[sp]), np.cos(res[sp]))
-                ax.plot(res.t, np.degrees(ref), **SP_STYLE[ctrl])
+                ax.plot(res.t, np.degrees(true_euler(res)[:, i]), **style(ctrl))
+                s = sp[ctrl][:, i]
+                ref = s if i < 2 else np.arctan2(np.sin(s), np.cos(s))
+                ax.plot(res.t, np.degrees(ref), **setpoint_style(ctrl))
             _faults(ax, sc)
             ax.set_xlabel("t [s]"); ax.set_ylabel(f"{a} [deg]"); ax.grid(alpha=0.3)
         axes[1][0].legend(fontsize=8)
@@ -98,7 +125,7 @@ def spiral_path_figure(sc: Scenario, runs: dict, path: Path) -> None:
     ref = reference(sc, any_res.t)
     ax.plot(ref["pos"][:, 0], ref["pos"][:, 1], ref["pos"][:, 2], "k--", lw=0.8, label="reference")
     for ctrl, res in runs.items():
-        ax.plot(res["p_x"], res["p_y"], res["p_z"], **STYLE[ctrl])
+        ax.plot(res["p_x"], res["p_y"], res["p_z"], **style(ctrl))
     ax.set_xlabel("x [m]"); ax.set_ylabel("y [m]"); ax.set_zlabel("z [m]")
     ax.set_title(sc.title + ": 3-D path")
     ax.legend(fontsize=8)
@@ -119,14 +146,14 @@ def sweep_figure(sc: Scenario, sweep_runs: dict, path: Path) -> None:
             res = sweep_runs[ctrl][off]
             ax.plot(res.t, res["p_z"], color=cmap(k / max(1, len(offs) - 1)), lw=1.0, label=f"off {off:g} s")
         ax.axhline(0.0, color="k", lw=0.8)
-        ax.set_title(STYLE[ctrl]["label"]); ax.set_xlabel("t [s]"); ax.set_ylabel("z [m]"); ax.grid(alpha=0.3)
+        ax.set_title(style(ctrl)["label"]); ax.set_xlabel("t [s]"); ax.set_ylabel("z [m]"); ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     _captioned(fig, sc, {c: next(iter(r.values())) for c, r in sweep_runs.items()})
     _save(fig, path)
 
 
 def tracking_error_figure(sc: Scenario, runs: dict, path: Path) -> None:
-    """Horizontal and vertical tracking error over time, both controllers, with the track-loss threshold."""
+    """Horizontal and vertical tracking error over time, every law, with the track-loss threshold."""
     fig, axes = plt.subplots(2, 1, figsize=(15, 6.4), sharex=True)
     fig.suptitle(sc.title + ": tracking error")
     loss = float(sc.get("metrics", "track_loss_m", 1.0))
@@ -134,12 +161,12 @@ def tracking_error_figure(sc: Scenario, runs: dict, path: Path) -> None:
         ref = reference(sc, res.t)["pos"]
         e = np.column_stack([res[f"p_{a}"] for a in "xyz"]) - ref
         horiz = np.hypot(e[:, 0], e[:, 1])
-        axes[0].plot(res.t, horiz, **STYLE[ctrl])
-        axes[1].plot(res.t, e[:, 2], **STYLE[ctrl])
+        axes[0].plot(res.t, horiz, **style(ctrl))
+        axes[1].plot(res.t, e[:, 2], **style(ctrl))
         lost = np.nonzero(horiz > loss)[0]
         if lost.size:
-            axes[0].axvline(res.t[lost[0]], color=STYLE[ctrl]["color"], ls=":", lw=1.0,
-                            label=f"{STYLE[ctrl]['label']}: track lost at {res.t[lost[0]]:.1f} s")
+            axes[0].axvline(res.t[lost[0]], color=style(ctrl)["color"], ls=":", lw=1.0,
+                            label=f"{style(ctrl)['label']}: track lost at {res.t[lost[0]]:.1f} s")
     axes[0].axhline(loss, color="k", ls="--", lw=0.8, label=f"track loss threshold {loss:g} m")
     axes[0].set_ylabel("horizontal error [m]"); axes[1].set_ylabel("vertical error z - z_ref [m]")
     axes[1].set_xlabel("t [s]")
@@ -151,9 +178,10 @@ def tracking_error_figure(sc: Scenario, runs: dict, path: Path) -> None:
 
 
 def law_figure(sc: Scenario, res, path: Path) -> None:
-    """The proposed law's inside: TDE estimates, sliding surfaces and mixer saturation over time."""
+    """A TDE law's inside: TDE estimates, sliding surfaces and mixer saturation over time."""
     fig, axes = plt.subplots(2, 2, figsize=(15, 7.2), sharex=True)
-    fig.suptitle(sc.title + ": " + STYLE.get(res.meta.get("controller"), {}).get("label", "law")
+    ctrl = res.meta.get("controller")
+    fig.suptitle(sc.title + ": " + (CONTROLLERS[ctrl].label if ctrl in CONTROLLERS else "law")
                  + ", TDE estimates, surfaces, mixer")
     colors = dict(zip("xyz", ("tab:red", "tab:green", "tab:blue")))
     for a in "xyz":
@@ -180,13 +208,13 @@ def law_figure(sc: Scenario, res, path: Path) -> None:
             a.grid(alpha=0.3); a.legend(fontsize=7, loc="upper right")
     for a in axes[1]:
         a.set_xlabel("t [s]")
-    _captioned(fig, sc, {res.meta.get("controller", "tde"): res})
+    _captioned(fig, sc, {ctrl or "law": res})
     _save(fig, path)
 
 
 def experiment_figures(sc: Scenario, runs: dict, folder: Path, attitude: bool = True) -> list[Path]:
-    """Every figure of one (non-sweep) experiment into ``folder``: ``<name>.png``, ``<name>_tde_law.png``
-    for the proposed law, and for a spiral ``<name>_path.png`` and ``<name>_error.png``."""
+    """Every figure of one (non-sweep) experiment into ``folder``: ``<name>.png``, ``<name>_<law>_law.png``
+    for a law with TDE estimates and surfaces, and for a spiral ``<name>_path.png`` and ``<name>_error.png``."""
     folder = Path(folder)
     out = [folder / f"{sc.name}.png"]
     experiment_figure(sc, runs, out[0], attitude=attitude)

@@ -10,20 +10,20 @@ topic                                rate    from (our names; earth ENU z up, bo
 ==================================== ======= ==================================================
 vehicle_local_position               100 Hz  meas_pos_*, meas_vel_*, yaw of meas_q_*: what the law sees
 vehicle_local_position_groundtruth   100 Hz  p_*, v_*, q_*: the truth plant
-vehicle_local_position_setpoint      100 Hz  the scenario's reference (position, velocity (PID:
-                                             its velocity set-point vel_sp_*), acceleration,
-                                             yaw), sp_psid, the thrust vector of sp_*
+vehicle_local_position_setpoint      100 Hz  the scenario's reference (position, velocity (a law's
+                                             velocity set-point vel_sp_* where it has one),
+                                             acceleration, yaw), sp_psid, the thrust vector of sp_*
 vehicle_attitude                     400 Hz  meas_q_* (the attitude sensor's quaternion)
 vehicle_attitude_groundtruth         400 Hz  q_w..q_z
-vehicle_attitude_setpoint            100 Hz  sp_phi, sp_theta, sp_psi, sp_thrust, sp_psid
+vehicle_attitude_setpoint            100 Hz  sp_q_*, sp_thrust, sp_psid (NaN where a law has none)
 vehicle_angular_velocity             400 Hz  meas_gyro_* (the law's rate feedback)
 vehicle_angular_velocity_groundtruth 400 Hz  w_*
-vehicle_rates_setpoint               400 Hz  rate_sp_* (PID only: the TDE law has none)
+vehicle_rates_setpoint               400 Hz  rate_sp_* (where a law outputs them)
 actuator_motors                      400 Hz  cmd_F_i / nominal.F_max, PX4's quad-X motor order
 sensor_combined                      400 Hz  meas_gyro_*, meas_acc_* (specific force)
 mbd_<block>                          400 Hz  every output of each controller block, in the
                                              model's own names, units and frames
-mbd_truth                            400 Hz  F_1..F_4: the truth plant's motor thrusts [N]
+mbd_truth                            400 Hz  F_1..F_N: the truth plant's motor thrusts [N]
 ==================================== ======= ==================================================
 
 Position-level topics at 100 Hz as EKF2 and the multicopter position controller
@@ -51,13 +51,14 @@ from pathlib import Path
 import numpy as np
 
 from mbd.codegen.generate import committed
-from mbd.core.paths import GENERATED, ROOT
+from mbd.core import paths
 from mbd.core.ulogfile import ULogWriter
-from mbd.models.controllers import CONTROLLERS
+from mbd.models.controllers import CONTROLLERS, MOTOR_COMMANDS
 from mbd.models.parameters import space
 from mbd.models.vehicle import MOTOR_SIGNS
 from mbd.sim.result import SimResult
 from mbd.sim.scenario import Scenario, load_scenario, reference
+from mbd.sim.views import setpoint_quaternion
 
 POSITION_RATE_HZ = 100.0
 ATTITUDE_RATE_HZ = 400.0
@@ -133,10 +134,10 @@ def software_version() -> tuple[str, str, int]:
     except metadata.PackageNotFoundError:
         ver = "0.0.0"
     commit = ver
-    if (ROOT / ".git").exists():
+    if (paths.SOURCE_ROOT / ".git").exists():          # the toolchain runs from its checkout
         try:
-            out = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,
-                                 timeout=5)
+            out = subprocess.run(["git", "-C", str(paths.SOURCE_ROOT), "rev-parse", "HEAD"], capture_output=True,
+                                 text=True, timeout=5)
             if out.returncode == 0 and len(out.stdout.strip()) == 40:
                 commit = out.stdout.strip()
         except (OSError, subprocess.SubprocessError):
@@ -146,10 +147,10 @@ def software_version() -> tuple[str, str, int]:
     return ver, commit, release
 
 
-@lru_cache(maxsize=None)
+@paths.per_project
 def _description():
-    """The committed tree's description (generated/description.json), or None where there is none."""
-    if not (GENERATED / "description.json").exists():
+    """The project's tree's description (generated/description.json), or None where there is none."""
+    if not (paths.generated() / "description.json").exists():
         return None
     return committed().desc
 
@@ -183,7 +184,7 @@ def _every(res: SimResult, rate_hz: float) -> int:
     return max(1, int(round(1.0 / (rate_hz * dt))))
 
 
-@lru_cache(maxsize=None)
+@paths.per_project
 def _law_outputs(controller: str) -> tuple[tuple[str, tuple[str, ...]], ...]:
     """(block, its output names) of each block of the controller, in run order."""
     return tuple((b.name, tuple(s.name for s in b.outputs)) for b in CONTROLLERS[controller].blocks())
@@ -289,6 +290,11 @@ class _Times:
         self.np, self.na = self.tp.size, self.ta.size
 
 
+def _yaw_rate_sp(res: SimResult) -> np.ndarray:
+    """The law's yaw-rate set-point ``sp_psid`` [rad/s], NaN (PX4's "not set") for a law without one."""
+    return res["sp_psid"] if res.has("sp_psid") else np.full(res.t.size, np.nan)
+
+
 def _local_position(t: _Times, pos, vel, yaw) -> dict:
     ip, n = t.ip, t.np
     p, v = ned(pos)[ip], ned(vel)[ip]
@@ -311,8 +317,8 @@ def _position_topics(w: ULogWriter, res: SimResult, sc: Scenario | None, t: _Tim
     w.topic("vehicle_local_position_groundtruth", t.tp, _local_position(
         t, _cols(res, ("p_x", "p_y", "p_z")), _cols(res, ("v_x", "v_y", "v_z")), yaw_of(q_true)))
     n, ip = t.n, t.ip
-    q_sp = quat_ned_frd(quat_zyx(res["sp_phi"], res["sp_theta"], res["sp_psi"]))
-    thrust_n = res["sp_thrust"] / (4.0 * f_max)
+    q_sp = quat_ned_frd(setpoint_quaternion(res))
+    thrust_n = res["sp_thrust"] / (len(MOTOR_COMMANDS) * f_max)
     thrust_body = np.column_stack([np.zeros(n), np.zeros(n), -thrust_n])
     if sc is not None:
         ref = reference(sc, res.t)
@@ -325,7 +331,7 @@ def _position_topics(w: ULogWriter, res: SimResult, sc: Scenario | None, t: _Tim
         ref_vel = ned(_cols(res, ("vel_sp_x", "vel_sp_y", "vel_sp_z")))
     w.topic("vehicle_local_position_setpoint", t.tp, {
         "x": _f32(ref_pos[ip, 0]), "y": _f32(ref_pos[ip, 1]), "z": _f32(ref_pos[ip, 2]), "yaw": _f32(ref_yaw[ip]),
-        "yawspeed": _f32(-res["sp_psid"][ip]), "vx": _f32(ref_vel[ip, 0]), "vy": _f32(ref_vel[ip, 1]),
+        "yawspeed": _f32(-_yaw_rate_sp(res)[ip]), "vx": _f32(ref_vel[ip, 0]), "vy": _f32(ref_vel[ip, 1]),
         "vz": _f32(ref_vel[ip, 2]), "acceleration": _f32(ref_acc[ip]), "jerk": _f32(np.full((t.np, 3), np.nan)),
         "thrust": _f32(quat_rotate(q_sp, thrust_body)[ip])})
     return thrust_body
@@ -347,12 +353,12 @@ def _attitude_topics(w: ULogWriter, res: SimResult, t: _Times, thrust_body: np.n
     """Attitude (sensor and truth) and its set-point, angular velocity (gyro and truth), rate set-points."""
     q_true = quat_ned_frd(_cols(res, ("q_w", "q_x", "q_y", "q_z")))
     q_meas = quat_ned_frd(_cols(res, ("meas_q_w", "meas_q_x", "meas_q_y", "meas_q_z")))
-    q_sp = quat_ned_frd(quat_zyx(res["sp_phi"], res["sp_theta"], res["sp_psi"]))
+    q_sp = quat_ned_frd(setpoint_quaternion(res))
     ip = t.ip
     w.topic("vehicle_attitude", t.ta, _attitude(t, q_meas))
     w.topic("vehicle_attitude_groundtruth", t.ta, _attitude(t, q_true))
     w.topic("vehicle_attitude_setpoint", t.tp, {
-        "yaw_sp_move_rate": _f32(-res["sp_psid"][ip]), "q_d": _f32(q_sp[ip]), "thrust_body": _f32(thrust_body[ip]),
+        "yaw_sp_move_rate": _f32(-_yaw_rate_sp(res)[ip]), "q_d": _f32(q_sp[ip]), "thrust_body": _f32(thrust_body[ip]),
         "reset_integral": _flag(t.np, False), "fw_control_yaw_wheel": _flag(t.np, False)})
     w.topic("vehicle_angular_velocity", t.ta, _angular_velocity(t, _cols(res, ("meas_gyro_x", "meas_gyro_y",
                                                                                  "meas_gyro_z"))))
@@ -387,7 +393,7 @@ def _law_topics(w: ULogWriter, res: SimResult, t: _Times, ctrl: str) -> None:
     """The law's own signals and the truth plant's motors, in the model's names, units and frames."""
     units = dict(zip(res.names, res.units))
     groups = [(f"mbd_{b}", list(outs)) for b, outs in _law_outputs(ctrl)] if ctrl in CONTROLLERS else []
-    groups.append(("mbd_truth", [f"F_{i}" for i in range(1, 5)]))
+    groups.append(("mbd_truth", [f"F_{i + 1}" for i in range(len(MOTOR_COMMANDS))]))
     for topic, names in groups:
         names = [nm for nm in names if res.has(nm)]
         if names:

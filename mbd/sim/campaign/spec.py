@@ -1,9 +1,10 @@
 """The campaign file: its format, its validation, and the Campaign it describes.
 
-A campaign (TOML, models/campaigns/; models/campaigns/default.toml documents the format) names
-scenarios, controllers, a number of draws, a master seed, a sampling method and distributions over
-the truth plant (``truth.*``), optionally the nominal model (``nominal.*``), and scenario quantities
-(gusts, sensor errors, payload steps, motor shutdowns). Draw ``d`` is one vehicle in one environment:
+A campaign (TOML: the built-in ones in models/campaigns/, a project's in its ``[tool.mbd] campaigns``
+folder, which win by name; models/campaigns/default.toml documents the format) names scenarios,
+controllers (default: every registered law, the baseline first), a number of draws, a master seed, a
+sampling method and distributions over the truth plant (``truth.*``), optionally the nominal model
+(``nominal.*``), and scenario quantities (gusts, sensor errors, payload steps, motor shutdowns). Draw ``d`` is one vehicle in one environment:
 every controller flies it in every scenario with the same values and the same noise seed (paired
 draws), and the controllers keep their nominal model unless the campaign sets or draws ``nominal.*``.
 Every problem of a file is one ModelError line ``file: key: what is allowed``.
@@ -15,10 +16,11 @@ from pathlib import Path
 from typing import Any
 
 import mbd.models
+from mbd.core import paths
 from mbd.core.errors import ModelError, unknown_key
 from mbd.core.paramfile import read_toml
 from mbd.core.paramset import NOMINAL, TRUTH
-from mbd.models.controllers import CONTROLLERS
+from mbd.models.controllers import CONTROLLERS, run_order
 from mbd.models.parameters import space
 from mbd.models.variants import VARIANTS
 from mbd.models.vehicle import PLANTS
@@ -26,7 +28,7 @@ from mbd.sim.campaign.dists import Dist, bad, flatten, is_num, parse_dist
 from mbd.sim.scenario import Scenario, load_scenario, parse_scenario
 from mbd.sim.values import controller_values, flight_values
 
-CAMPAIGN_DIR = Path(mbd.models.__file__).resolve().parent / "campaigns"
+CAMPAIGN_DIR = Path(mbd.models.__file__).resolve().parent / "campaigns"   # the built-in ones (package data)
 FORMAT = 1                      # bump when the meaning of a row changes
 SAMPLINGS = ("random", "lhs", "sobol")
 TOP_KEYS = {"name", "title", "description", "scenarios", "controllers", "draws", "seed", "sampling", "batch",
@@ -101,22 +103,30 @@ class Campaign:
                 "fault_motors": list(self.fault_motors or ())}
 
 
+def campaign_files() -> dict[str, Path]:
+    """Every campaign file by name: the built-in ones, then the project's (which win by name)."""
+    folders = [CAMPAIGN_DIR] + ([paths.project().campaigns] if paths.project().campaigns else [])
+    return {p.stem: p for d in folders for p in sorted(d.glob("*.toml"))}
+
+
 def campaign_path(name_or_path: str | Path) -> Path:
     path = Path(name_or_path)
+    files = campaign_files()
     if not path.suffix:
-        path = CAMPAIGN_DIR / f"{name_or_path}.toml"
+        path = files.get(str(name_or_path), CAMPAIGN_DIR / f"{name_or_path}.toml")
     if not path.exists():
-        known = ", ".join(sorted(p.stem for p in CAMPAIGN_DIR.glob("*.toml")))
-        raise ModelError(f"campaign '{name_or_path}' not found (known: {known})")
+        raise ModelError(f"campaign '{name_or_path}' not found (known: {', '.join(sorted(files))})")
     return path
 
 
-def load_campaign(name_or_path: str | Path, draws: int | None = None) -> Campaign:
-    """Read and check a campaign file (``draws`` overrides its number of draws)."""
+def load_campaign(name_or_path: str | Path, draws: int | None = None, controllers=None) -> Campaign:
+    """Read and check a campaign file (``draws`` overrides its number of draws, ``controllers`` its laws)."""
     path = campaign_path(name_or_path)
     data = read_toml(path)
     if draws is not None:
         data = dict(data, draws=draws)
+    if controllers is not None:
+        data = dict(data, controllers=list(controllers))
     return parse_campaign(data, str(path))
 
 
@@ -163,7 +173,7 @@ def _top_level(data: dict, where: str) -> dict[str, Any]:
     for key, allowed in (("sampling", SAMPLINGS), ("plant", PLANTS), ("variant", VARIANTS)):
         if top[key] not in allowed:
             bad(f"{where}: {key}", f"= {top[key]!r}; allowed: {' | '.join(allowed)}")
-    ctrls = data.get("controllers", list(CONTROLLERS))
+    ctrls = data.get("controllers", list(run_order()))
     if (not isinstance(ctrls, list) or not ctrls or len(set(ctrls)) != len(ctrls)
             or not all(isinstance(c, str) for c in ctrls)):
         bad(f"{where}: controllers", f"must be a list of distinct names ({', '.join(CONTROLLERS)})")
