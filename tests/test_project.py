@@ -12,7 +12,6 @@ from mbd.app.init import EXAMPLE, run_init
 from mbd.core import paths
 from mbd.models.controllers import CONTROLLERS, registry
 
-REPO_LAWS = tuple(CONTROLLERS)       # the repository's project, before the example project is made current
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +42,8 @@ def test_init_writes_a_small_working_project(example):
     assert proj.root == example and proj.file == example / "pyproject.toml"
     assert proj.experiments == ("hover_step",) and proj.baseline == "pid"
     reg = registry()
-    assert list(reg.laws) == [*REPO_LAWS, law] and reg.laws[law].source == f"models/{law_file}"
+    assert list(reg.laws)[:2] == ["tde", "pid"] and list(reg.laws)[-1] == law      # mbd.models.paper, then its own
+    assert reg.laws[law].source == f"models/{law_file}"
     # the law is the project's own copy of the toolchain's example, registered from the project's file
     assert filecmp.cmp(example / "models" / law_file, paths.package_dir("mbd.models") / law_file, shallow=False)
     assert reg.laws[law].gains_file == example / "models" / "params" / gains
