@@ -22,7 +22,7 @@ from mbd.models.controllers import CONTROLLERS
 from mbd.models.variants import VARIANTS
 from mbd.models.vehicle import NOMINAL_PARAMS, PLANTS, VEHICLE, VEHICLE_PARAMS
 
-PARAMS_DIR = Path(__file__).resolve().parent / "params"     # the built-in files (package data)
+PARAMS_DIR = paths.package_dir("mbd.models") / "params"     # the built-in files (package data)
 VEHICLE_FILE = PARAMS_DIR / "vehicle.toml"                   # the built-in vehicle
 
 

@@ -17,7 +17,6 @@ from typing import Any
 
 import numpy as np
 
-import mbd.models
 from mbd.core import paths
 from mbd.core.errors import ModelError, shown
 from mbd.core.paramfile import read_toml
@@ -26,7 +25,7 @@ from mbd.models.common import ACC_RANGE_M_S2, POS_RANGE_M, VEL_RANGE_M_S
 from mbd.models.parameters import load_vehicle
 from mbd.models.vehicle import VEHICLE, VEHICLE_PARAMS
 
-SCENARIO_DIR = Path(mbd.models.__file__).resolve().parent / "scenarios"   # the built-in ones (package data)
+SCENARIO_DIR = paths.package_dir("mbd.models") / "scenarios"   # the built-in ones (package data)
 
 # Schema: key -> (type, validator description, check)
 _NUM = (int, float)

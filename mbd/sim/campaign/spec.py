@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import mbd.models
 from mbd.core import paths
 from mbd.core.errors import ModelError, unknown_key
 from mbd.core.paramfile import read_toml
@@ -28,7 +27,7 @@ from mbd.sim.campaign.dists import Dist, bad, flatten, is_num, parse_dist
 from mbd.sim.scenario import Scenario, load_scenario, parse_scenario
 from mbd.sim.values import controller_values, flight_values
 
-CAMPAIGN_DIR = Path(mbd.models.__file__).resolve().parent / "campaigns"   # the built-in ones (package data)
+CAMPAIGN_DIR = paths.package_dir("mbd.models") / "campaigns"   # the built-in ones (package data)
 FORMAT = 1                      # bump when the meaning of a row changes
 SAMPLINGS = ("random", "lhs", "sobol")
 TOP_KEYS = {"name", "title", "description", "scenarios", "controllers", "draws", "seed", "sampling", "batch",
