@@ -33,7 +33,7 @@ from mbd import backends
 from mbd.core.errors import ModelError
 from mbd.core.fsutil import atomic_file
 from mbd.core.inputfile import open_regular
-from mbd.models.controllers import CONTROLLERS
+from mbd.models.controllers import CONTROLLERS, run_order
 from mbd.sim.flights import FlightRun
 from mbd.sim.metrics import flight_metrics, true_euler
 from mbd.sim.result import SimResult
@@ -51,7 +51,7 @@ def scenarios() -> dict[str, str]:
 
 
 def controllers() -> dict[str, str]:
-    """Controller key -> label."""
+    """Law name -> label, for every law the current project registers (mbd.models.controllers)."""
     return {k: c.label for k, c in CONTROLLERS.items()}
 
 
@@ -180,16 +180,18 @@ class Flight:
                 f"{m['rmse_x']:.3f}/{m['rmse_y']:.3f}/{m['rmse_z']:.3f} m)")
 
 
-def fly(scenario: str | Path | Scenario = "hover_gusts", controller: str = "tde",
+def fly(scenario: str | Path | Scenario = "hover_gusts", controller: str | None = None,
         overrides: Mapping[str, object] | None = None, seed: int | None = None, plant: str = "truth",
         variant: str = "refined", backend: str = "casadi", nominal: str | Path | None = None) -> Flight:
     """Fly ``scenario`` (a name of ``mbd.scenarios()``, a .toml path or a Scenario) with ``controller``
-    (``tde`` or ``pid``). ``overrides``: qualified key -> value, as ``--set``; ``seed``: instead of the
-    scenario's; ``plant``: ``truth`` or ``euler``; ``variant``: ``refined`` or ``literal``; ``backend``:
-    ``casadi``, ``c``, ``c-float``, ``fmi2``, ``fmi3``; ``nominal``: a nominal-model parameter file."""
+    (a name of ``mbd.controllers()``; default the first registered). ``overrides``: qualified key -> value,
+    as ``--set``; ``seed``: instead of the scenario's; ``plant``: ``truth`` or ``euler``; ``variant``:
+    ``refined`` or ``literal``; ``backend``: ``casadi``, ``c``, ``c-float``, ``fmi2``, ``fmi3``; ``nominal``:
+    a nominal-model parameter file."""
     _check_seed(seed)
     _check_overrides(overrides)
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    controller = controller or next(iter(CONTROLLERS))
     values = controller_values((controller,), variant, Path(nominal) if nominal else None,
                                {k: v for k, v in (overrides or {}).items()})[controller]
     run = FlightRun(sc, controller, values, plant, backends.get(backend), seed)
@@ -220,12 +222,13 @@ def _check_overrides(overrides) -> None:
                              f"(e.g. 'fpid_tde.m_bar')")
 
 
-def compare(scenario: str | Path | Scenario = "hover_gusts", controllers=("pid", "tde"), **kw) -> dict[str, Flight]:
-    """The same scenario flown by each controller: controller -> Flight (``kw`` as for ``fly``)."""
+def compare(scenario: str | Path | Scenario = "hover_gusts", controllers=None, **kw) -> dict[str, Flight]:
+    """The same scenario flown by each law (default: every registered law, the baseline first): law -> Flight
+    (``kw`` as for ``fly``)."""
     if isinstance(controllers, str):       # 'tde' would be the controllers 't', 'd', 'e'
         raise ModelError(f"controllers = {controllers!r}: a string; allowed: a list of controller names "
                          f"({', '.join(CONTROLLERS)}), e.g. [{next(iter(CONTROLLERS))!r}]")
-    return {c: fly(scenario, c, **kw) for c in controllers}
+    return {c: fly(scenario, c, **kw) for c in run_order(controllers)}
 
 
 def load(path: str | Path, scenario: str | Path | Scenario | None = None) -> Flight:
