@@ -20,10 +20,10 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
-from mbd.codegen.fmu.build import FMU_MODELS, MAX_STEP_S, MAX_TIME_S, build_fmus
+from mbd.codegen.fmu.build import MAX_STEP_S, MAX_TIME_S, build_fmus, fmu_models
 
 TICK = 0.0005
-ALL = [(k, v) for k in FMU_MODELS for v in (2, 3)]
+ALL = [(k, v) for k in fmu_models() for v in (2, 3)]
 
 
 @pytest.fixture(scope="module")
