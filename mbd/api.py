@@ -191,7 +191,7 @@ def fly(scenario: str | Path | Scenario = "hover_gusts", controller: str | None 
     _check_seed(seed)
     _check_overrides(overrides)
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    controller = controller or next(iter(CONTROLLERS))
+    controller = controller if controller is not None else next(iter(CONTROLLERS))
     values = controller_values((controller,), variant, Path(nominal) if nominal else None,
                                {k: v for k, v in (overrides or {}).items()})[controller]
     run = FlightRun(sc, controller, values, plant, backends.get(backend), seed)

@@ -155,7 +155,7 @@ def _module(entry: str):
                 raise
         return sys.modules[name]
     try:
-        return importlib.import_module(entry)
+        return importlib.import_module(entry)   # layers: plugin (a module the project names)
     except ModuleNotFoundError as exc:
         if exc.name and entry.startswith(exc.name):
             raise ModelError(f"{paths.project().where}: models: no module '{shown(entry)}' (a module name of the "

@@ -102,18 +102,11 @@ def _axis(xy, z):
     return ca.vertcat(xy, xy, z)
 
 
-def fpid_tde_position() -> DiscreteBlock:
-    X, U, P = Symbols("x", STATES), Symbols("u", REFERENCE + MEAS_NAV), Symbols("p", PARAMS)
+def _tde_estimate(X, U, P, R, v, first, g):
+    """The TDE step of section 3 with the refinements of 4a and issue 22: the remembered force (its mode), the
+    measured acceleration (its source), the gain m_bar (fixed or scheduled on the effective mass); returns
+    (m_bar as used, the estimate, the remembered thrust after the lag, the effective-mass ratio, Dz)."""
     L = PERIOD_S
-    first = X["k"] == 0
-    g = P["g"]
-    p, v = U.v("meas_pos_x", "meas_pos_y", "meas_pos_z"), U.v("meas_vel_x", "meas_vel_y", "meas_vel_z")
-    q = quat_normalised(U.v("meas_q_w", "meas_q_x", "meas_q_y", "meas_q_z"))
-    R = quat_to_rot(q)   # no trigonometric call
-    e = U.v("ref_pos_x", "ref_pos_y", "ref_pos_z") - p
-    ed = U.v("ref_vel_x", "ref_vel_y", "ref_vel_z") - v
-    a_d = U.v("ref_acc_x", "ref_acc_y", "ref_acc_z")
-
     # acceleration during the last period, and the force that produced it
     a_diff = (v - X.v("v_prev_x", "v_prev_y", "v_prev_z")) / L
     a_imu = R @ U.v("meas_acc_x", "meas_acc_y", "meas_acc_z") - ca.vertcat(0, 0, g)
@@ -148,6 +141,23 @@ def fpid_tde_position() -> DiscreteBlock:
     Phat_prev = X.v("Phat_x", "Phat_y", "Phat_z")
     Phat0 = ca.vertcat(0, 0, mb * g)  # F[-1] = (0, 0, m_bar g), a[-1] = 0
     Phat = ca.if_else(first, Phat0, Phat_prev + alpha * ((F_mem - mb * a_meas) - Phat_prev))
+
+    return mb, Phat, lag_end, m_ratio, Dz
+
+
+def fpid_tde_position() -> DiscreteBlock:
+    X, U, P = Symbols("x", STATES), Symbols("u", REFERENCE + MEAS_NAV), Symbols("p", PARAMS)
+    L = PERIOD_S
+    first = X["k"] == 0
+    g = P["g"]
+    p, v = U.v("meas_pos_x", "meas_pos_y", "meas_pos_z"), U.v("meas_vel_x", "meas_vel_y", "meas_vel_z")
+    q = quat_normalised(U.v("meas_q_w", "meas_q_x", "meas_q_y", "meas_q_z"))
+    R = quat_to_rot(q)   # no trigonometric call
+    e = U.v("ref_pos_x", "ref_pos_y", "ref_pos_z") - p
+    ed = U.v("ref_vel_x", "ref_vel_y", "ref_vel_z") - v
+    a_d = U.v("ref_acc_x", "ref_acc_y", "ref_acc_z")
+
+    mb, Phat, lag_end, m_ratio, Dz = _tde_estimate(X, U, P, R, v, first, g)
 
     KP, KI = _axis(P["KP_xy"], P["KP_z"]), _axis(P["KI_xy"], P["KI_z"])
     ks, beta = _axis(P["ks_xy"], P["ks_z"]), _axis(P["beta_p_xy"], P["beta_p_z"])

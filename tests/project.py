@@ -66,7 +66,7 @@ def copy_project(dst: Path, cache: Path | None = None, root: Path = ROOT) -> dic
     mapping = {name: str((dst / folder).resolve()) for name, folder in package_dirs(dst).items()}
     (site / "sitecustomize.py").write_text(_FINDER.format(root=dst, mapping=mapping))
     env = {"PYTHONPATH": str(site), "MBD_CACHE_DIR": str(cache or dst / "build" / "cache"),
-           "PYTHONDONTWRITEBYTECODE": "1"}
+           "PYTHONDONTWRITEBYTECODE": "1", "MBD_PROJECT": str(dst)}   # the copy is the project its commands run in
     check = subprocess.run([sys.executable, "-c", "import mbd.models, mbd.codegen; print(mbd.models.__file__)"],
                            cwd=dst, env={**os.environ, **env}, capture_output=True, text=True)
     if check.returncode != 0 or not Path(check.stdout.strip()).resolve().is_relative_to(dst.resolve()):

@@ -113,10 +113,11 @@ def test_the_hil_line_of_make_bench(short):
 def test_mbd_campaign_bench_writes_its_figures(tmp_path):
     """`mbd campaign FILE --bench`: 1 and 2 workers, one repeat each, the JSON it writes."""
     (tmp_path / "benchsmall.toml").write_text(CAMPAIGN)
-    res = subprocess.run([sys.executable, "-m", "mbd", "campaign", "benchsmall.toml", "--bench", "--repeats", "1"],
+    res = subprocess.run([sys.executable, "-m", "mbd", "campaign", "benchsmall.toml", "--bench", "--repeats", "1",
+                          "--out", str(tmp_path / "bench")],
                          cwd=tmp_path, capture_output=True, text=True, timeout=900)
     assert res.returncode == 0, res.stderr[-3000:]
-    doc = json.loads((tmp_path / "results" / "campaign" / "bench_benchsmall.json").read_text())
+    doc = json.loads((tmp_path / "bench" / "bench_benchsmall.json").read_text())
     assert {"campaign", "draws", "flights", "cores", "repeats", "flights_per_s", "median_flights_per_s",
             "worker_cpu_share", "load_average_before", "flights_per_worker_cpu_s", "date", "speedup_2_vs_1",
             "speedup_best_2_vs_1"} == set(doc)

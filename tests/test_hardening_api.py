@@ -32,7 +32,7 @@ def _one_line(exc_info, *words):
 
 @pytest.mark.parametrize("call, words", [
     (lambda: mbd.fly("hover_gusts", "foo"), ("--controller", "'foo'", "pid", "tde")),
-    (lambda: mbd.fly("hover_gusts", None), ("--controller", "'None'")),
+    (lambda: mbd.fly("hover_gusts", 3), ("--controller", "'3'")),          # None is the default law
     (lambda: mbd.compare("hover_gusts", controllers="tde"), ("controllers", "'tde'", "a list")),
     (lambda: mbd.fly("hover_gusts", overrides=["fpid_tde.m_bar=0.5"]), ("overrides", "list", "mapping")),
     (lambda: mbd.fly("hover_gusts", overrides={1: 0.5}), ("overrides", "key 1")),

@@ -71,6 +71,9 @@ def _dynamic(node: ast.Call, pkg: str) -> str | None:
     if fname not in DYNAMIC:
         return None
     arg = node.args[0] if node.args else next((k.value for k in node.keywords if k.arg == "name"), None)
+    if isinstance(arg, ast.JoinedStr) and arg.values and isinstance(arg.values[0], ast.Constant) \
+            and "." in arg.values[0].value:   # f"mbd.models.{x}": a module of the package the text spells out
+        return arg.values[0].value.rsplit(".", 1)[0]
     if not (isinstance(arg, ast.Constant) and isinstance(arg.value, str)):
         return ""
     target = arg.value
@@ -86,8 +89,13 @@ def _dynamic(node: ast.Call, pkg: str) -> str | None:
     return target
 
 
+PLUGIN = "# layers: plugin"   # on a dynamic import of a module a project names (its laws): no layer of ours
+
+
 def _imports(path: Path, name: str, known: set[str], unreadable: list | None = None) -> set[str]:
-    tree = ast.parse(path.read_text())
+    text = path.read_text()
+    lines = text.splitlines()
+    tree = ast.parse(text)
     out = set()
     pkg = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
     for node in ast.walk(tree):
@@ -102,6 +110,8 @@ def _imports(path: Path, name: str, known: set[str], unreadable: list | None = N
             targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in known else base for a in node.names]
         elif isinstance(node, ast.Call):
             dyn = _dynamic(node, pkg)
+            if dyn == "" and PLUGIN in lines[node.lineno - 1]:
+                dyn = None
             if dyn == "" and unreadable is not None:
                 unreadable.append(f"{path.name}:{node.lineno}")
             targets = [dyn] if dyn else []
@@ -154,11 +164,14 @@ def test_dynamic_imports_are_read(tmp_path):
                    "    importlib.import_module('mbd.app.cli')\n"
                    "    import_module('.simulator', package='mbd.sim')\n"
                    "    __import__('mbd.app.sil')\n"
+                   "    importlib.import_module(f'mbd.core.{name}')\n"
+                   "    importlib.import_module(name)  " + PLUGIN + "\n"
                    "    return importlib.import_module(name)\n")
-    known = {"mbd.app.cli", "mbd.sim.simulator", "mbd.app.sil", "mbd.core.blocks"}
+    known = {"mbd.app.cli", "mbd.sim.simulator", "mbd.app.sil", "mbd.core.blocks", "mbd.core"}
     unreadable: list[str] = []
-    assert _imports(src, "mbd.core.blocks", known, unreadable) == {"mbd.app.cli", "mbd.sim.simulator", "mbd.app.sil"}
-    assert unreadable == ["m.py:7"]
+    assert _imports(src, "mbd.core.blocks", known, unreadable) == {"mbd.app.cli", "mbd.sim.simulator", "mbd.app.sil",
+                                                                   "mbd.core"}
+    assert unreadable == ["m.py:9"]
 
 
 def test_the_graph_covers_the_package(graph):

@@ -165,7 +165,8 @@ def test_thrust_arrows_follow_the_commands(run, dataset):
         cmd, length, red = thrust_arrows(tab, ent, npz, times_ns(tab))
         np.testing.assert_allclose(length, np.clip(cmd, 0, None) / truth["F_max"] * rrw.THRUST_ARROW_ARMS_AT_FMAX
                                    * truth["l"], rtol=1e-6, atol=1e-7)
-        assert not red.any() and 0 < cmd.min() and cmd.max() < truth["F_max"]     # never at a limit here
+        # red exactly where a command is at a limit (0 or F_max), green elsewhere
+        assert np.array_equal(red, (cmd <= 0) | (cmd >= truth["F_max"] * (1 - 1e-9))) and (~red).any()
 
 
 def test_thrust_arrows_turn_red_where_the_motor_saturates(tmp_path):

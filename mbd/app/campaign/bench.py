@@ -90,7 +90,7 @@ def run_campaign_bench(name_or_path="default", workers=(1, 2), repeats: int = 3,
             echo(f"  {n} workers / {base}: {med[n] / med[base]:.2f}x (medians), {max(rates[n]) / max(rates[base]):.2f}x "
                  f"(best of each); workers busy {100 * statistics.median(shares[n]):.0f} % vs "
                  f"{100 * statistics.median(shares[base]):.0f} % of their wall time (less: the cores were shared)")
-    path = Path(out) if out else results_dir("campaign", f"bench_{c.name}.json")
+    path = (Path(out) if out else results_dir("campaign")) / f"bench_{c.name}.json"
     write_json(path, doc)
     echo(f"wrote {path}")
     return doc

@@ -17,7 +17,7 @@ def add(sub):
     p.add_argument("file", nargs="?", default="default",
                    help="campaign name (the project's campaigns folder, then the built-in ones: default) or a "
                         ".toml path")
-    p.add_argument("--out", default=None, help="output folder (default results/campaign/<name>)")
+    p.add_argument("--out", default=None, help="output folder (default results/campaign/<name>; with --bench, the folder of bench_<name>.json, default results/campaign)")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
                    help="run on an existing Dask cluster (dask-jobqueue, Kubernetes, SSH ...) instead of a "
                         "LocalCluster")
@@ -40,7 +40,8 @@ def run(args) -> int:
         raise ModelError(f"--workers {args.workers}: allowed 1 or more")
     if args.bench:
         from mbd.app.campaign.bench import run_campaign_bench
-        run_campaign_bench(args.file, repeats=args.repeats, draws=args.draws)
+        run_campaign_bench(args.file, repeats=args.repeats, draws=args.draws,
+                           out=Path(args.out) if args.out else None)
     else:
         from mbd.app.campaign import run_campaign
         run_campaign(args.file, Path(args.out) if args.out else None, args.scheduler, args.workers,
