@@ -270,7 +270,7 @@ def test_draws_are_paired_and_controllers_keep_their_nominal_model(reference, sm
     assert "gust.direction_deg" not in crash[0] and "gust.direction_deg" in hover[0]
 
 
-def test_a_crash_or_a_broken_flight_is_a_recorded_failure(tmp_path):
+def test_a_crash_or_a_broken_flight_is_a_recorded_failure(tmp_path, monkeypatch):
     c = load_campaign(write(tmp_path, """
         name = "weak"
         scenarios = ["hover_gusts"]
@@ -288,18 +288,28 @@ def test_a_crash_or_a_broken_flight_is_a_recorded_failure(tmp_path):
         [vary.truth.thrust_scale_4]
         same_as = "truth.thrust_scale_1"
         [vary.payload]
-        mass_kg = { dist = "choice", values = [0.0, -1.0] }
+        mass_kg = { dist = "choice", values = [0.0, 0.2] }
         time_s = 1.0
         """))
     u = np.array([[0.1, 0.2], [0.9, 0.2]])     # columns: payload.mass_kg, thrust scale
     assert c.dims == ("payload.mass_kg", "truth.thrust_scale_1")
     rows = fly_draw(c, 0, u[0]) + fly_draw(c, 1, u[1])
-    assert len(rows) == 4 and all(r["failed"] for r in rows)
-    fell = [r for r in rows if r["payload.mass_kg"] == 0.0]
-    assert all(r["fail_ground"] and r["min_z"] <= 0 for r in fell)
-    # a negative total mass: whatever happens (an error or a non-finite flight), it is a row, not a crash
-    broken = [r for r in rows if r["payload.mass_kg"] == -1.0]
-    assert all(r["error"] or r["fail_nonfinite"] or r["fail_ground"] for r in broken)
+    assert len(rows) == 4 and all(r["failed"] and not r["refused"] and not r["error"] for r in rows)
+    assert all(r["fail_ground"] and r["min_z"] <= 0 for r in rows)      # too weak to hover: it falls
+    # a flight that raises (here the rollout of one controller) is a row with its error, not a crash; the
+    # other controller, flying the same inputs beside it, flies on
+    from mbd.sim.flights import FlightRun
+    advance = FlightRun.advance
+
+    def broken(self, k0, exo):
+        if self.controller == "tde":
+            raise RuntimeError("rollout failed")
+        return advance(self, k0, exo)
+    monkeypatch.setattr(FlightRun, "advance", broken)
+    pid, tde = sorted(fly_draw(c, 0, u[0]), key=lambda r: r["controller"])
+    assert tde["failed"] and tde["error"] == "RuntimeError: rollout failed" and not tde["refused"]
+    assert "rmse_x" not in tde and tde["truth.thrust_scale_1"] == pid["truth.thrust_scale_1"]
+    assert pid["error"] == "" and pid["fail_ground"] and pid["rmse_x"] > 0
 
 
 # --- statistics --------------------------------------------------------------------------------------------------

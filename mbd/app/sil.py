@@ -10,7 +10,7 @@ from mbd.app.writers.jsonio import dumps
 from mbd.app.writers.npz import LogSpec, record
 from mbd.app.writers.rerun import RecordingWriter
 from mbd.app.writers.ulog import write_flight_ulog
-from mbd.core.fsutil import discard, swap_in, temp_dir_beside
+from mbd.core.fsutil import check_out, discard, swap_in, temp_dir_beside
 from mbd.core.paths import results_dir
 from mbd.models.controllers import CONTROLLERS
 from mbd.sim.backend import BackendKind
@@ -116,6 +116,8 @@ def run_sil(scenarios=PAPER_EXPERIMENTS, controllers=("pid", "tde"), plant="trut
     ``into``, written into that folder, which the caller swaps). ``meta.complete`` is false when a
     flight went non-finite (listed in ``meta.non_finite``): the command then exits non-zero."""
     out = Path(out)
+    if into is None:
+        check_out(out, "sil")            # a folder that is not ours is refused before anything is compiled
     values = controller_values(controllers, variant, nominal_file, overrides)
     flights = load_scenarios(scenarios)
     check_setups(flights, values)

@@ -7,8 +7,10 @@ build cache):
   (``.mbd-output``, naming the kind of output). ``--out`` may point at nothing, at an empty folder
   or at a folder with the marker of the same kind; anything else (a folder of the user's, a regular
   file, a symbolic link, ``.``, ``..``, the repository root, ``$HOME``, a folder that contains one of
-  them) is refused with a one-line ModelError before any work starts. Inside the repository's
-  ``build/`` (the tool's own, removed by ``make clean``) folders from before the markers are replaced.
+  them; ``build/`` itself, the compile cache and the PIL's and HIL's work folders, or a folder that
+  contains one of them) is refused with a one-line ModelError before any work starts. Inside the
+  repository's ``build/`` (the tool's own, removed by ``make clean``) output folders from before the
+  markers are replaced.
 - **Old or new at every instant, even under SIGKILL.** The new output is written into a hidden
   sibling ``.<name>.tmp-<pid>-<random>`` (same file system) and swapped in with one
   ``renameat2(RENAME_EXCHANGE)``: the old and the new folder trade places atomically, so ``out`` is
@@ -45,7 +47,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from mbd.core.errors import ModelError
-from mbd.core.paths import BUILD, ROOT
+from mbd.core.paths import BUILD, ROOT, build_dir, cache_dir
 
 try:                    # POSIX; without it leftovers are recognised by their dead PID alone
     import fcntl
@@ -139,17 +141,24 @@ def marker_kind(folder: Path) -> str | None:
     return m.group(1) if m else None
 
 
-def marker_text(kind: str) -> str:
-    return (f"{_SIGNATURE} (kind: {kind})\nMade by the mbd toolchain; the next run with this output folder "
-            f"replaces the whole folder. Do not keep your own files here.\n")
+def marker_text(kind: str, note: str | None = None) -> str:
+    return (f"{_SIGNATURE} (kind: {kind})\nMade by the mbd toolchain; "
+            + (note or "the next run with this output folder replaces the whole folder. Do not keep your own "
+                       "files here.") + "\n")
 
 
-def _protected() -> list[Path]:
-    out = [Path("/"), Path.cwd().resolve(), ROOT]
+def _protected() -> dict[Path, str]:
+    """Folders an output may never be, nor contain: what each is (for the message)."""
+    out = {Path("/"): "the file-system root", Path.cwd().resolve(): "the current folder", ROOT: "the repository root"}
     try:
-        out.append(Path.home().resolve())
+        out.setdefault(Path.home().resolve(), "the home folder")
     except (KeyError, RuntimeError):   # no home directory known
         pass
+    # the tool's own working folders: the build tree, the compile cache, the PIL's and the HIL's builds
+    # (extracted newlib, firmware); an output in them would replace what every later run reuses
+    for folder, what in ((BUILD, "the build tree"), (cache_dir(), "the compile cache"),
+                         (build_dir("pil"), "the PIL's work folder"), (build_dir("hil"), "the HIL's work folder")):
+        out.setdefault(Path(os.path.abspath(folder)), what)
     return out
 
 
@@ -160,10 +169,8 @@ def check_out(out: Path, kind: str) -> Path:
     if absolute.name in ("", ".", ".."):
         raise ModelError(f"--out {text!r}: refusing to replace the file-system root")
     target = absolute.parent.resolve() / absolute.name
-    for p in _protected():
+    for p, what in _protected().items():
         if p == target or p.is_relative_to(target):
-            what = {Path("/"): "the file-system root", ROOT: "the repository root",
-                    Path.cwd().resolve(): "the current folder"}.get(p, "the home folder")
             raise ModelError(f"--out {text!r}: refusing to replace {target}: it is or contains {what} "
                              f"(allowed: a new folder, or one made by mbd)")
     if os.path.islink(target):
@@ -179,9 +186,10 @@ def check_out(out: Path, kind: str) -> Path:
             empty = not any(os.scandir(target))
         except OSError as exc:
             raise ModelError(f"--out {text!r}: cannot read it ({exc.strerror})") from None
-        # the repository's build/ is the tool's own (ignored by git, removed by `make clean`): its folders
-        # from before the markers are replaced; anywhere else a folder without the marker is the user's
-        if not empty and not target.is_relative_to(BUILD):
+        # inside the repository's build/ (the tool's own: ignored by git, removed by `make clean`) output
+        # folders from before the markers are replaced; build/ itself and the folders the tool works in
+        # are refused above; anywhere else a folder without the marker is the user's
+        if not empty and not (target.is_relative_to(BUILD.resolve()) and target != BUILD.resolve()):
             raise ModelError(f"--out {text!r}: exists and was not made by mbd (no {MARKER} marker); refusing to "
                              f"replace it (allowed: a new or empty folder, or one made by mbd; an output of an "
                              f"mbd older than the markers has to be removed once by hand)")

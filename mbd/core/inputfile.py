@@ -76,3 +76,24 @@ def read_toml(path: Path) -> dict:
     except RecursionError:
         raise ModelError(f"{path}: arrays or tables nested too deeply for the TOML reader "
                          f"(allowed: a few levels)") from None
+
+
+def read_json(path: Path, limit: int = 64 * MAX_TOML_BYTES, what: str = "a JSON object") -> dict:
+    """The JSON object in the regular file ``path`` (a file this tool wrote: a manifest, campaign.json);
+    empty, damaged or of another shape, one ModelError line naming the file."""
+    import json
+    data = read_bytes(path, limit)
+    if not data.strip():
+        raise ModelError(f"{path}: is empty (expected {what})")
+    try:
+        doc = json.loads(data.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ModelError(f"{path}: damaged: not a text file (not UTF-8; expected {what})") from None
+    except json.JSONDecodeError as exc:
+        raise ModelError(f"{path}: damaged: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno}; "
+                         f"expected {what})") from None
+    except RecursionError:
+        raise ModelError(f"{path}: damaged: nested too deeply (expected {what})") from None
+    if not isinstance(doc, dict):
+        raise ModelError(f"{path}: damaged: a JSON {type(doc).__name__}, expected {what}")
+    return doc

@@ -65,12 +65,14 @@ class FlightRun:
     """
 
     def __init__(self, sc: Scenario, controller: str, values: Mapping[str, float], plant: str = "truth",
-                 backend: BackendKind = CASADI, seed: int | None = None, sim: Simulator | None = None):
+                 backend: BackendKind = CASADI, seed: int | None = None, sim: Simulator | None = None,
+                 assembled: bool = False):
         """``values``: the run's values of ``controller`` (mbd.sim.values.controller_values); the flight
-        flies ``flight_values(values, sc)`` on the cached simulator of its switch set, or on ``sim``."""
+        flies ``flight_values(values, sc)`` on the cached simulator of its switch set, or on ``sim``.
+        ``assembled``: ``values`` are already this flight's (a campaign draw's: flight_values applied)."""
         self.sc, self.controller = sc, controller
         self.seed = sc.seed if seed is None else seed
-        self.values = flight_values(values, sc)
+        self.values = dict(values) if assembled else flight_values(values, sc)
         self.sim = sim = sim or simulator(plant, controller, backend, self.values)
         self.signals = Signals(sc, sim.loop.exo.names, sim.loop.dt, seed)
         self.params = sim.param_vector(self.values)
@@ -90,20 +92,32 @@ class FlightRun:
         same rows ``chunks()`` flies."""
         return signals(self.sc, self.signals.names, self.signals.dt, self.seed)
 
+    @property
+    def chunk_ticks(self) -> int:
+        """Ticks per chunk: where the backend restarts (the whole flight for one that cannot)."""
+        return getattr(self.sim.backend, "chunk_ticks", None) or self.signals.n_ticks
+
     def chunks(self, progress=None):
-        sim, loop, gen = self.sim, self.sim.loop, self.signals
-        size = getattr(sim.backend, "chunk_ticks", None) or gen.n_ticks
-        x = self.x0
+        gen, dt = self.signals, self.sim.loop.dt
+        self._x = self.x0
         self.run_s = 0.0
-        for k0, exo in gen.chunks(size):
-            res = sim.run(exo, self.params, x)
-            self.run_s += res.run_s
-            x = res.final_state
-            s0 = k0 // loop.log_every
-            yield np.arange(s0, s0 + len(res.t)) * loop.log_every * loop.dt, res.log
-            self.final_state, self.meta["final_state_time_s"] = x, k0 * loop.dt + res.meta["final_state_time_s"]
+        for k0, exo in gen.chunks(self.chunk_ticks):
+            yield self.advance(k0, exo)
             if progress:
-                progress((k0 + len(exo)) * loop.dt, gen.n_ticks * loop.dt)
+                progress((k0 + len(exo)) * dt, gen.n_ticks * dt)
+
+    def advance(self, k0: int, exo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Fly ticks ``k0 .. k0 + len(exo) - 1`` (the next chunk, after ``chunks`` started or the one
+        before): (t, log) of its samples. Flights that share their inputs (a campaign draw's controllers)
+        are each given the same chunk."""
+        loop = self.sim.loop
+        x = self.x0 if k0 == 0 else self._x
+        res = self.sim.run(exo, self.params, x)
+        self.run_s = (0.0 if k0 == 0 else self.run_s) + res.run_s
+        self._x = self.final_state = res.final_state
+        self.meta["final_state_time_s"] = k0 * loop.dt + res.meta["final_state_time_s"]
+        s0 = k0 // loop.log_every
+        return np.arange(s0, s0 + len(res.t)) * loop.log_every * loop.dt, res.log
 
     def result(self, progress=None) -> SimResult:
         """The whole flight in memory."""

@@ -238,8 +238,9 @@ class Scenario:
         return replace(self, name=f"{self.name}@{off_s:g}s", data=data)
 
 
-def parse_scenario(data: dict, where: str) -> Scenario:
-    """A checked scenario, or ModelError naming ``where``, the key and what is allowed."""
+def parse_scenario(data: dict, where: str, truth_m: float | None = None) -> Scenario:
+    """A checked scenario, or ModelError naming ``where``, the key and what is allowed. ``truth_m``: the
+    vehicle's mass the payload changes act on (default: the vehicle file's with the plant overrides)."""
     if not isinstance(data, dict):
         _bad(where, "must be a table of scenario keys")
     for k in data:
@@ -254,11 +255,11 @@ def parse_scenario(data: dict, where: str) -> Scenario:
                  for k, v in data.get("plant_overrides", {}).items()}     # checked: known key, unit range
     sc = Scenario(data["name"], data.get("title", data["name"]), data, None,
                   float(data["duration_s"]), int(data.get("seed", 0)), overrides)
-    _check_setup(sc, where)
+    _check_setup(sc, where, truth_m)
     return sc
 
 
-def _check_setup(sc: Scenario, where: str) -> None:
+def _check_setup(sc: Scenario, where: str, truth_m: float | None = None) -> None:
     """What the schema cannot see: events inside the flight, a metrics window that holds samples, a
     sweep with a fault to vary, a reference the controllers accept, a positive total mass at every
     instant."""
@@ -283,7 +284,7 @@ def _check_setup(sc: Scenario, where: str) -> None:
     if "sweep" in data and not sc.faults:
         _bad(f"{where}: sweep", "a sweep varies the first [[motor_fault]]'s duration_s: add a [[motor_fault]]")
     _check_reference(sc, where)
-    check_mass(sc, truth_values(sc)["m"], where)
+    check_mass(sc, truth_values(sc)["m"] if truth_m is None else truth_m, where)
 
 
 def _check_reference(sc: Scenario, where: str) -> None:

@@ -15,13 +15,12 @@ finished batch: the next run resumes.
 """
 from __future__ import annotations
 
-import json
 import logging
 import math
 import os
 import sys
 import time
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Callable
 
@@ -32,6 +31,7 @@ from mbd.app.campaign.fingerprint import campaign_key, fingerprint
 from mbd.app.campaign.worker import BatchJob, compile_models, run_batch, warm_up
 from mbd.app.writers.jsonio import write_json
 from mbd.core.errors import ModelError
+from mbd.core.inputfile import read_json
 from mbd.core.paths import results_dir
 from mbd.sim.campaign import Campaign, design, fly_draw, load_campaign
 
@@ -82,6 +82,47 @@ def _dashboard(client) -> str | None:
     return None
 
 
+SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")      # where a scheduler of another process can listen
+CONNECT_TIMEOUT_S = 20.0
+
+
+def check_scheduler(address: str) -> str:
+    """``--scheduler`` as Dask takes it (``HOST:PORT`` is ``tcp://HOST:PORT``); a malformed address is one
+    line before anything runs."""
+    from distributed.comm.addressing import parse_host_port
+    text = str(address).strip()
+    allowed = f"allowed: SCHEME://HOST:PORT with SCHEME {' | '.join(SCHEMES)}, e.g. tcp://head-node:8786"
+    scheme, sep, loc = text.partition("://")
+    if not sep:
+        scheme, loc = "tcp", text
+    if scheme == "inproc":
+        raise ModelError(f"--scheduler {text}: an inproc:// address names a scheduler inside this very process "
+                         f"({allowed})")
+    if scheme not in SCHEMES:
+        raise ModelError(f"--scheduler {text}: unknown scheme '{scheme}' ({allowed})")
+    try:
+        host, port = parse_host_port(loc)
+    except (ValueError, TypeError) as exc:
+        raise ModelError(f"--scheduler {text}: not an address ({exc}; {allowed})") from None
+    if not host or not isinstance(port, int) or not 0 < port < 65536:
+        raise ModelError(f"--scheduler {text}: needs a host and a port 1 .. 65535 ({allowed})")
+    return f"{scheme}://{loc}"
+
+
+def connect(address: str, echo=print):
+    """A client of the Dask scheduler at ``address`` (checked by check_scheduler); one line when it cannot
+    be reached or refuses us."""
+    from dask.distributed import Client
+    try:
+        client = Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
+    except Exception as exc:      # OSError, TimeoutError, TLS configuration (TypeError), a refused handshake ...
+        msg = " ".join(str(exc).split())[:200] or type(exc).__name__
+        raise ModelError(f"--scheduler {address}: no Dask scheduler answers ({msg})") from None
+    n = len(client.scheduler_info().get("workers", {}))
+    echo(f"  Dask cluster at {address}: {n} worker(s)")
+    return client
+
+
 @contextmanager
 def dask_client(scheduler: str | None = None, workers: int | None = None, echo=print):
     """A Dask client: of the cluster at ``scheduler``, or of a new LocalCluster of ``workers``
@@ -89,12 +130,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, echo=p
     from dask.distributed import Client, LocalCluster
     cluster = None
     if scheduler:
-        try:
-            client = Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError) as exc:
-            raise ModelError(f"--scheduler {scheduler}: no Dask scheduler answers ({exc})") from None
-        n = len(client.scheduler_info().get("workers", {}))
-        echo(f"  Dask cluster at {scheduler}: {n} worker(s)")
+        client = connect(check_scheduler(scheduler), echo)
     else:
         import dask
         n = workers or os.cpu_count() or 1
@@ -102,7 +138,9 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, echo=p
         # array afresh (about a fifth of a flight's time in page faults): keep freed memory instead.
         env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
         env.update(MALLOC_TRIM_THRESHOLD_=str(1 << 28), MALLOC_MMAP_THRESHOLD_=str(1 << 25))
-        with dask.config.set({"distributed.nanny.pre-spawn-environ": env}):
+        # the workers leave Ctrl-C to the client (worker.dask_setup): no traceback of theirs on the terminal
+        preload = list(dask.config.get("distributed.worker.preload", [])) + ["mbd.app.campaign.worker"]
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": env, "distributed.worker.preload": preload}):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                                    silence_logs=logging.ERROR)
         client = Client(cluster)
@@ -112,9 +150,20 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, echo=p
     try:
         yield client
     finally:
+        quiet_close(client, cluster)
+
+
+def quiet_close(client, cluster=None) -> None:
+    """Close the client (and our cluster) without the tracebacks of tasks cancelled on the way out."""
+    log = logging.getLogger("distributed")
+    level = log.level
+    log.setLevel(logging.CRITICAL)
+    try:
         client.close()
         if cluster is not None:
             cluster.close()
+    finally:
+        log.setLevel(level)
 
 
 def central_rows(c: Campaign) -> list[dict]:
@@ -135,59 +184,80 @@ def central_rows(c: Campaign) -> list[dict]:
     return rows
 
 
+WINDOW_PER_WORKER = 3          # batches in flight per worker: one flying, the next ones queued on it
+
+
 def fly_batches(client, c: Campaign, fp: dict, key: str, u: np.ndarray, schema, rows_dir: Path,
                 todo: list[tuple[int, int]], progress: Progress | None = None,
-                on_batch: Callable[[dict], None] | None = None, resubmits: int = 3) -> int:
-    """Submit one task per batch; write each result as it arrives. Returns the flights written.
+                on_batch: Callable[[dict], None] | None = None, resubmits: int = 3,
+                per_worker: int = WINDOW_PER_WORKER, written: set | None = None) -> int:
+    """Fly the batches of ``todo``, a few per worker in flight at a time (the client holds a bounded
+    window of tasks, not the whole campaign); write each result as it arrives. Returns the flights written.
 
     A batch whose result is lost before the client fetched it (its worker died just after finishing) is
-    submitted again, up to ``resubmits`` times; every batch is written once."""
+    submitted again, up to ``resubmits`` times; every batch is written once (and added to ``written``)."""
     from concurrent.futures import CancelledError
 
     from dask.distributed import as_completed
     token = os.urandom(3).hex()
     tries: dict[tuple[int, int], int] = {}
+    waiting = iter(todo)
+    futures: dict = {}                 # in flight: future -> batch
+    ac = as_completed()
 
-    def submit(d0, d1):
-        n = tries[(d0, d1)] = tries.get((d0, d1), -1) + 1
-        return client.submit(run_batch, BatchJob(c, d0, d1, u[d0:d1], fp), pure=False,
-                             key=f"mbd-campaign-{key[:8]}-{d0:07d}-{d1:07d}-{token}-{n}")
+    def submit(batch):
+        d0, d1 = batch
+        n = tries[batch] = tries.get(batch, -1) + 1
+        fut = client.submit(run_batch, BatchJob(c, d0, d1, u[d0:d1], fp), pure=False,
+                            key=f"mbd-campaign-{key[:8]}-{d0:07d}-{d1:07d}-{token}-{n}")
+        futures[fut] = batch
+        ac.add(fut)
 
-    futures = {submit(d0, d1): (d0, d1) for d0, d1 in todo}
+    def top_up():
+        window = per_worker * max(1, len(client.scheduler_info().get("workers", {})))
+        while len(futures) < window:
+            batch = next(waiting, None)
+            if batch is None:
+                return
+            submit(batch)
+
     flights = 0
-    ac = as_completed(list(futures))
     try:
+        top_up()
         for fut in ac:
+            batch = futures.pop(fut)
             try:
                 res = fut.result()
             except (ModelError, KeyboardInterrupt):
                 raise
             except CancelledError as exc:     # the result was lost with its worker: fly the batch again
-                batch = futures[fut]
                 if tries[batch] >= resubmits:
                     raise ModelError(f"Dask task {fut.key}: lost {tries[batch] + 1} times ({exc})") from None
-                again = submit(*batch)
-                futures[again] = batch
-                ac.add(again)
+                submit(batch)
                 continue
             except Exception as exc:   # on the cluster: a worker that cannot import us, died too often ...
                 msg = " ".join(str(exc).split())[:300]
                 raise ModelError(f"Dask task {fut.key} failed: {type(exc).__name__}: {msg}") from None
             store.write_batch(rows_dir, key, schema, res["d0"], res["d1"], res["rows"])
+            tries.pop(batch, None)
+            if written is not None:
+                written.add(batch)
             fut.release()
             flights += len(res["rows"])
             if progress:
                 progress.update(len(res["rows"]))
             if on_batch:
                 on_batch(res)
+            top_up()
     except BaseException:
         client.cancel(list(futures))
         raise
     return flights
 
 
-def prepare_campaign(c: Campaign, out: Path | None):
-    """Compile, hash, sample and probe; then (only then) the output folder. Returns what the run needs."""
+def prepare_models(c: Campaign):
+    """Compile, hash, sample and probe (nothing written): fingerprint, key, design, central rows, schema,
+    compile seconds."""
     t0 = time.perf_counter()
     compile_models(c)
     compile_s = time.perf_counter() - t0
@@ -195,43 +265,56 @@ def prepare_campaign(c: Campaign, out: Path | None):
     key = campaign_key(c, fp)
     u = design(c)
     central = central_rows(c)
-    schema = store.schema_of(central, c.dists)
-    out = Path(out) if out else RESULTS / c.name
-    rows_dir = store.prepare(out, key)
+    return fp, key, u, central, store.schema_of(central, c.dists), compile_s
+
+
+def write_manifest(c: Campaign, out: Path, key: str, fp: dict, schema, central, echo=print) -> Path:
+    """The campaign folder for ``key`` (stale outputs moved aside, see store.prepare) and its campaign.json."""
+    rows_dir = store.prepare(out, key, echo)
     write_json(out / "campaign.json", {"key": key, "name": c.name, "title": c.title, "file": c.where,
                                        "data": c.raw, "content": c.content(), "fingerprint": fp,
                                        "columns": schema.names, "central": central})
-    return fp, key, u, central, schema, out, rows_dir, compile_s
+    return rows_dir
 
 
 def run_campaign(name_or_path=None, out: Path | None = None, scheduler: str | None = None,
                  workers: int | None = None, draws: int | None = None, echo=print, make_report: bool = True,
-                 make_plots: bool = True, on_batch=None, campaign: Campaign | None = None) -> dict:
-    """Fly a campaign (resuming what is done) and write its report; returns the run's facts."""
+                 make_plots: bool = True, on_batch=None, campaign: Campaign | None = None,
+                 warn=store.warn) -> dict:
+    """Fly a campaign (resuming what is done) and write its report; returns the run's facts.
+
+    Every check comes before the first write: the campaign, the output folder, the scheduler's address
+    and (with ``scheduler``) the connection to it."""
     t_start = time.perf_counter()
     c = campaign or load_campaign(name_or_path, draws)
-    fp, key, u, central, schema, out, rows_dir, compile_s = prepare_campaign(c, out)
-    batches = c.batches()
-    done = store.done_batches(rows_dir, key)
-    todo = [b for b in batches if b not in done]
-    per_draw = len(c.scenarios) * len(c.controllers)
-    total = c.draws * per_draw
-    echo(f"campaign '{c.name}' ({key}): {c.draws} draws x {len(c.scenarios)} scenarios x "
-         f"{len(c.controllers)} controllers = {total} flights, {len(batches)} batches of {c.batch} draws; "
-         f"{len(batches) - len(todo)} batches done before")
-    echo(f"  {c.sampling} design over {len(c.dims)} drawn quantities; models compiled (or loaded) and hashed in "
-         f"{compile_s:.1f} s; the central draw flies; {time.perf_counter() - t_start:.1f} s so far")
-    flown, fly_s = 0, 0.0
-    if todo:
-        with dask_client(scheduler, workers, echo) as client:
+    out = store.check_out(Path(out) if out else RESULTS / c.name)
+    with ExitStack() as stack:
+        client = stack.enter_context(dask_client(scheduler, None, echo)) if scheduler else None
+        fp, key, u, central, schema, compile_s = prepare_models(c)
+        rows_dir = write_manifest(c, out, key, fp, schema, central, echo)
+        batches = c.batches()
+        per_draw = len(c.scenarios) * len(c.controllers)
+        done = store.done_batches(rows_dir, key, per_draw, schema, warn)
+        todo = [b for b in batches if b not in done]
+        total = c.draws * per_draw
+        echo(f"campaign '{c.name}' ({key}): {c.draws} draws x {len(c.scenarios)} scenarios x "
+             f"{len(c.controllers)} controllers = {total} flights, {len(batches)} batches of {c.batch} draws; "
+             f"{len(batches) - len(todo)} batches done before")
+        echo(f"  {c.sampling} design over {len(c.dims)} drawn quantities; models compiled (or loaded) and hashed "
+             f"in {compile_s:.1f} s; the central draw flies; {time.perf_counter() - t_start:.1f} s so far")
+        flown, fly_s = 0, 0.0
+        if todo:
+            if client is None:
+                client = stack.enter_context(dask_client(None, workers, echo))
             prog = Progress(total, sum(b[1] - b[0] for b in done) * per_draw)
             t0 = time.perf_counter()
+            written: set = set()
             try:
-                flown = fly_batches(client, c, fp, key, u, schema, rows_dir, todo, prog, on_batch)
+                flown = fly_batches(client, c, fp, key, u, schema, rows_dir, todo, prog, on_batch,
+                                    written=written)
             except KeyboardInterrupt:
-                left = len(store.done_batches(rows_dir, key))
-                echo(f"\ninterrupted: {left} of {len(batches)} batches are written in {rows_dir}; "
-                     f"run the same campaign again to resume")
+                echo(f"\ninterrupted: {len(done) + len(written)} of {len(batches)} batches are written in "
+                     f"{rows_dir}; run the same campaign again to resume")
                 raise
             fly_s = time.perf_counter() - t0
     info = {"key": key, "out": str(out), "flights": total, "flown": flown, "fly_s": fly_s,
@@ -260,8 +343,13 @@ def read_campaign_json(out: Path) -> dict:
     path = Path(out) / "campaign.json"
     if not path.exists():
         raise ModelError(f"{out}: not a campaign result folder (no campaign.json)")
-    return json.loads(path.read_text())
+    doc = read_json(path, what="a campaign result's campaign.json")
+    for k in ("key", "data", "file"):
+        if k not in doc:
+            raise ModelError(f"{path}: damaged: no '{k}' in it (expected a campaign result's campaign.json)")
+    return doc
 
 
-__all__ = ["run_campaign", "dask_client", "fly_batches", "prepare_campaign", "Progress", "read_campaign_json",
+__all__ = ["run_campaign", "dask_client", "check_scheduler", "fly_batches", "prepare_models", "Progress",
+           "read_campaign_json",
            "warm_up"]

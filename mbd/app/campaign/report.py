@@ -148,6 +148,39 @@ def summarise(c: Campaign, table) -> dict:
     return out
 
 
+def split_refused(table) -> tuple:
+    """(the flown rows, the refused ones): a draw whose set-up the simulator refused in a scenario (for any
+    controller) is left out of that scenario's statistics whole and reported apart, never as a failure."""
+    import pyarrow.compute as pc
+    if "refused" not in table.column_names or table.num_rows == 0:
+        return table, table.slice(0, 0)
+    ids = list(zip(table["scenario"].to_pylist(), table["draw"].to_pylist()))
+    out = {i for i, r in zip(ids, table["refused"].to_pylist()) if r}
+    mask = pa.array([i in out for i in ids], type=pa.bool_())
+    return table.filter(pc.invert(mask)), table.filter(mask)
+
+
+def refused_summary(c: Campaign, refused) -> dict:
+    """Per scenario: the draws refused and the first reasons (the simulator's one-line errors)."""
+    out = {}
+    for sc in c.scenarios:
+        rows = [r for r in refused.to_pylist() if r["scenario"] == sc.name]
+        reasons: dict[str, int] = {}
+        for r in rows:
+            if r["refused"]:
+                reasons[r["error"]] = reasons.get(r["error"], 0) + 1
+        out[sc.name] = {"draws": len({r["draw"] for r in rows}), "reasons": dict(list(reasons.items())[:3])}
+    return out
+
+
+def refused_line(summ: dict) -> list[str]:
+    r = summ.get("refused", {})
+    if not r.get("draws"):
+        return []
+    return ["", f"Refused draws: {r['draws']} (the simulator refuses the drawn set-up: not flown, left out of "
+                f"the figures above, not counted as failures); first reason: {next(iter(r['reasons']), '')}"]
+
+
 def _fmt(v, unit_digits=3) -> str:
     if v is None:
         return "-"
@@ -222,7 +255,7 @@ def markdown(c: Campaign, summary: dict, info: dict, plots: dict) -> str:
     for sc in c.scenarios:
         s = sc.name
         summ = summary[s]
-        L += ["", f"## {sc.title} (`{s}`, {sc.duration_s:g} s)", ""] + scenario_tables(c, s, summ)
+        L += ["", f"## {sc.title} (`{s}`, {sc.duration_s:g} s)", ""] + scenario_tables(c, s, summ) + refused_line(summ)
         fault = "recovery_s" in summ["controllers"][c.controllers[0]]["metrics"]
         L += ["", ("What happened (a lost track that recovers is no failure in a fault scenario): " if fault
                    else "Failures by kind: ") + "; ".join(
@@ -263,6 +296,7 @@ def brief(c: Campaign, summary: dict) -> str:
     L = []
     for sc in c.scenarios:
         L += ["", f"{sc.title} ({sc.duration_s:g} s):"] + scenario_tables(c, sc.name, summary[sc.name])
+        L += refused_line(summary[sc.name])[1:]
         for pair, pr in summary[sc.name]["paired"].items():
             b, a = pair.split("_vs_")
             L.append("  paired: " + "; ".join(f"{m}: {b} better on {_pct(pr['metrics'][m]['share_better'])} "
@@ -274,7 +308,10 @@ def brief(c: Campaign, summary: dict) -> str:
 def write_report(c: Campaign, out: Path, table, central: list[dict], info: dict, make_plots: bool = True) -> dict:
     """summary.json, report.md and plots/ (each written atomically; the plots folder swapped in whole)."""
     out = Path(out)
+    table, refused = split_refused(table)
     summary = summarise(c, table)
+    for s, r in refused_summary(c, refused).items():
+        summary[s]["refused"] = r
     plots: dict = {}
     if make_plots:
         from mbd.app.campaign import plots as cplots

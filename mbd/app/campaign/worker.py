@@ -89,3 +89,13 @@ def warm_up(c: Campaign, expected: Mapping) -> int:
     check_fingerprint(c, expected)
     compile_models(c)
     return os.getpid()
+
+
+def dask_setup(worker) -> None:
+    """Preload of the LocalCluster's workers (engine.dask_client): Ctrl-C is the client's to handle (it
+    cancels the tasks and closes the cluster); a worker that took the terminal's SIGINT itself printed an
+    asyncio CancelledError traceback."""
+    import signal
+    import threading
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)

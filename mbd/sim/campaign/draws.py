@@ -64,7 +64,7 @@ def draw_scenario(c: Campaign, sc: Scenario, dr: Mapping[str, Any], truth_m: flo
             if f"motor_fault.{q}" in dr:
                 faults[0][q] = dr[f"motor_fault.{q}"]
         data["motor_fault"] = faults
-    out = parse_scenario(data, f"{c.where}: scenario '{sc.name}' as drawn")
+    out = parse_scenario(data, f"{c.where}: scenario '{sc.name}' as drawn", truth_m)    # the drawn vehicle's mass
     out.path = sc.path
     return out
 

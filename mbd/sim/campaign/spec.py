@@ -21,7 +21,7 @@ from mbd.core.paramset import NOMINAL, TRUTH
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.parameters import space
 from mbd.models.variants import VARIANTS
-from mbd.models.vehicle import PLANTS
+from mbd.models.vehicle import PLANTS, VEHICLE
 from mbd.sim.campaign.dists import Dist, bad, flatten, is_num, parse_dist
 from mbd.sim.scenario import Scenario, load_scenario, parse_scenario
 from mbd.sim.values import controller_values, flight_values
@@ -137,6 +137,7 @@ def parse_campaign(data: dict, where: str) -> Campaign:
                  top["draws"], top["seed"], top["sampling"], top["batch"], top["plant"], top["variant"], values,
                  dists, targets, motors)
     _check_bounds(c)
+    _check_total_mass(c)
     c.report_metrics = _report_metrics(c, data.get("report", {}))
     return c
 
@@ -344,6 +345,57 @@ def _check_bounds(c: Campaign) -> None:
                      f"(the flight's duration)")
         if b[0] < lo_a or b[1] > hi_a:
             bad(w, f"{b[0]:g} .. {b[1]:g} {unit} is outside the allowed range {lo_a:g} .. {hi_a:g} {unit}")
+
+
+def _source(c: Campaign, key: str) -> Dist | None:
+    d = c.dists.get(key)
+    return c.dists[d.same_as] if d is not None and d.kind == "same_as" else d
+
+
+def _mass_totals(m_range, events, step, per_kg: bool):
+    """(total, with the step) for every instant a total mass can reach: the vehicle's mass at either bound,
+    the scenario's payload changes up to each instant, the drawn step (either bound, at any time of its
+    range) before or after each of them."""
+    out = []
+    for m in m_range:
+        steps = [None] if step is None else [s if per_kg else s * m for s in step[0]]
+        times = [0.0] + [t for t, _ in events] + ([step[1][0]] if step else [])
+        for ds in steps:
+            for tau in times:
+                total = m + sum(dm for t, dm in events if t <= tau)
+                out.append((total, False))
+                if ds is not None and tau >= step[1][0]:
+                    out.append((total + ds, True))
+    return out
+
+
+def _check_total_mass(c: Campaign) -> None:
+    """Every vehicle the bounds allow can be flown: its mass (drawn or not) plus every payload change (the
+    scenario's own, the drawn step) stays within the plant's mass range at every instant, for every
+    scenario. Refused with the bound that allows an impossible vehicle (a draw would otherwise be one
+    the simulator refuses)."""
+    prm = VEHICLE["m"]
+    md = _source(c, "truth.m")
+    for sc in c.scenarios:
+        base = flight_values(c.values[c.controllers[0]], sc)[f"{TRUTH}.m"]
+        b = md.numeric_bounds() if md is not None else None
+        m_range = (base, base) if md is None else (b[0] * base, b[1] * base) if md.relative else b
+        events = sorted((float(e["time_s"]), float(e["mass_kg"])) for e in sc.data.get("payload", []))
+        step, key = None, "truth.m"
+        if c.applies("payload", sc.name):
+            key = "payload.mass_kg" if "payload.mass_kg" in c.dists else "payload.mass_share"
+            step = (_source(c, key).numeric_bounds(), _source(c, "payload.time_s").numeric_bounds())
+        for total, with_step in _mass_totals(sorted(set(m_range)), events, step, key == "payload.mass_kg"):
+            if prm.lo <= total <= prm.hi:
+                continue
+            where = f"vary.{key}" if with_step else "vary.truth.m" if md is not None else f"scenario '{sc.name}'"
+            vehicle = (f"truth.m {m_range[0]:g} .. {m_range[1]:g} kg" if m_range[0] != m_range[1]
+                       else f"truth.m {m_range[0]:g} kg")
+            unit = "kg" if key == "payload.mass_kg" else "x truth.m"
+            drawn_step = f", a payload step of {step[0][0]:g} .. {step[0][1]:g} {unit}" if with_step else ""
+            own = f", the scenario's payload changes {[dm for _, dm in events]} kg" if events else ""
+            bad(f"{c.where}: {where}", f"{vehicle}{drawn_step}{own} allow a total mass of {total:g} kg in "
+                f"'{sc.name}' (allowed: a total of {prm.lo:g} .. {prm.hi:g} kg at every instant; narrow the bounds)")
 
 
 def _report_metrics(c: Campaign, rep) -> dict[str, list[str]]:
