@@ -381,8 +381,14 @@ def campaigns(draw, space):
         if draw(st.booleans()):
             vary["sensors"]["preset"] = draw(st.sampled_from(["none", "gps", {"dist": "choice", "values": ["none", "gps"]}]))
     if draw(st.integers(0, 99)) < 50:
+        # a quarter of them release most of the vehicle's mass: in kg often more than it weighs (refused up
+        # front, naming the bound), as a share never
+        wide = draw(st.integers(0, 99)) < 25
         group("payload", lambda t: {"time_s": (0.0, 0.99 * min(shortest[s] for s in t)),
-                                    draw(st.sampled_from(["mass_kg", "mass_share"])): (-0.2, 0.3)})
+                                    draw(st.sampled_from(["mass_kg", "mass_share"])): (-0.9, -0.4) if wide
+                                    else (-0.2, 0.3)})
+        if wide:
+            secs.append("payload_wide")
     if draw(st.integers(0, 99)) < 50:
         group("motor_fault", lambda t: {"start_s": (0.0, 0.99 * min(shortest[s] for s in t)),
                                         "duration_s": (0.0, 1.0)})
@@ -415,3 +421,35 @@ def space_default(space, key: str) -> float:
         from mbd.models.parameters import default_values
         _DEFAULTS.update(default_values("tde"))
     return _DEFAULTS[key]
+
+
+def total_mass_range(doc: dict, space) -> tuple[float, float]:
+    """The lightest and heaviest vehicle a campaign document allows at any instant (truth.m at either bound
+    with the payload step at either bound, or without it), worked out from the document alone."""
+    base = space_default(space, "truth.m")
+    truth = doc.get("vary", {}).get("truth", {})
+
+    def bounds(spec):
+        if not isinstance(spec, dict):
+            return (float(spec), float(spec))
+        if "same_as" in spec:
+            return bounds(truth[spec["same_as"].split(".", 1)[1]])
+        if spec["dist"] == "choice":
+            return (min(spec["values"]), max(spec["values"]))
+        return (spec["low"], spec["high"])
+
+    m = (base, base)
+    if "m" in truth:
+        lo, hi = bounds(truth["m"])
+        spec = truth["m"]
+        rel = isinstance(spec, dict) and (spec.get("relative") or ("same_as" in spec and
+                                                                    truth[spec["same_as"].split(".", 1)[1]].get("relative")))
+        m = (lo * base, hi * base) if rel else (lo, hi)
+    totals = list(m)
+    pay = doc.get("vary", {}).get("payload", {})
+    for key in ("mass_kg", "mass_share"):
+        if key in pay:
+            for mm in m:
+                for x in bounds(pay[key]):
+                    totals.append(mm + x if key == "mass_kg" else mm * (1 + x))
+    return min(totals), max(totals)

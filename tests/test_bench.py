@@ -119,7 +119,8 @@ def test_mbd_campaign_bench_writes_its_figures(tmp_path):
     doc = json.loads((tmp_path / "results" / "campaign" / "bench_benchsmall.json").read_text())
     assert {"campaign", "draws", "flights", "cores", "repeats", "flights_per_s", "median_flights_per_s",
             "worker_cpu_share", "load_average_before", "flights_per_worker_cpu_s", "date", "speedup_2_vs_1",
-            "speedup_best_2_vs_1"} == set(doc)
+            "speedup_best_2_vs_1", "single_flight", "median_flights_per_worker_cpu_s", "per_core_share_of_rollout",
+            "per_core_share_of_end_to_end"} == set(doc)
     assert doc["campaign"] == "benchsmall" and doc["draws"] == 4 and doc["flights"] == 4 * 1 * 2 and doc["repeats"] == 1
     for key in ("flights_per_s", "worker_cpu_share", "flights_per_worker_cpu_s"):
         assert set(doc[key]) == {"1", "2"} and all(len(v) == 1 and _positive(v[0]) for v in doc[key].values()), key
@@ -127,3 +128,15 @@ def test_mbd_campaign_bench_writes_its_figures(tmp_path):
     assert doc["speedup_2_vs_1"] == doc["median_flights_per_s"]["2"] / doc["median_flights_per_s"]["1"]
     assert len(doc["load_average_before"]) == 2
     assert "2 workers / 1:" in res.stdout
+    # the same flights alone in the client, beside the campaign: the per-core share follows from the medians
+    single = doc["single_flight"]
+    assert set(single) == {"rollout_flights_per_cpu_s", "rollout_flights_per_s", "end_to_end_flights_per_cpu_s",
+                           "end_to_end_flights_per_s", "inputs_share_of_end_to_end", "rollout_share_of_end_to_end"}
+    assert all(len(v) == 1 and _positive(v[0]) for v in single.values())
+    assert single["rollout_flights_per_cpu_s"][0] > single["end_to_end_flights_per_cpu_s"][0]   # a part of it
+    assert 0 < single["inputs_share_of_end_to_end"][0] + single["rollout_share_of_end_to_end"][0] < 1
+    per_core = statistics.median(v for vs in doc["flights_per_worker_cpu_s"].values() for v in vs)
+    assert doc["median_flights_per_worker_cpu_s"] == per_core
+    assert doc["per_core_share_of_rollout"] == per_core / single["rollout_flights_per_cpu_s"][0]
+    assert doc["per_core_share_of_end_to_end"] == per_core / single["end_to_end_flights_per_cpu_s"][0]
+    assert "per core the campaign keeps" in res.stdout

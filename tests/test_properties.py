@@ -1,5 +1,5 @@
 """Property tests of the parsers: documents give either a valid run set-up or the one-line ModelError, never
-another exception. Two kinds of strategy:
+another exception. Three kinds of strategy:
 
 - junk (issue 9): random scenario documents shaped like the schema, random parameter-file text and bytes,
   random `--set` text; most are refused, which is what they test;
@@ -7,7 +7,9 @@ another exception. Two kinds of strategy:
   `--faults` built in range and of the right length, most of them valid, with a few spoiled. Each checks
   what the parser accepted against what the document said (values, signals, draws), and counts how often
   each section occurred among the accepted examples (``hypothesis.event``; at least 20 % each, and at
-  least half the examples accepted), so that a strategy that drifts into producing nothing fails.
+  least half the examples accepted), so that a strategy that drifts into producing nothing fails;
+- damaged files: a campaign's batch file with bytes changed anywhere or cut short is found damaged, or
+  reads as the very rows written.
 
 Fixed seed (derandomize) and bounded examples, so `make test` stays fast and repeatable."""
 import copy
@@ -384,7 +386,9 @@ def _within(v, d, where):
 def test_valid_campaigns_give_draws_in_bounds_and_flights_that_can_be_flown(monkeypatch):
     """Every draw of an accepted campaign: each drawn value inside its distribution's bounds (same_as: the
     other key's), and for every scenario and controller values inside the parameter table and a scenario
-    as drawn that passes the scenario checks."""
+    as drawn that passes the scenario checks (its total mass checked against the drawn truth.m). A campaign
+    is refused up front for an impossible vehicle exactly when its bounds allow a total mass outside the
+    plant's 0.05 .. 50 kg (worked out here from the document alone)."""
     cov = valid.Coverage("campaigns")
     sp = space("tde")
     files: dict = {}          # the controllers' values from the files, read once (a pure function of them)
@@ -395,17 +399,26 @@ def test_valid_campaigns_give_draws_in_bounds_and_flights_that_can_be_flown(monk
             files[key] = controller_values(ctrls, variant, *rest, **kw)
         return copy.deepcopy(files[key])
     monkeypatch.setattr(campaign, "controller_values", values_of)
+    impossible: list = []
 
     @settings(max_examples=150, **SETTINGS)
     @given(case=valid.campaigns(sp))
     def run(case):
         doc, secs = case
+        lightest, heaviest = valid.total_mass_range(doc, sp)
         try:
             c = parse_campaign(doc, "random.toml")
         except ModelError as exc:
             one_line(exc, "random.toml")
+            if "allow a total mass" in str(exc):     # refused up front for an impossible vehicle: rightly
+                impossible.append(doc)
+                assert not (0.05 <= lightest and heaviest <= 50.0), (str(exc), lightest, heaviest)
+                assert "random.toml: vary.payload.mass_" in str(exc) or "vary.truth.m" in str(exc), str(exc)
+            else:
+                assert "spoiled" in secs, str(exc)
             cov.example(False, secs)
             return
+        assert 0.05 <= lightest and heaviest <= 50.0, (lightest, heaviest)     # every vehicle can be flown
         u = design(c)
         assert u.shape == (c.draws, len(c.dims)) and np.all((0 <= u) & (u < 1))
         for d in range(c.draws):
@@ -419,5 +432,51 @@ def test_valid_campaigns_give_draws_in_bounds_and_flights_that_can_be_flown(monk
         cov.example(True, secs)
     run()
     cov.check(["truth", "nominal", "gust", "sensors", "payload", "motor_fault"])
+    cov.check(["payload_wide"], min_share=0.05)       # releases near the vehicle's mass that can be flown ...
+    valid.REPORT.append(f"campaigns: {len(impossible)} refused up front for a vehicle of impossible total mass")
+    assert impossible, "no example was refused for an impossible vehicle"      # ... and ones that cannot
     cov.check([f"dist:{k}" for k in ("uniform", "loguniform", "normal", "choice", "fixed", "same_as")],
               min_share=0.1)
+
+
+# --- campaign rows: a batch file damaged anywhere -----------------------------------------------------
+BATCH_CAMPAIGN = {"name": "rows", "scenarios": ["hover_gusts"], "draws": 2, "batch": 2, "duration_s": {"hover_gusts": 0.3},
+                  "vary": {"truth": {"m": {"dist": "uniform", "low": 0.9, "high": 1.1, "relative": True}}}}
+
+
+def test_a_damaged_batch_file_is_found_or_reads_as_the_rows_written(tmp_path_factory):
+    """Bytes of a batch file changed anywhere (one to four of them), or the file cut short: the check a resumed
+    campaign makes (mbd.app.campaign.store.check_batch) finds it, or the file still reads as the very rows
+    written (a byte of a statistic, the writer's name): it never takes other rows for the batch's."""
+    from mbd.app.campaign import store
+    from mbd.app.campaign.engine import central_rows
+    from mbd.sim.campaign import fly_draw
+    c = parse_campaign(BATCH_CAMPAIGN, "rows.toml")
+    u = design(c)
+    schema = store.schema_of(central_rows(c), c.dists)
+    folder = tmp_path_factory.mktemp("batch")
+    path = store.write_batch(folder, "k", schema, 0, 2, fly_draw(c, 0, u[0]) + fly_draw(c, 1, u[1]))
+    import pyarrow.parquet as pq
+    good, data = pq.read_table(path), path.read_bytes()
+    seen = {"found": 0, "harmless": 0}
+
+    @settings(max_examples=200, **SETTINGS)
+    @given(changes=st.lists(st.tuples(st.integers(0, len(data) - 1), st.integers(1, 255)), max_size=4),
+           cut=st.one_of(st.none(), st.integers(0, len(data) - 1)))
+    def run(changes, cut):
+        bad = bytearray(data)
+        for i, x in changes:
+            bad[i] ^= x
+        bad = bad[:cut] if cut is not None else bad
+        if bytes(bad) == data:
+            return
+        path.write_bytes(bytes(bad))
+        if store.check_batch(path, "k", 0, 2, 2, schema) is None:
+            assert pq.read_table(path).equals(good)
+            seen["harmless"] += 1
+        else:
+            seen["found"] += 1
+    run()
+    valid.REPORT.append(f"batch files: {seen['found']} damaged ones found, {seen['harmless']} harmless changes "
+                        f"(the rows read back the same)")
+    assert seen["found"] > seen["harmless"]

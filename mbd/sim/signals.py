@@ -39,13 +39,19 @@ class _Held:
                 self.last = w[k]
         self.buf = np.vstack([self.buf, w])
 
-    def rows(self, k0: int, k1: int) -> np.ndarray:
+    def rows(self, k0: int, k1: int, scale=None) -> np.ndarray:
+        """Ticks k0 .. k1 - 1; ``scale`` = (std, offset): each draw times std plus offset (done before the
+        draws are repeated over the ticks they hold: the same numbers, made once per draw)."""
         i0, i1 = k0 // self.every, (k1 - 1) // self.every + 1
         if i0 < self.start:
             raise ModelError("signals are made forward only: ask for tick ranges in order")
         self._extend(i1)
         self.buf, self.start = self.buf[i0 - self.start:], i0
-        held = np.repeat(self.buf[:i1 - i0], self.every, axis=0)
+        held = self.buf[:i1 - i0]
+        if scale is not None:
+            held = held * scale[0] + scale[1]
+        if self.every > 1:
+            held = np.repeat(held, self.every, axis=0)
         off = k0 - i0 * self.every
         keep = i1 - 1 - i0                                         # the last draw may hold into the next range
         self.buf, self.start = self.buf[keep:], i1 - 1             # forget what is behind
@@ -99,47 +105,51 @@ class Signals:
         missing = [nm for nm in self.names if nm not in known]
         if missing:
             raise ModelError(f"scenario '{sc.name}': no signal for exogenous input(s) {missing}")
+        self._col = {nm: j for j, nm in enumerate(self.names)}
 
     def rows(self, k0: int, k1: int) -> np.ndarray:
         if k0 < self.next_k:
             raise ModelError(f"signals are made forward only: ticks {k0}.. asked for after ..{self.next_k}")
         self.next_k = k1
         sc, n = self.sc, k1 - k0
+        # each input made into its columns of the chunk (exo_names order), three at a time where they sit
+        # side by side; no column dict to stack: at 2 kHz that cost as much as the rollout
+        out = np.zeros((n, len(self.names)))
         t = np.arange(k0, k1) * self.dt
-        cols: dict[str, np.ndarray] = {}
         ref = reference(sc, t)
-        for i, a in enumerate("xyz"):
-            cols[f"ref_pos_{a}"] = ref["pos"][:, i]
-            cols[f"ref_vel_{a}"] = ref["vel"][:, i]
-            cols[f"ref_acc_{a}"] = ref["acc"][:, i]
-        cols["ref_psi"] = ref["psi"]
-        if self.gust is None:
-            for a in "xyz":
-                cols[f"gust_{a}"] = np.zeros(n)
-        else:
+        for kind in ("pos", "vel", "acc"):
+            self._put(out, tuple(f"ref_{kind}_{a}" for a in "xyz"), ref[kind])
+        self._put(out, ("ref_psi",), ref["psi"][:, None])
+        if self.gust is not None:
             mean, amp, w, held = self.gust
             d = held.rows(k0, k1)
-            for i, a in enumerate("xyz"):
-                cols[f"gust_{a}"] = mean[i] + amp[i] * np.sin(w * t) + d[:, i]
-        for i in range(1, 5):
-            cols[f"motor_on_{i}"] = np.ones(n)
+            self._put(out, ("gust_x", "gust_y", "gust_z"), mean + amp * np.sin(w * t)[:, None] + d)
+        self._put(out, tuple(f"motor_on_{i}" for i in range(1, 5)), 1.0)
         for f in sc.faults:
             m = (t >= f["start_s"]) & (t < f["start_s"] + f["duration_s"])
             for mot in f["motors"]:
-                cols[f"motor_on_{mot}"][m] = 0.0
-        dm = np.zeros(n)
-        for ev in sc.data.get("payload", []):
-            dm[t >= ev["time_s"]] += ev["mass_kg"]
-        cols["payload_dm"] = dm
+                if f"motor_on_{mot}" in self._col:
+                    out[m, self._col[f"motor_on_{mot}"]] = 0.0
+        if sc.data.get("payload"):
+            dm = np.zeros(n)
+            for ev in sc.data["payload"]:
+                dm[t >= ev["time_s"]] += ev["mass_kg"]
+            self._put(out, ("payload_dm",), dm[:, None])
         for g, names in NOISE_GROUPS.items():
             if g in self.noise:
                 _, std, offset, held = self.noise[g]
-                noise = held.rows(k0, k1) * std + offset
-            else:
-                noise = np.zeros((n, 3))
-            for i, nm in enumerate(names):
-                cols[nm] = noise[:, i]
-        return np.ascontiguousarray(np.column_stack([cols[nm] for nm in self.names]))
+                self._put(out, names, held.rows(k0, k1, (std, offset)))
+        return out
+
+    def _put(self, out: np.ndarray, names: tuple[str, ...], block) -> None:
+        """``block`` (n, len(names)), or a number, into the columns of ``names`` that the loop takes."""
+        cols = [self._col.get(nm) for nm in names]
+        if None not in cols and cols == list(range(cols[0], cols[0] + len(cols))):
+            out[:, cols[0]:cols[0] + len(cols)] = block
+            return
+        for i, j in enumerate(cols):
+            if j is not None:
+                out[:, j] = block if np.isscalar(block) else block[:, i]
 
     def chunks(self, size: int):
         """(k0, rows) for consecutive ranges of ``size`` ticks over the whole flight."""

@@ -166,6 +166,19 @@ def fly_draw(c: Campaign, d: int, u: np.ndarray, scenarios=None, controllers=Non
     return (rows, results) if keep else rows
 
 
+def draw_flights(c: Campaign, d: int, u: np.ndarray):
+    """(scenario, controller, FlightRun) of every flight of draw ``d`` whose set-up the simulator accepts:
+    the flights fly_draw flies, to be flown alone (mbd campaign --bench)."""
+    dr, seed = drawn(c, u), draw_seed(c, d)
+    for sc0 in c.scenarios:
+        for ctrl in c.controllers:
+            try:
+                vals, sc = _setup(c, sc0, ctrl, dr, {})
+            except ModelError:
+                continue
+            yield sc0.name, ctrl, FlightRun(sc, ctrl, vals, c.plant, CASADI, seed, assembled=True)
+
+
 def _fly_side_by_side(flights: dict) -> None:
     """Fly every flight chunk by chunk; flights with the same inputs share each chunk of them. A flight
     that raises gets its error in its row and stops; the others fly on."""
