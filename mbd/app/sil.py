@@ -11,7 +11,7 @@ from mbd.app.writers.jsonio import dumps
 from mbd.app.writers.npz import LogSpec, record
 from mbd.app.writers.rerun import RecordingWriter
 from mbd.app.writers.ulog import write_flight_ulog
-from mbd.core.fsutil import discard, swap_in, temp_dir_beside
+from mbd.core.fsutil import check_out, discard, swap_in, temp_dir_beside
 from mbd.core.paths import results_dir
 from mbd.models.controllers import CONTROLLERS, baseline, run_order
 from mbd.sim.backend import BackendKind
@@ -119,6 +119,8 @@ def run_sil(scenarios=None, controllers=None, plant="truth", variant="refined",
     ``into``, written into that folder, which the caller swaps). ``meta.complete`` is false when a
     flight went non-finite (listed in ``meta.non_finite``): the command then exits non-zero."""
     out = Path(out) if out is not None else results_dir("sil")
+    if into is None:
+        check_out(out, "sil")            # a folder that is not ours is refused before anything is compiled
     values = controller_values(run_order(controllers), variant, nominal_file, overrides)
     controllers = tuple(values)
     flights = load_scenarios(experiments() if scenarios is None else scenarios)
