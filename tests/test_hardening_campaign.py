@@ -25,7 +25,7 @@ from mbd.app.campaign import engine, read_rows, run_campaign, store
 from mbd.app.cli import main
 from mbd.core import fsutil
 from mbd.core.errors import ModelError
-from mbd.core.paths import BUILD, cache_dir
+from mbd.core.paths import build_dir, cache_dir
 from mbd.sim.campaign import design, fly_draw, load_campaign
 
 TINY = """
@@ -153,6 +153,7 @@ def test_other_content_moves_only_the_tools_own_outputs_aside_and_says_so(tmp_pa
 # --- item 2: --out build (or build/cache) never replaces the build tree -----------------------------------------
 @pytest.mark.parametrize("kind", ["sil", "hil", "codegen", "campaign"])
 def test_the_build_tree_and_the_folders_the_tool_works_in_are_refused(kind):
+    BUILD = build_dir()
     for folder, what in ((BUILD, "the build tree"), (BUILD / "cache", "the compile cache"),
                          (cache_dir(), "the compile cache"), (BUILD / "pil", "the PIL's work folder"),
                          (BUILD / "hil", "the HIL's work folder")):
@@ -315,9 +316,10 @@ hover_gusts = 3600.0
 PEAK_RSS = """
 import resource, sys
 from mbd.sim.campaign import design, fly_draw, load_campaign
-c = load_campaign(sys.argv[1])
-fly_draw(c, 0, design(c)[0])             # compile and load (the central draw's path in the client)
+short = load_campaign(sys.argv[2])
+fly_draw(short, 0, design(short)[0])     # compile and load the same simulator (a one-second flight)
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+c = load_campaign(sys.argv[1])
 row, = fly_draw(c, 0, design(c)[0])
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 print(f"{base:.0f} {peak:.0f} {row['failed']} {row['rmse_x']}")
@@ -328,11 +330,15 @@ def test_a_one_hour_hover_in_a_campaign_stays_bounded(tmp_path):
     """3,600 s flights took 4 GB in the client (the central draw) and 4 GB per worker: the whole flight's
     inputs and log were made at once. A draw's flights now stream as `mbd sil` does."""
     f = write(tmp_path, HOUR)
-    res = subprocess.run([sys.executable, "-c", PEAK_RSS, str(f)], capture_output=True, text=True, timeout=600)
+    short = tmp_path / "second.toml"
+    short.write_text(HOUR.replace('"hour"', '"second"').replace("3600.0", "1.0"))
+    res = subprocess.run([sys.executable, "-c", PEAK_RSS, str(f), str(short)], capture_output=True, text=True,
+                         timeout=600)
     assert res.returncode == 0, res.stderr
     base, peak, failed, rmse = res.stdout.split()
     assert failed == "False" and float(rmse) > 0
-    assert float(peak) < 500, f"peak RSS {peak} MB flying a one-hour hover (after loading: {base} MB)"
+    # the hour adds what a few chunks take, not its 1.4 million ticks of inputs and log (GBs)
+    assert float(peak) - float(base) < 150, f"peak RSS {peak} MB flying a one-hour hover (after a one-second one: {base} MB)"
 
 
 def test_batches_are_submitted_in_a_bounded_window(tmp_path, tiny):
