@@ -10,7 +10,7 @@ OUT    ?= results/sil
 CAMPAIGN ?= default
 ARGS   ?=
 
-.PHONY: help venv sil sil-literal codegen fmu cosim cross pil hil test mutation pin tune bench campaign campaign-bench clean distclean
+.PHONY: help venv sil sil-literal codegen fmu cosim cross pil hil test mutation pin tune bench campaign campaign-bench docs docs-ref docs-serve clean distclean
 
 help:            ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
@@ -18,7 +18,7 @@ help:            ## list the targets
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[test]'
+	$(PY) -m pip install -q -e '.[test,docs]'
 	@touch $(STAMP)
 
 venv: $(STAMP)   ## create .venv and install the toolchain (editable)
@@ -67,6 +67,15 @@ campaign: $(STAMP) ## robustness campaign on Dask (CAMPAIGN=default or service, 
 
 campaign-bench: $(STAMP) ## flights per second of the same campaign with 1 and with 2 Dask workers
 	$(PY) -m mbd campaign $(CAMPAIGN) --bench $(ARGS)
+
+docs-ref: $(STAMP) ## regenerate the references in docs/reference/ (parameters, CLI, file formats, schema, tests) from the code
+	$(PY) -m mbd.app.docs
+
+docs: $(STAMP)   ## build the documentation site into build/docs (mkdocs --strict; results pages from whatever results/ holds)
+	$(PY) -m mkdocs build --strict --site-dir build/docs
+
+docs-serve: $(STAMP) ## serve the documentation on http://127.0.0.1:8000 while you edit it
+	$(PY) -m mkdocs serve
 
 clean:           ## remove build outputs and results (keeps .venv)
 	rm -rf build results .pytest_cache

@@ -1,0 +1,5 @@
+import sys
+
+from mbd.app.docs.write import main
+
+sys.exit(main())
