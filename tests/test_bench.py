@@ -69,9 +69,14 @@ def test_run_bench_reports_medians_and_real_time_factors_of_every_experiment(sho
                                      max(row["sim_s"] / w for w in row["walls_s"])]
 
 
-def test_mbd_bench_prints_one_line_per_experiment_and_controller(short):
-    res = mbd("bench", "--repeats", "1", "--scenario", str(short), "--sil-only")
+def test_mbd_bench_prints_one_line_per_experiment_and_controller(short, tmp_path):
+    """One line per experiment and law, and the same figures as JSON with the run's date, machine and commit
+    (what the docs' speed page is rendered from)."""
+    res = mbd("bench", "--repeats", "1", "--scenario", str(short), "--sil-only", "--json", str(tmp_path / "b.json"))
     assert res.returncode == 0, res.stderr
+    doc = json.loads((tmp_path / "b.json").read_text())
+    assert set(doc["experiments"]["bench_short"]) == set(CONTROLLERS) and doc["repeats"] == 1
+    assert {"date", "machine", "commit"} <= set(doc["run_info"]) and doc["run_info"]["date"].startswith("20")
     lines = res.stdout.splitlines()
     assert lines[0].startswith("benchmark: truth plant, 2 kHz RK4, medians over 1 runs")
     for ctrl in CONTROLLERS:

@@ -25,6 +25,8 @@ def test_summary_has_every_experiment_and_controller(sil_out):
         assert set(data["experiments"][name]) == set(CONTROLLERS)
     assert data["meta"]["variant"] == "refined" and data["meta"]["baseline"] == "pid"
     assert data["meta"]["controllers"][0] == "pid"        # the baseline flies and reports first
+    run = data["meta"]["run_info"]                        # who made it, where and when (the docs show it)
+    assert run["date"].startswith("20") and run["machine"] and run["commit"]
 
 
 def test_table_has_a_row_for_each_paper_figure(sil_out):

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from mbd.app.writers import plots, report
 from mbd.app.writers.jsonio import dumps
+from mbd.app.writers.runinfo import run_info
 from mbd.app.writers.npz import LogSpec, record
 from mbd.app.writers.rerun import RecordingWriter
 from mbd.app.writers.ulog import write_flight_ulog
@@ -146,7 +147,8 @@ def run_sil(scenarios=None, controllers=None, plant="truth", variant="refined",
                 "baseline": baseline(),
                 "overrides": dict(overrides or {}), "nominal_file": str(nominal_file) if nominal_file else None,
                 "wall_s": time.perf_counter() - t_start, "rollout_s": run.timing,
-                "complete": not run.non_finite, "non_finite": run.non_finite, "plots": drawn}
+                "complete": not run.non_finite, "non_finite": run.non_finite, "plots": drawn,
+                "run_info": run_info()}
         doc, table, sweep = _write_tables(tmp, meta, summary, models)
         if recordings:
             recordings.close()

@@ -19,6 +19,7 @@ from mbd.core.paths import results_dir
 from mbd.app.campaign.fingerprint import campaign_key, fingerprint
 from mbd.app.campaign.worker import warm_up
 from mbd.app.writers.jsonio import write_json
+from mbd.app.writers.runinfo import run_info
 from mbd.core.errors import ModelError
 from mbd.sim.campaign import design, load_campaign
 
@@ -77,7 +78,7 @@ def run_campaign_bench(name_or_path="default", workers=(1, 2), repeats: int = 3,
            "median_flights_per_s": {str(n): v for n, v in med.items()},
            "worker_cpu_share": {str(n): v for n, v in shares.items()}, "load_average_before": loads,
            "flights_per_worker_cpu_s": {str(n): v for n, v in per_cpu.items()},
-           "date": time.strftime("%Y-%m-%d %H:%M")}
+           "date": time.strftime("%Y-%m-%d %H:%M"), "run_info": run_info()}
     echo("")
     for n in workers:
         echo(f"  {n} worker(s): median {med[n]:6.1f} flights/s (spread {min(rates[n]):.1f} .. {max(rates[n]):.1f}); "

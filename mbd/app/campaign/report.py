@@ -32,6 +32,7 @@ import pyarrow as pa
 
 from mbd.app.campaign.frame import Frame
 from mbd.app.writers.jsonio import write_json
+from mbd.app.writers.runinfo import run_info
 from mbd.core.fsutil import atomic_write_text, swap_in, temp_dir_beside
 from mbd.models.controllers import CONTROLLERS
 from mbd.sim.campaign import HIGHER_IS_BETTER, Campaign
@@ -353,7 +354,7 @@ def write_report(c: Campaign, out: Path, table, central: list[dict], info: dict,
     doc = {"campaign": c.name, "title": c.title, "key": info["key"], "draws": c.draws, "seed": c.seed,
            "sampling": c.sampling, "controllers": list(c.controllers),
            "scenarios": summary, "central": central,
-           "run": {k: v for k, v in info.items() if k != "summary"}}
+           "run": {k: v for k, v in info.items() if k != "summary"}, "run_info": run_info()}
     write_json(out / "summary.json", doc)
     atomic_write_text(out / "report.md", markdown(c, summary, info, plots))
     doc["markdown_brief"] = brief(c, summary)

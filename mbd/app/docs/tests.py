@@ -35,7 +35,7 @@ def page(tests_dir: Path) -> str:
            "all; see [Testing](../testing.md) for how they are run, what \"bit for bit\" means and the mutation "
            "check.", "",
            table(["module", "tests", "what it proves"],
-                 [[f"[`{m.name}`](#{m.stem.replace('_', '-')})", len(_tests(ast.parse(m.read_text()))),
+                 [[f"[`{m.name}`](#{m.stem})", len(_tests(ast.parse(m.read_text()))),
                    _first_sentence(ast.get_docstring(ast.parse(m.read_text())) or "")] for m in modules])]
     for m in modules:
         tree = ast.parse(m.read_text())

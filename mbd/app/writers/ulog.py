@@ -43,13 +43,11 @@ from __future__ import annotations
 
 import math
 import platform
-import subprocess
-from functools import lru_cache
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 
+from mbd.app.writers.runinfo import software_version
 from mbd.codegen.generate import committed
 from mbd.core import paths
 from mbd.core.ulogfile import ULogWriter
@@ -126,27 +124,6 @@ def px4_motor_order() -> list[int]:
 
 
 # --- software and model identity ---------------------------------------------
-@lru_cache(maxsize=None)
-def software_version() -> tuple[str, str, int]:
-    """(package version, git commit or the version, PX4-style ver_sw_release 0xMMmmpptt, tt = 255 release)."""
-    try:
-        ver = metadata.version("mbd-multirotor")
-    except metadata.PackageNotFoundError:
-        ver = "0.0.0"
-    commit = ver
-    if (paths.SOURCE_ROOT / ".git").exists():          # the toolchain runs from its checkout
-        try:
-            out = subprocess.run(["git", "-C", str(paths.SOURCE_ROOT), "rev-parse", "HEAD"], capture_output=True,
-                                 text=True, timeout=5)
-            if out.returncode == 0 and len(out.stdout.strip()) == 40:
-                commit = out.stdout.strip()
-        except (OSError, subprocess.SubprocessError):
-            pass
-    nums = [int(p) if p.isdigit() else 0 for p in (ver.split(".") + ["0", "0"])[:3]]
-    release = (min(nums[0], 255) << 24) | (min(nums[1], 255) << 16) | (min(nums[2], 255) << 8) | 255
-    return ver, commit, release
-
-
 @paths.per_project
 def _description():
     """The project's tree's description (generated/description.json), or None where there is none."""
