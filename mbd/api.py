@@ -119,7 +119,7 @@ class Flight:
 
     @cached_property
     def metrics(self) -> dict:
-        """The flight's metrics, as `mbd sil` reports them (mbd.sim.metrics; README "Metrics")."""
+        """The flight's metrics, as `mbd sil` reports them (mbd.sim.metrics; docs/metrics.md)."""
         return flight_metrics(self.result, self.scenario)
 
     def to_dataframe(self):

@@ -1,4 +1,4 @@
-"""The Python API (mbd.api): the README's example runs as it stands, and a flight of the API is the flight
+"""The Python API (mbd.api): the example of its guide (docs/guides/api.md) runs as it stands, and a flight of the API is the flight
 of `mbd sil`."""
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def readme_example() -> str:
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "guides" / "api.md").read_text()
     section = text.split("## Python API (notebooks)", 1)[1].split("\n## ", 1)[0]
     (code,) = re.findall(r"```python\n(.*?)```", section, re.S)
     return code
@@ -30,7 +30,7 @@ def readme_example() -> str:
 def test_the_readme_example_runs(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     ns: dict = {}
-    exec(compile(readme_example(), "README.md (Python API)", "exec"), ns)
+    exec(compile(readme_example(), "docs/guides/api.md (Python API)", "exec"), ns)
     f = ns["f"]
     assert isinstance(f, mbd.Flight) and ns["unit"] == "m" and np.array_equal(ns["z"], f["p_z"])
     assert set(ns["both"]) == set(mbd.controllers()) and ns["both"]["tde"].meta["seed"] == 3

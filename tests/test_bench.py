@@ -125,7 +125,8 @@ def test_mbd_campaign_bench_writes_its_figures(tmp_path):
     doc = json.loads((tmp_path / "bench" / "bench_benchsmall.json").read_text())
     assert {"campaign", "draws", "flights", "cores", "repeats", "flights_per_s", "median_flights_per_s",
             "worker_cpu_share", "load_average_before", "flights_per_worker_cpu_s", "date", "speedup_2_vs_1",
-            "speedup_best_2_vs_1"} == set(doc)
+            "speedup_best_2_vs_1", "run_info"} == set(doc)
+    assert {"date", "machine", "commit"} <= set(doc["run_info"])
     assert doc["campaign"] == "benchsmall" and doc["draws"] == 4 and doc["flights"] == 4 * 1 * 2 and doc["repeats"] == 1
     for key in ("flights_per_s", "worker_cpu_share", "flights_per_worker_cpu_s"):
         assert set(doc[key]) == {"1", "2"} and all(len(v) == 1 and _positive(v[0]) for v in doc[key].values()), key

@@ -108,10 +108,11 @@ def test_the_results_page_is_rendered_from_a_run_with_its_date_machine_and_commi
     text = results.sil(tmp_path)
     run = doc["meta"]["run_info"]
     assert run["date"] in text and run["commit"][:12] in text and run["machine"] in text
+    assert len(doc["table"]) > 20
     for row in doc["table"]:
         for law in doc["meta"]["controllers"]:
             v = row.get(f"ours_{law}")
-            assert (f"{v:.3g}" if isinstance(v, float) else str(v)) in text, (row["metric"], law)
+            assert results._f(v) in text, (row["metric"], law)
     assert "This build found no" in results.sil(tmp_path / "nothing")      # a missing run is said so
 
 
@@ -122,3 +123,9 @@ def test_the_readme_is_one_page_without_history_and_its_links_exist():
     links = re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", text)
     local = [ln for ln in links if not ln.startswith("http")]
     assert local and all((ROOT / ln).exists() for ln in local), [ln for ln in local if not (ROOT / ln).exists()]
+
+
+def test_the_readme_names_every_make_help_target():
+    text = (ROOT / "README.md").read_text()
+    missing = [t for t, _ in results.make_targets(ROOT) if f"make {t}" not in text]
+    assert not missing, f"README's targets table lacks {missing}"

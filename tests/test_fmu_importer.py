@@ -5,7 +5,7 @@ flown that way equals our master (fmpy) and the SIL bit for bit.
 
 Why not FMI++ or OMSimulator: `pip install fmipp` (2.1.0, an sdist) needs swig, Boost and SUNDIALS headers from
 the system and compiles for minutes, and OMSimulator's PyPI package installs no simulator offline; see the
-README ("FMUs and co-simulation")."""
+docs (docs/guides/fmu.md)."""
 from __future__ import annotations
 
 import platform

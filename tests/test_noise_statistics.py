@@ -1,6 +1,6 @@
 """The sensor errors and gusts a flight is given have the statistics their specification states.
 
-The specification is the README's ("Vehicle and plant": the GPS preset every experiment uses; the paper's gust
+The specification is the docs' (docs/laws.md, "The vehicle and plant as implemented": the GPS preset every experiment uses; the paper's gust
 of section 4.1), written out here, not read from the code. Each sensor error is a first-order Gauss-Markov
 process sampled every ``hold_s`` and held in between: the held values form an AR(1) sequence with
 coefficient a = exp(-hold_s / tau_s) (0 for white noise), mean ``offset`` and standard deviation ``std``.
@@ -28,7 +28,7 @@ Z = 5.0                    # standard errors an estimate may be off (determinist
 SECONDS = 600.0
 CHUNK = 20000              # ticks per made range (the rows do not depend on it: tests/test_signals.py)
 
-# README, "Vehicle and plant": GPS position sigma 5/5/8 cm, offsets 2/-2/3 cm; velocity 5 cm/s; both at 10 Hz
+# docs/laws.md, "The vehicle and plant as implemented": GPS position sigma 5/5/8 cm, offsets 2/-2/3 cm; velocity 5 cm/s; both at 10 Hz
 # as first-order Gauss-Markov processes with 1 s and 0.2 s correlation; attitude 0.002-0.005 rad at 250 Hz;
 # gyro 0.005 rad/s and accelerometer 0.05 m/s^2 white at 2 kHz.
 SPEC = {

@@ -1,4 +1,4 @@
-"""The quaternion form of the FNTSM-TDE attitude loop (README "The quaternion attitude loop"), checked
+"""The quaternion form of the FNTSM-TDE attitude loop (docs/laws.md, "8. The quaternion attitude loop"), checked
 against values worked out by hand with numpy: the rotation vector, PX4's reduced attitude with a yaw
 weight, one whole step, the yaw wrap, 80-90 deg of tilt, and the first-order agreement with the Euler
 body-rate form about hover."""

@@ -8,7 +8,7 @@ viewer (`mbd view --web`) is loaded in headless Chromium (Debian's, driven over 
 a pipe, WebGL by SwiftShader); the screenshot must show each controller's 3D view with the vehicle (its
 thrust arrows and its body in the controller's colour), not a blank page.
 
-Setting MBD_RERUN_SCREENSHOT=PATH keeps a small copy of the screenshot at PATH (the README's figure).
+Setting MBD_RERUN_SCREENSHOT=PATH keeps a small copy of the screenshot at PATH (the figure of the README and the docs).
 """
 from __future__ import annotations
 

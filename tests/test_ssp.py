@@ -1,5 +1,5 @@
 """The loop as an SSP: OMSimulator's annotations, the SSP 1.0 schema, and what fmpy.ssp's master does with it
-(the README's statement of the delay, checked step by step against an emulation written from that statement)."""
+(the docs' statement of the delay, docs/guides/fmu.md, checked step by step against an emulation written from that statement)."""
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
@@ -96,7 +96,7 @@ def test_the_ssp_is_valid_ssp_1_0(loop):
 
 
 def _emulate_fmpy_ssp(loop) -> np.ndarray:
-    """The README's statement of fmpy.ssp's master, step by step: every connector starts at 0; in step k
+    """The docs' statement of fmpy.ssp's master, step by step: every connector starts at 0; in step k
     each FMU steps on what the connections copied after step k-1 (its outside inputs: the system inputs of
     step k-1; the controller: the plant's outputs after step k-1; the plant: the controller's outputs of
     step k-1), then all connections are copied. So the loop has one 0.5 ms step of delay in total (the
@@ -150,7 +150,7 @@ def test_fmpy_ssp_runs_the_loop_as_the_readme_says(loop):
     t, log, _ = run_ssp(loop["ssp"], loop["lp"], loop["plant"], loop["exo"], loop["p"], loop["x0"])
     expected = _emulate_fmpy_ssp(loop)
     assert log.shape == expected.shape
-    assert_same_bits(log, expected, None, "fmpy.ssp vs the emulation")   # fmpy.ssp does what the README says
+    assert_same_bits(log, expected, None, "fmpy.ssp vs the emulation")   # fmpy.ssp does what the docs say
     # ... and that is not our master's flight: the first step on zero inputs and the delays change it
     ref = loop["sim"].run(loop["exo"], loop["p"], loop["x0"])
     i = loop["lp"].layout.log.names.index("cmd_F_1")

@@ -173,7 +173,7 @@ def test_motors_are_numbered_as_px4s_quad_x():
         front, right = px4_positions[j]
         assert np.sign(tau_frd[1]) == front and np.sign(tau_frd[0]) == -right
     # our propellers turn the other way round than PX4's default quad-X (whose motor 1 turns CCW, seen from
-    # above, and so yaws the body clockwise: positive FRD yaw); the README says so
+    # above, and so yaws the body clockwise: positive FRD yaw); the ULog guide says so
     F = ca.DM.zeros(4)
     F[order[0] - 1] = 1.0
     assert frd(np.array(motor_torques(F, 0.1, 0.016)).ravel())[2] < 0

@@ -1,6 +1,6 @@
 """Flight metrics, all computed from the true plant state (not the sensors).
 
-Definitions (also in the README):
+Definitions (also in docs/metrics.md):
 
 - RMSE per axis over the scenario's metrics window: position against the
   reference [m]; roll and pitch against the law's attitude set-point (its

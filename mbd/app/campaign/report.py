@@ -1,7 +1,7 @@
 """`summary.json` and `report.md` of a campaign: failure rates with Wilson intervals, quantiles,
 paired comparisons (sign test), sensitivities; plots in mbd.app.campaign.plots.
 
-Conventions (also in the README):
+Conventions (also in docs/guides/campaigns.md):
 
 - a flight *fails* when it goes non-finite, touches the ground from the air, loses the track
   (horizontal error above the scenario's ``track_loss_m``) or, in a fault scenario, does not recover;

@@ -23,7 +23,7 @@ def link_cpu() -> int:
 
     QEMU's STM32 USART holds one received byte, so every byte is handed from QEMU's I/O thread to its vCPU
     thread and back. On one core each hand-over is a direct switch; across cores it is a wake-up through the
-    scheduler: pinned, a lockstep step took 3.5-4x less wall time on this 2-core VM (README, "Speed")."""
+    scheduler: pinned, a lockstep step took 3.5-4x less wall time on this 2-core VM (docs/guides/hil.md)."""
     return max(os.sched_getaffinity(0))
 
 

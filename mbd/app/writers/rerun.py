@@ -126,7 +126,7 @@ def _serve(jobs, done) -> None:
 
 class RecordingWriter:
     """Writes the recordings of a run in a worker process, so that importing Rerun and encoding overlap the
-    flights and plots of the caller (`mbd sil --rerun`: its cost in the README). ``submit`` hands over one
+    flights and plots of the caller (`mbd sil --rerun`: its cost in docs/changelog.md). ``submit`` hands over one
     scenario's flights; ``close`` waits for every recording and raises the first error; ``abort`` stops the
     worker (the caller discards its output folder). ``inline``: write in the calling process instead."""
 
