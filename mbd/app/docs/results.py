@@ -42,7 +42,7 @@ def provenance(info: dict | None, path: Path, root: Path) -> str:
     commit = (info.get("commit") or "?")[:12]
     return (f"From {where}: run on {info.get('date', '?')}, {info.get('machine', '?')} "
             f"(load average {', '.join(f'{x:.1f}' for x in info.get('load_average') or []) or '?'}), "
-            f"commit `{commit}`.\n")
+            f"commit `{commit}`" + (" with uncommitted changes" if info.get("dirty") else "") + ".\n")
 
 
 def sil(root: Path, folder: str = "results/sil", command: str = "make sil") -> str:
@@ -127,6 +127,52 @@ def campaign_bench(root: Path) -> str:
                        for n, v in med.items()]), "",
                 ", ".join(f"{k}: {v:.2f}x" for k, v in speed.items()), ""]
     return "\n".join(out) + "\n"
+
+
+def output_sizes(root: Path, sub: str, pattern: str, command: str = "make sil") -> str:
+    """The files one kind of output of the last run holds, and their sizes (results/sil/<sub>/)."""
+    files = sorted((root / "results" / "sil" / sub).glob(pattern))
+    if not files:
+        return _missing(f"`{command}` output in results/sil/{sub}/", command)
+    sizes = [f.stat().st_size for f in files]
+    big = max(zip(sizes, files))
+    return (f"The last `{command}` here wrote {len(files)} files into `results/sil/{sub}/`, {sum(sizes) / 1e6:.1f} MB in "
+            f"all (the largest, `{big[1].name}`, {big[0] / 1e6:.1f} MB).\n")
+
+
+def hil(root: Path) -> str:
+    """Every flight of the last `make hil`: speed, the worst tick with MAVLink, equality with the SIL."""
+    path = root / "results" / "hil" / "summary.json"
+    doc = _load(path)
+    if not doc:
+        return _missing("`make hil` run (results/hil/summary.json)", "make hil")
+    rows = []
+    for sc, per in doc["flights"].items():
+        for ctrl, d in per.items():
+            w, sp = d["instructions"]["worst_tick"], d["speed"]
+            worst = "none answered" if w is None else (f"{w['instructions']:,} (rx {w['rx']:,}, controller "
+                                                       f"{w['controller']:,}, tx {w['tx']:,}): "
+                                                       f"{100 * w['share_of_400Hz_budget']:.2f} %")
+            rows.append([sc, code(ctrl), _f(d["seconds"]), f"{sp['real_time_factor']:.2f}x", f"{sp['ms_per_step']:.2f}",
+                         worst, _f(d["vs_reference"]["bit_identical"])])
+    return (f"From `{path.relative_to(root)}`" + (f", run on {doc['meta']['run_info']['date']}"
+                                                   if doc.get("meta", {}).get("run_info") else "") + ":\n\n"
+            + table(["scenario", "law", "simulated [s]", "real time", "ms per lockstep step",
+                     "worst tick, instructions incl. MAVLink (share of the 400 Hz budget)", "equal to the SIL (newlib)"],
+                    rows) + "\n")
+
+
+def mutation(root: Path) -> str:
+    """The last mutation check (build/mutation.json) against the table it runs (tests/mutations.toml)."""
+    import tomllib
+    listed = len(tomllib.loads((root / "tests" / "mutations.toml").read_text()).get("mutation", []))
+    doc = _load(root / "build" / "mutation.json")
+    if not doc:
+        return (f"The table lists {listed} breaks. " + _missing("`make mutation` run (build/mutation.json)",
+                                                                    "make mutation"))
+    part = "" if doc["total"] == listed else f" (a partial run: `-k` chose {doc['total']} of the {listed} listed)"
+    return (f"The last `make mutation` here (`build/mutation.json`): {doc['caught']} of {doc['total']} breaks caught by "
+            f"their named tests in {doc['seconds'] / 60:.1f} minutes{part}.\n")
 
 
 def cosim_ssp(root: Path) -> str:
@@ -238,7 +284,9 @@ def notebook(root: Path, rel: str = "docs/notebooks/flight.ipynb") -> str:
     return "\n".join(out)
 
 
-RENDERERS = {"make-help": make_help, "notebook": notebook, "sil": sil, "sil-literal": lambda root: sil(root, "results/sil-literal", "make sil-literal"), "campaigns": campaigns,
+RENDERERS = {"make-help": make_help, "notebook": notebook, "hil": hil, "mutation": mutation,
+             "ulog-sizes": lambda root: output_sizes(root, "ulog", "*.ulg"),
+             "rerun-sizes": lambda root: output_sizes(root, "rerun", "*.rrd"), "sil": sil, "sil-literal": lambda root: sil(root, "results/sil-literal", "make sil-literal"), "campaigns": campaigns,
              "bench": bench, "campaign-bench": campaign_bench, "cosim-ssp": cosim_ssp,
              "pil-report": lambda root: report_md(root, "build/pil/REPORT.md", "make pil"),
              "cross-report": lambda root: report_md(root, "build/cross/REPORT.md", "make cross"),

@@ -42,4 +42,16 @@ def run_info() -> dict:
             "machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
                        f"Python {platform.python_version()}",
             "host": platform.node(), "load_average": list(load) if load else None,
-            "version": software_version()[0], "commit": software_version()[1]}
+            "version": software_version()[0], "commit": software_version()[1], "dirty": _dirty()}
+
+
+def _dirty() -> bool | None:
+    """Whether the checkout the toolchain runs from had uncommitted changes (None: not a checkout)."""
+    if not (paths.SOURCE_ROOT / ".git").exists():
+        return None
+    try:
+        out = subprocess.run(["git", "-C", str(paths.SOURCE_ROOT), "status", "--porcelain", "--untracked-files=no"],
+                             capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return bool(out.stdout.strip()) if out.returncode == 0 else None
