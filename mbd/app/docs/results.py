@@ -24,6 +24,13 @@ def _missing(what: str, command: str) -> str:
             f"section is rendered from what it writes (nothing on this page is typed by hand).\n")
 
 
+def _result(root: Path, rel: str, command: str, what: str = "") -> tuple[Path, dict | None, str]:
+    """(path, the run's JSON or None, the page's note when it is missing)."""
+    path = root / rel
+    doc = _load(path)
+    return path, doc, "" if doc else _missing(f"{what or f'`{command}` run'} ({rel})", command)
+
+
 def _f(v, digits: int = 3) -> str:
     if v is None:
         return "n/a"
@@ -46,10 +53,9 @@ def provenance(info: dict | None, path: Path, root: Path) -> str:
 
 
 def sil(root: Path, folder: str = "results/sil", command: str = "make sil") -> str:
-    path = root / folder / "summary.json"
-    doc = _load(path)
-    if not doc:
-        return _missing(f"`{command}` run ({folder}/summary.json)", command)
+    path, doc, missing = _result(root, f"{folder}/summary.json", command)
+    if missing:
+        return missing
     meta, rows = doc["meta"], doc.get("table", [])
     laws = meta["controllers"]
     paper = sorted({k[len("paper_"):] for r in rows for k in r if k.startswith("paper_")})
@@ -86,10 +92,9 @@ def campaigns(root: Path) -> str:
 
 
 def bench(root: Path) -> str:
-    path = root / "results" / "bench" / "bench.json"
-    doc = _load(path)
-    if not doc:
-        return _missing("`make bench` run (results/bench/bench.json)", "make bench")
+    path, doc, missing = _result(root, "results/bench/bench.json", "make bench")
+    if missing:
+        return missing
     rows = [[name, code(ctrl), _f(r["sim_s"]), f"{r['rtf']:.0f}x", f"{r['rtf_spread'][0]:.0f}-{r['rtf_spread'][1]:.0f}x"]
             for name, per in doc["experiments"].items() for ctrl, r in per.items()]
     out = [provenance(doc.get("run_info"), path, root), f"Medians of {doc['repeats']} repeats (spread: slowest and "
@@ -142,10 +147,9 @@ def output_sizes(root: Path, sub: str, pattern: str, command: str = "make sil") 
 
 def hil(root: Path) -> str:
     """Every flight of the last `make hil`: speed, the worst tick with MAVLink, equality with the SIL."""
-    path = root / "results" / "hil" / "summary.json"
-    doc = _load(path)
-    if not doc:
-        return _missing("`make hil` run (results/hil/summary.json)", "make hil")
+    path, doc, missing = _result(root, "results/hil/summary.json", "make hil")
+    if missing:
+        return missing
     rows = []
     for sc, per in doc["flights"].items():
         for ctrl, d in per.items():
@@ -176,10 +180,9 @@ def mutation(root: Path) -> str:
 
 
 def cosim_ssp(root: Path) -> str:
-    path = root / "results" / "cosim" / "ssp.json"
-    doc = _load(path)
-    if not doc:
-        return _missing("`make cosim` run (results/cosim/ssp.json)", "make cosim")
+    path, doc, missing = _result(root, "results/cosim/ssp.json", "make cosim")
+    if missing:
+        return missing
     rows = [[code(c), " / ".join(_f(r["master"][k], 4) for k in ("rmse_x", "rmse_y", "rmse_z")),
              " / ".join(_f(r["ssp"][k], 4) for k in ("rmse_x", "rmse_y", "rmse_z")),
              f"{_f(r['master']['rmse_roll'], 4)} / {_f(r['ssp']['rmse_roll'], 4)}"] for c, r in doc.items()]
@@ -200,9 +203,9 @@ def report_md(root: Path, rel: str, command: str) -> str:
 
 def operation_counts(root: Path) -> str:
     """Operations per step of every committed generated function (generated/description.json)."""
-    doc = _load(root / "generated" / "description.json")
-    if not doc:
-        return _missing("generated/description.json", "make codegen")
+    _, doc, missing = _result(root, "generated/description.json", "make codegen", "generated tree")
+    if missing:
+        return missing
     rows = []
     for prefix, c in sorted(doc["controllers"].items()):
         for st in c["steps"]:
@@ -215,9 +218,9 @@ def operation_counts(root: Path) -> str:
 
 def log_size(root: Path, seconds: float = 3600.0) -> str:
     """What an hour's NPZ log holds: its signals (the closed loop's log layout) and bytes at 400 Hz."""
-    doc = _load(root / "generated" / "description.json")
-    if not doc:
-        return _missing("generated/description.json", "make codegen")
+    _, doc, missing = _result(root, "generated/description.json", "make codegen", "generated tree")
+    if missing:
+        return missing
     rows = []
     for name, lp in sorted(doc["loops"].items()):
         if lp["plant"] != "truth" or lp["controller"].endswith("_f32"):
