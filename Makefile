@@ -59,7 +59,7 @@ hil: $(STAMP)    ## closed loop: the float controllers' firmware on QEMU netduin
 tune: $(STAMP)   ## tune every law with the same optimiser and budget; rewrites models/params/gains_*.toml
 	$(PY) -m mbd tune $(ARGS)
 
-bench: $(STAMP)  ## benchmark: wall time and real-time factor of each experiment (medians), compile time apart
+bench: $(STAMP)  ## benchmark: wall time and real-time factor of each experiment (medians), compile time apart; results/bench/bench.json
 	$(PY) -m mbd bench $(ARGS)
 
 campaign: $(STAMP) ## robustness campaign on Dask (CAMPAIGN=default or service, models/campaigns/); rows, report, plots in results/campaign/<name>
