@@ -69,9 +69,14 @@ def test_run_bench_reports_medians_and_real_time_factors_of_every_experiment(sho
                                      max(row["sim_s"] / w for w in row["walls_s"])]
 
 
-def test_mbd_bench_prints_one_line_per_experiment_and_controller(short):
-    res = mbd("bench", "--repeats", "1", "--scenario", str(short), "--sil-only")
+def test_mbd_bench_prints_one_line_per_experiment_and_controller(short, tmp_path):
+    """One line per experiment and law, and the same figures as JSON with the run's date, machine and commit
+    (what the docs' speed page is rendered from)."""
+    res = mbd("bench", "--repeats", "1", "--scenario", str(short), "--sil-only", "--json", str(tmp_path / "b.json"))
     assert res.returncode == 0, res.stderr
+    doc = json.loads((tmp_path / "b.json").read_text())
+    assert set(doc["experiments"]["bench_short"]) == set(CONTROLLERS) and doc["repeats"] == 1
+    assert {"date", "machine", "commit"} <= set(doc["run_info"]) and doc["run_info"]["date"].startswith("20")
     lines = res.stdout.splitlines()
     assert lines[0].startswith("benchmark: truth plant, 2 kHz RK4, medians over 1 runs")
     for ctrl in CONTROLLERS:
@@ -121,7 +126,8 @@ def test_mbd_campaign_bench_writes_its_figures(tmp_path):
     assert {"campaign", "draws", "flights", "cores", "repeats", "flights_per_s", "median_flights_per_s",
             "worker_cpu_share", "load_average_before", "flights_per_worker_cpu_s", "date", "speedup_2_vs_1",
             "speedup_best_2_vs_1", "single_flight", "median_flights_per_worker_cpu_s", "per_core_share_of_rollout",
-            "per_core_share_of_end_to_end"} == set(doc)
+            "per_core_share_of_end_to_end", "run_info"} == set(doc)
+    assert {"date", "machine", "commit"} <= set(doc["run_info"])
     assert doc["campaign"] == "benchsmall" and doc["draws"] == 4 and doc["flights"] == 4 * 1 * 2 and doc["repeats"] == 1
     for key in ("flights_per_s", "worker_cpu_share", "flights_per_worker_cpu_s"):
         assert set(doc[key]) == {"1", "2"} and all(len(v) == 1 and _positive(v[0]) for v in doc[key].values()), key

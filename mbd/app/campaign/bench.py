@@ -24,6 +24,7 @@ from mbd.app.campaign.engine import central_rows, dask_client, fly_batches
 from mbd.app.campaign.fingerprint import campaign_key, fingerprint
 from mbd.app.campaign.worker import warm_up
 from mbd.app.writers.jsonio import write_json
+from mbd.app.writers.runinfo import run_info
 from mbd.core.errors import ModelError
 from mbd.core.paths import results_dir
 from mbd.sim.campaign import design, draw_flights, fly_draw, load_campaign
@@ -142,7 +143,7 @@ def _figures(c, workers, repeats, runs, alone) -> dict:
            "single_flight": single, "median_flights_per_worker_cpu_s": per_core,
            "per_core_share_of_rollout": per_core / statistics.median(single["rollout_flights_per_cpu_s"]),
            "per_core_share_of_end_to_end": per_core / statistics.median(single["end_to_end_flights_per_cpu_s"]),
-           "date": time.strftime("%Y-%m-%d %H:%M")}
+           "date": time.strftime("%Y-%m-%d %H:%M"), "run_info": run_info()}
     if len(workers) > 1:
         base = workers[0]
         for n in workers[1:]:

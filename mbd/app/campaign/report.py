@@ -1,7 +1,7 @@
 """`summary.json` and `report.md` of a campaign: failure rates with Wilson intervals, quantiles,
 paired comparisons (sign test), sensitivities; plots in mbd.app.campaign.plots.
 
-Conventions (also in the README):
+Conventions (also in docs/guides/campaigns.md):
 
 - a flight *fails* when it goes non-finite, touches the ground from the air, loses the track
   (horizontal error above the scenario's ``track_loss_m``) or, in a fault scenario, does not recover;
@@ -32,6 +32,7 @@ import pyarrow as pa
 
 from mbd.app.campaign.frame import Frame
 from mbd.app.writers.jsonio import write_json
+from mbd.app.writers.runinfo import run_info
 from mbd.core.fsutil import atomic_write_text, swap_in, temp_dir_beside
 from mbd.models.controllers import CONTROLLERS
 from mbd.sim.campaign import HIGHER_IS_BETTER, Campaign
@@ -390,7 +391,7 @@ def write_report(c: Campaign, out: Path, table, central: list[dict], info: dict,
     doc = {"campaign": c.name, "title": c.title, "key": info["key"], "draws": c.draws, "seed": c.seed,
            "sampling": c.sampling, "controllers": list(c.controllers),
            "scenarios": summary, "central": central,
-           "run": {k: v for k, v in info.items() if k != "summary"}}
+           "run": {k: v for k, v in info.items() if k != "summary"}, "run_info": run_info()}
     write_json(out / "summary.json", doc)
     atomic_write_text(out / "report.md", markdown(c, summary, info, plots))
     doc["markdown_brief"] = brief(c, summary)
