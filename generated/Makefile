@@ -12,7 +12,7 @@ CFLAGS  ?= -O2
 CFLAGS_TARGET ?=
 
 .PHONY: all check clean
-all: $(BUILD)/libtde.a $(BUILD)/libtde_f32.a $(BUILD)/libpid.a $(BUILD)/libpid_f32.a $(BUILD)/libtruth.a $(BUILD)/libtruth_f32.a $(BUILD)/libeuler.a $(BUILD)/libeuler_f32.a
+all: $(BUILD)/libtde.a $(BUILD)/libtde_f32.a $(BUILD)/libpid.a $(BUILD)/libpid_f32.a $(BUILD)/libindi.a $(BUILD)/libindi_f32.a $(BUILD)/libtruth.a $(BUILD)/libtruth_f32.a $(BUILD)/libeuler.a $(BUILD)/libeuler_f32.a
 
 $(BUILD)/libtde.a: tde/tde.c tde/tde_math.c tde/tde.h
 	@mkdir -p $(BUILD)/tde
@@ -37,6 +37,18 @@ $(BUILD)/libpid_f32.a: pid/pid_f32.c pid/pid_f32_math.c pid/pid_f32.h
 	$(CC) $(STRICT) $(CFLAGS) $(CFLAGS_TARGET) -Ipid -c pid/pid_f32.c -o $(BUILD)/pid_f32/pid_f32.o
 	$(CC) $(STRICT) $(CFLAGS) $(CFLAGS_TARGET) -Ipid -c pid/pid_f32_math.c -o $(BUILD)/pid_f32/pid_f32_math.o
 	$(AR) rcs $@ $(BUILD)/pid_f32/pid_f32.o $(BUILD)/pid_f32/pid_f32_math.o
+
+$(BUILD)/libindi.a: indi/indi.c indi/indi_math.c indi/indi.h
+	@mkdir -p $(BUILD)/indi
+	$(CC) $(STRICT) $(CFLAGS) $(CFLAGS_TARGET) -Iindi -c indi/indi.c -o $(BUILD)/indi/indi.o
+	$(CC) $(STRICT) $(CFLAGS) $(CFLAGS_TARGET) -Iindi -c indi/indi_math.c -o $(BUILD)/indi/indi_math.o
+	$(AR) rcs $@ $(BUILD)/indi/indi.o $(BUILD)/indi/indi_math.o
+
+$(BUILD)/libindi_f32.a: indi/indi_f32.c indi/indi_f32_math.c indi/indi_f32.h
+	@mkdir -p $(BUILD)/indi_f32
+	$(CC) $(STRICT) $(CFLAGS) $(CFLAGS_TARGET) -Iindi -c indi/indi_f32.c -o $(BUILD)/indi_f32/indi_f32.o
+	$(CC) $(STRICT) $(CFLAGS) $(CFLAGS_TARGET) -Iindi -c indi/indi_f32_math.c -o $(BUILD)/indi_f32/indi_f32_math.o
+	$(AR) rcs $@ $(BUILD)/indi_f32/indi_f32.o $(BUILD)/indi_f32/indi_f32_math.o
 
 $(BUILD)/libtruth.a: plant/truth.c plant/truth_math.c plant/truth.h
 	@mkdir -p $(BUILD)/truth
@@ -63,11 +75,11 @@ $(BUILD)/libeuler_f32.a: plant/euler_f32.c plant/euler_f32_math.c plant/euler_f3
 	$(AR) rcs $@ $(BUILD)/euler_f32/euler_f32.o $(BUILD)/euler_f32/euler_f32_math.o
 
 # the host files (closed loops and step timings of the simulator's library): compiled, not archived
-check: all $(BUILD)/host/mbd_bench.o $(BUILD)/host/rollout_euler_pid.o $(BUILD)/host/rollout_euler_pid_f32.o $(BUILD)/host/rollout_euler_tde.o $(BUILD)/host/rollout_euler_tde_f32.o $(BUILD)/host/rollout_truth_pid.o $(BUILD)/host/rollout_truth_pid_f32.o $(BUILD)/host/rollout_truth_tde.o $(BUILD)/host/rollout_truth_tde_f32.o
+check: all $(BUILD)/host/mbd_bench.o $(BUILD)/host/rollout_euler_indi.o $(BUILD)/host/rollout_euler_indi_f32.o $(BUILD)/host/rollout_euler_pid.o $(BUILD)/host/rollout_euler_pid_f32.o $(BUILD)/host/rollout_euler_tde.o $(BUILD)/host/rollout_euler_tde_f32.o $(BUILD)/host/rollout_truth_indi.o $(BUILD)/host/rollout_truth_indi_f32.o $(BUILD)/host/rollout_truth_pid.o $(BUILD)/host/rollout_truth_pid_f32.o $(BUILD)/host/rollout_truth_tde.o $(BUILD)/host/rollout_truth_tde_f32.o
 
 $(BUILD)/host/%.o: host/%.c
 	@mkdir -p $(BUILD)/host
-	$(CC) $(STRICT) $(CFLAGS) -Ipid -Iplant -Itde -c $< -o $@
+	$(CC) $(STRICT) $(CFLAGS) -Iindi -Ipid -Iplant -Itde -c $< -o $@
 
 clean:
 	rm -rf $(BUILD)

@@ -4,6 +4,7 @@ tolerances. (tests/test_wheel.py runs every command of such a project from an in
 from __future__ import annotations
 
 import filecmp
+import hashlib
 
 import pytest
 from helpers import c_equals_casadi, float_within_tolerance, mbd, one_line_exit_2
@@ -12,6 +13,13 @@ from mbd.app.init import EXAMPLE, run_init
 from mbd.core import paths
 from mbd.models.controllers import CONTROLLERS, registry
 
+# the repository's own generated tree, as it was before the example project generated its own
+SOURCE_TREE: dict[str, str] = {}
+
+
+def _tree_digest(folder) -> dict[str, str]:
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 @pytest.fixture(scope="module")
@@ -23,6 +31,7 @@ def example(tmp_path_factory):
     mp = pytest.MonkeyPatch()
     mp.setenv(paths.ENV, str(folder))
     paths.forget()
+    SOURCE_TREE.update(_tree_digest(paths.SOURCE_ROOT / "generated"))
     try:
         run_codegen(echo=lambda *a: None)
         yield folder
@@ -48,18 +57,20 @@ def test_init_writes_a_small_working_project(example):
     assert filecmp.cmp(example / "models" / law_file, paths.package_dir("mbd.models") / law_file, shallow=False)
     assert reg.laws[law].gains_file == example / "models" / "params" / gains
     assert (example / "generated" / law / f"{law}_f32.h").exists()
-    assert (example / "build" / "cache").is_dir() and not (paths.SOURCE_ROOT / "generated" / law).exists()
+    assert (example / "build" / "cache").is_dir()
+    assert SOURCE_TREE and _tree_digest(paths.SOURCE_ROOT / "generated") == SOURCE_TREE    # wrote only there
 
 
 def test_the_example_law_reads_no_euler_angle(example):
-    """The contract needs the set-point as a quaternion only: the law's attitude loop takes no Euler angle."""
+    """The contract needs the set-point as a quaternion only: the law's attitude loop takes no Euler angle (the
+    INDI feeds the set-point's Euler rates forward, sp_phid .. sp_psid, optional outputs of the position loop)."""
     from mbd.codegen.generate import committed
     law = EXAMPLE[2]
     d = committed().desc.controller(law)
     motor = d.step(CONTROLLERS[law].motor)
     names = [n for n, _ in motor.inputs]
     assert {"sp_q_w", "sp_q_x", "sp_q_y", "sp_q_z", "sp_thrust", "meas_q_w"} <= set(names)
-    assert not any(n.startswith(("sp_phi", "sp_theta", "sp_psi", "meas_phi", "meas_theta", "meas_psi")) for n in names)
+    assert not {"sp_phi", "sp_theta", "sp_psi", "meas_phi", "meas_theta", "meas_psi"} & set(names)
     assert d.motor_outputs == ("cmd_F_1", "cmd_F_2", "cmd_F_3", "cmd_F_4")
 
 
@@ -84,7 +95,7 @@ def test_sil_in_the_project_writes_there_and_compares_with_its_baseline(example)
     assert sorted(doc["experiments"]) == ["hover_step"] and doc["meta"]["controllers"] == ["pid", "tde", law]
     assert (out / f"hover_step_{law}.npz").exists() and (out / "plots" / "hover_step.png").exists()
     head = (out / "table.md").read_text().splitlines()[2]
-    assert head.startswith("| experiment (paper) | metric | unit | PID ours |") and "GEO better: ours" in head
+    assert head.startswith("| experiment (paper) | metric | unit | PID ours |") and "INDI better: ours" in head
     m = doc["experiments"]["hover_step"][law]
     assert m["finite"] and not m["crashed"] and m["max_error"] < 2.0
 

@@ -90,11 +90,12 @@ def test_a_period_that_is_not_whole_ticks_repeated_blocks_and_empty_structs_are_
         check(law(block("pos", SETPOINT, period_s=0.004, limit=False), block("att", MOTOR_COMMANDS)))
 
 
-def test_this_repository_is_the_project_of_the_papers_laws():
+def test_this_repository_is_the_project_of_the_papers_laws_and_the_worked_example():
     proj = paths.project()
-    assert proj.root == ROOT and proj.file == ROOT / "pyproject.toml" and proj.models == ("mbd.models.paper",)
+    assert proj.root == ROOT and proj.file == ROOT / "pyproject.toml"
+    assert proj.models == ("mbd.models.paper", "mbd.models.indi")
     reg = registry()
-    assert list(reg.laws)[:2] == ["tde", "pid"] and reg.baseline == "pid"
+    assert list(reg.laws)[:3] == ["tde", "pid", "indi"] and reg.baseline == "pid"
     assert run_order() == ("pid", "tde", *[k for k in CONTROLLERS if k not in ("pid", "tde")])
     assert run_order(["tde", "pid"]) == ("pid", "tde")      # the baseline first
     with pytest.raises(ModelError, match="--controller: unknown key 'nope'"):
@@ -171,25 +172,25 @@ def test_laws_come_from_an_installed_package_through_entry_points(tmp_path, monk
     (site / "lab_laws-0.1.dist-info" / "METADATA").write_text("Metadata-Version: 2.1\nName: lab-laws\nVersion: 0.1\n")
     (site / "lab_laws-0.1.dist-info" / "entry_points.txt").write_text("[mbd.controllers]\nlab = lab_laws:LAWS\n")
     (site / "lab_laws.py").write_text(
-        "from dataclasses import replace\nfrom mbd.models.geometric import LAWS as G\n"
-        "LAWS = (replace(G[0], name='lab_geo', label='a lab law'),)\n")
+        "from dataclasses import replace\nfrom mbd.models.indi import LAWS as I\n"
+        "LAWS = (replace(I[0], name='lab_indi', label='a lab law', short='LAB', color=None, setpoint_color=None),)\n")
     monkeypatch.syspath_prepend(str(site))
     importlib.invalidate_caches()
     paths.forget()
     try:
         reg = registry()
-        assert list(reg.laws)[-1] == "lab_geo" and reg.laws["lab_geo"].source == "entry point lab = lab_laws:LAWS"
-        assert run_order()[-1] == "lab_geo" and reg.laws["lab_geo"].blocks()[1].name == "geo_att"
+        assert list(reg.laws)[-1] == "lab_indi" and reg.laws["lab_indi"].source == "entry point lab = lab_laws:LAWS"
+        assert run_order()[-1] == "lab_indi" and reg.laws["lab_indi"].blocks()[1].name == "indi"
         colours = {k: plots.law_color(k) for k in CONTROLLERS}
-        assert colours["lab_geo"] not in (colours["pid"], colours["tde"]) and colours["pid"] == "tab:orange"
-        assert plots.setpoint_style("lab_geo")["label"] == "GEO set-point"
+        assert colours["lab_indi"] not in [c for k, c in colours.items() if k != "lab_indi"] and colours["pid"] == "tab:orange"
+        assert plots.setpoint_style("lab_indi")["label"] == "LAB set-point"
         res = mbd("sil", "--help", env={"PYTHONPATH": str(site)})
-        assert "lab_geo" in res.stdout
+        assert "lab_indi" in res.stdout
     finally:
         monkeypatch.undo()
         importlib.invalidate_caches()
         paths.forget()
-    assert "lab_geo" not in CONTROLLERS
+    assert "lab_indi" not in CONTROLLERS
 
 
 def test_the_table_compares_every_law_with_the_baseline_and_keeps_the_papers_columns():

@@ -145,7 +145,7 @@ def test_the_wheel_runs_every_stage_in_a_new_project_and_takes_a_new_law(install
     # a law of one's own: one Python file, its gains file, one line of the project file
     (proj / "models" / "quat_pd.py").write_text(NEW_LAW)
     gains = proj / "models" / "params"
-    pos = [b for b in (gains / "gains_geometric.toml").read_text().split("\n\n") if b.startswith("[pid_pos.")]
+    pos = [b for b in (gains / "gains_indi.toml").read_text().split("\n\n") if b.startswith("[pid_pos.")]
     assert pos          # the position loop's gains: the PID baseline's, as the example law has them
     (gains / "gains_quat_pd.toml").write_text("\n\n".join(pos) + "\n" + NEW_GAINS)
     table = (proj / "pyproject.toml").read_text().splitlines()

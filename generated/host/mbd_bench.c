@@ -15,6 +15,8 @@
 #include <string.h>
 #include <time.h>
 
+#include "indi.h"
+#include "indi_f32.h"
 #include "pid.h"
 #include "pid_f32.h"
 #include "tde.h"
@@ -28,6 +30,54 @@ static double mbd_now_ns(void)
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec * 1e9 + (double)ts.tv_nsec;
+}
+
+/* Median-free timing of indi: n steps of each loop at a hover input; ns per step into ns[]. */
+MBD_EXPORT int mbd_bench_indi(long n, double* ns)
+{
+    static indi_t fc;
+    indi_params_t prm;
+    indi_inputs_t in;
+    long k;
+    double t0;
+    indi_default_params(&prm);
+    if (indi_init(&fc, &prm)) return 1;
+    memset(&in, 0, sizeof in);
+    in.ref_pos_z = (double)5;
+    in.meas_pos_z = (double)5;
+    in.meas_q_w = (double)1;
+    in.meas_acc_z = (double)9.8;
+    t0 = mbd_now_ns();
+    for (k = 0; k < n; ++k) indi_step_pid_pos(&fc, &in);
+    ns[0] = (mbd_now_ns() - t0) / (double)n;
+    t0 = mbd_now_ns();
+    for (k = 0; k < n; ++k) indi_step_indi(&fc, &in);
+    ns[1] = (mbd_now_ns() - t0) / (double)n;
+    return 0;
+}
+
+/* Median-free timing of indi_f32: n steps of each loop at a hover input; ns per step into ns[]. */
+MBD_EXPORT int mbd_bench_indi_f32(long n, double* ns)
+{
+    static indi_f32_t fc;
+    indi_f32_params_t prm;
+    indi_f32_inputs_t in;
+    long k;
+    double t0;
+    indi_f32_default_params(&prm);
+    if (indi_f32_init(&fc, &prm)) return 1;
+    memset(&in, 0, sizeof in);
+    in.ref_pos_z = (float)5;
+    in.meas_pos_z = (float)5;
+    in.meas_q_w = (float)1;
+    in.meas_acc_z = (float)9.8;
+    t0 = mbd_now_ns();
+    for (k = 0; k < n; ++k) indi_f32_step_pid_pos(&fc, &in);
+    ns[0] = (mbd_now_ns() - t0) / (double)n;
+    t0 = mbd_now_ns();
+    for (k = 0; k < n; ++k) indi_f32_step_indi(&fc, &in);
+    ns[1] = (mbd_now_ns() - t0) / (double)n;
+    return 0;
 }
 
 /* Median-free timing of pid: n steps of each loop at a hover input; ns per step into ns[]. */

@@ -23,7 +23,7 @@ from mbd.models.parameters import VEHICLE_FILE
 
 MODELS = paths.package_dir("mbd.models")
 # the example law: (its file in the toolchain's models, its gains file in models/params, its name)
-EXAMPLE = ("geometric.py", "gains_geometric.toml", "geometric")
+EXAMPLE = ("indi.py", "gains_indi.toml", "indi")
 SCENARIO = "hover_step"
 CAMPAIGN = "example"
 
