@@ -21,6 +21,7 @@ from mbd.core.errors import ModelError
 from mbd.core.fsutil import MARKER
 from mbd.core.paths import generated as generated_dir
 from mbd.models.controllers import CONTROLLERS
+from mbd.models.vehicle import PLANTS
 from mbd.sim.flights import fly
 from mbd.sim.rollout import CASADI
 from mbd.sim.scenario import PAPER_EXPERIMENTS, load_scenario
@@ -65,15 +66,15 @@ def test_headers_carry_hash_version_and_units(generated):
         "tde_real", "double")
     assert "tde_real meas_gyro_x; /* [rad/s] gyro, body rates (x); valid -60.0 .. 60.0 */" in h
     assert "tde_real cmd_F_1; /* [N] thrust command, motor 1 */" in h
-    # two models never share a hash
+    # two models never share a hash: every law and every plant, double and float
     hashes = re.findall(r'MODEL_HASH "([0-9a-f]{64})"', "".join(v for k, v in files.items() if k.endswith(".h")))
-    assert len(hashes) == len(set(hashes)) == 8
+    assert len(hashes) == len(set(hashes)) == len(CONTROLLER_MODELS) + 2 * len(PLANTS)
 
 
 def test_float_variants_use_float_only(generated):
     _, files = generated
     f32 = {k: v for k, v in files.items() if "_f32" in k and not k.startswith("host/")}   # host: double I/O
-    assert len(f32) == 12
+    assert len(f32) == 3 * (len(CONTROLLERS) + len(PLANTS))     # .h, .c, _math.c of every law and plant
     double_math = re.compile(r"(?<![\w.])(" + "|".join(MATH_FUNCTIONS) + r")\(")
     double_literal = re.compile(r"(?<![\w.])\d+\.\d*(?:e[+-]?\d+)?(?![\w.f])")
     for name, text in f32.items():
