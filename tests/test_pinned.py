@@ -7,6 +7,7 @@ import json
 from pin_sil import PINNED, canonical, figures
 
 from mbd.app.writers.report import markdown_table, sweep_table
+from mbd.models.controllers import baseline, run_order
 
 
 def test_make_sil_gives_exactly_the_pinned_figures(sil_paper):
@@ -24,5 +25,6 @@ def test_the_table_written_is_the_pinned_table(sil_paper):
     out, _ = sil_paper
     want = json.loads(PINNED.read_text())
     md = (out / "table.md").read_text()
-    assert markdown_table(want["table"]) in md
-    assert sweep_table(want["experiments"]) in md
+    # the pinned file's keys are sorted: the laws' order and the baseline come from the registry
+    assert markdown_table(want["table"], run_order(), baseline()) in md
+    assert sweep_table(want["experiments"], run_order()) in md
