@@ -25,6 +25,7 @@ from mbd.app.campaign.report import sign_test, wilson
 from mbd.app.cli import main
 from mbd.core.errors import ModelError
 from mbd.sim.campaign import design, draw_seed, drawn, fly_draw, load_campaign, parse_campaign
+from mbd.models.controllers import run_order
 
 SMALL = """
 name = "small"
@@ -211,7 +212,7 @@ def test_cli_bad_campaign_exits_2_with_one_line_and_no_output(tmp_path, capsys):
 
 def test_default_campaign_is_valid_and_large_enough():
     c = load_campaign("default")
-    assert c.draws >= 500 and set(c.controllers) == {"pid", "tde"}
+    assert c.draws >= 500 and c.controllers == run_order()          # every registered law: the registry's list
     assert {"hover_gusts", "crash_recovery"} <= set(c.scenario_names)
     assert {"truth.m", "truth.Jxx", "truth.Jzz", "truth.tau_motor", "truth.F_max", "truth.c_tau",
             "truth.thrust_scale_1", "truth.ground_effect"} <= set(c.dims)
@@ -294,7 +295,7 @@ def test_a_crash_or_a_broken_flight_is_a_recorded_failure(tmp_path):
     u = np.array([[0.1, 0.2], [0.9, 0.2]])     # columns: payload.mass_kg, thrust scale
     assert c.dims == ("payload.mass_kg", "truth.thrust_scale_1")
     rows = fly_draw(c, 0, u[0]) + fly_draw(c, 1, u[1])
-    assert len(rows) == 4 and all(r["failed"] for r in rows)
+    assert len(rows) == 2 * len(run_order()) and all(r["failed"] for r in rows)
     fell = [r for r in rows if r["payload.mass_kg"] == 0.0]
     assert all(r["fail_ground"] and r["min_z"] <= 0 for r in fell)
     # a negative total mass: whatever happens (an error or a non-finite flight), it is a row, not a crash
