@@ -21,6 +21,7 @@ from helpers import assert_same_bits
 from project import copy_project
 
 from mbd.core.cbuild import cache_dir
+from mbd.models.controllers import CONTROLLERS
 from mbd.sim.scenario import PAPER_EXPERIMENTS, SCENARIO_DIR
 
 # the experiments cut short (seconds), each keeping what makes it that experiment: the crash recovery its
@@ -124,7 +125,7 @@ def test_mbd_cosim_writes_ssp_files_that_are_read_back(project):
     out = root / "results" / "cosim"
     rows = json.loads((out / "ssp.json").read_text())
     master = json.loads((out / "summary.json").read_text())["experiments"]["hover_gusts"]
-    assert set(rows) == {"pid", "tde"}
+    assert set(rows) == set(CONTROLLERS)          # every registered law
     for ctrl, row in rows.items():
         assert row["master"] == master[ctrl] and row["ssp_wall_s"] > 0
         assert row["ssp"]["finite"] and abs(row["ssp"]["rmse_z"] - row["master"]["rmse_z"]) < 0.05
