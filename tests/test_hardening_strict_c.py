@@ -9,6 +9,9 @@ from pathlib import Path
 
 import pytest
 
+from mbd.models.controllers import CONTROLLERS
+from mbd.models.vehicle import PLANTS
+
 ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated"
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion", "-Werror"]
@@ -21,7 +24,9 @@ def committed_c_files() -> list[str]:
 
 def test_the_committed_tree_has_the_host_files():
     files = committed_c_files()
-    assert sum(f.startswith("host/rollout_") for f in files) == 8 and len(files) >= 25
+    # a closed loop per plant, law and precision
+    assert sum(f.startswith("host/rollout_") for f in files) == 2 * len(PLANTS) * len(CONTROLLERS)
+    assert len(files) >= 25
 
 
 @pytest.mark.parametrize("rel", committed_c_files())

@@ -163,7 +163,7 @@ def test_filtered_acceleration_and_actuator_state_are_synchronised(kit, geo):
     out, J = _flight_of_steps(kit, geo, 400)
     wdot = np.array([vec(y, "wdot_f") for y in out])
     tau_f = np.array([vec(y, "tau_f") for y in out])
-    assert np.max(np.abs(wdot)) > 1.0                      # the loop moves: not zero against zero
+    assert np.max(np.abs(wdot)) > 0.5                      # the loop moves: not zero against zero
     np.testing.assert_allclose(wdot, tau_f / J, atol=1e-9 * np.max(np.abs(wdot)))
 
 

@@ -22,6 +22,7 @@ from pyulog.info import show_info
 from mbd.app.sil import run_sil
 from mbd.app.writers.ulog import frd, ned, px4_motor_order, quat_ned_frd, quat_zyx
 from mbd.core.ulogfile import ULogWriter
+from mbd.models.controllers import CONTROLLERS
 from mbd.models.parameters import default_values
 from mbd.models.vehicle import motor_torques
 
@@ -32,7 +33,8 @@ PX4_TOPICS = ("vehicle_local_position", "vehicle_local_position_setpoint", "vehi
               "vehicle_attitude_setpoint", "vehicle_angular_velocity", "actuator_motors", "sensor_combined",
               "vehicle_local_position_groundtruth", "vehicle_attitude_groundtruth",
               "vehicle_angular_velocity_groundtruth")
-LAW_TOPICS = {"tde": ("mbd_fpid_tde", "mbd_fntsm_tde"), "pid": ("mbd_pid_pos", "mbd_pid_att")}
+# the law topics: one mbd_<block> per block of every registered law
+LAW_TOPICS = {k: tuple(f"mbd_{b.name}" for b in CONTROLLERS[k].blocks()) for k in CONTROLLERS}
 
 
 # --- independent numpy geometry (vectorised; not the module under test) ----------------------
@@ -196,14 +198,14 @@ def test_make_sil_writes_one_ulog_per_flight(sil_paper):
     out, _ = sil_paper
     npz = sorted(p.stem for p in out.glob("*.npz"))
     ulg = sorted(p.stem for p in (out / "ulog").glob("*.ulg"))
-    assert npz == ulg and len(ulg) == 20
+    assert npz == ulg and len(ulg) == 10 * len(CONTROLLERS)     # per law: 3 flights and the sweep's 7
     assert not list((out / "ulog").glob(".*")), "temporary files left behind"
     make = (ROOT / "Makefile").read_text()
     assert re.search(r"^sil:.*\n\t.*mbd sil --ulog", make, re.M), "`make sil` writes the ULog files"
 
 
 def test_ulog_info_lists_every_flight_cleanly(sil_paper, flights):
-    for stem, (_, meta, u) in flights.items():
+    for stem, (npz, meta, u) in flights.items():
         assert not u.file_corruption, stem
         buf = io.StringIO()
         with contextlib.redirect_stdout(buf):
@@ -212,7 +214,7 @@ def test_ulog_info_lists_every_flight_cleanly(sil_paper, flights):
         assert "Warning" not in text and "SW Version: v0.1.0" in text, stem
         for topic in PX4_TOPICS + LAW_TOPICS[meta["controller"]] + ("mbd_truth",):
             assert re.search(rf"^ {topic} \(0, \d+\)\s+\d+", text, re.M), (stem, topic)
-        assert ("vehicle_rates_setpoint" in text) == (meta["controller"] == "pid")
+        assert ("vehicle_rates_setpoint" in text) == ("rate_sp_x" in npz["names"])       # where a law outputs it
     out, _ = sil_paper
     for stem in ("spiral_tde", "motor_off_sweep_pid_off0.5"):    # the command itself, as a user runs it
         r = subprocess.run([str(BIN / "ulog_info"), str(out / "ulog" / f"{stem}.ulg")], capture_output=True,
@@ -275,7 +277,7 @@ def test_positions_attitude_and_motors_match_the_npz(flights):
         for j, mot in enumerate((3, 1, 4, 2)):
             assert np.array_equal(d[f"control[{j}]"], f32(col[f"cmd_F_{mot}"][r] / f_max)), (stem, j)
         assert all(np.isnan(d[f"control[{j}]"]).all() for j in range(4, 12))
-        if meta["controller"] == "pid":
+        if "rate_sp_x" in col:
             d, r = _at(u, "vehicle_rates_setpoint", npz)
             assert np.array_equal(d["pitch"], f32(-col["rate_sp_y"][r])) and np.array_equal(d["roll"], f32(col["rate_sp_x"][r]))
         # the law's own signals, every sample, in its own names
