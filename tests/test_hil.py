@@ -5,7 +5,7 @@ Needs what the PIL needs (gcc-arm-none-eabi, libnewlib-arm-none-eabi, qemu-syste
 without them, except in CI (CI=true), where a missing tool is a failure.
 
 Flights are shortened (the emulated UART runs the loop at about a third of real time): hover in gusts 2 s,
-crash recovery 6 s (the 0.5 s shutdown of every motor at 5 s and the restart), both controllers, compared
+crash recovery 6 s (the 0.5 s shutdown of every motor at 5 s and the restart), every registered law, compared
 bit for bit with the simulator's closed loop built with the target's libm; link faults on short flights.
 """
 from __future__ import annotations
@@ -25,6 +25,9 @@ from mbd.codegen.firmware.hil.build import FAILSAFE_AFTER_S, FAILSAFE_THRUST_N
 from mbd.codegen.firmware.hil.wire import wire
 from mbd.codegen.generate import committed
 from mbd.core.errors import ModelError
+from mbd.models.controllers import CONTROLLERS
+
+LAWS = tuple(CONTROLLERS)          # every registered law flies the HIL
 
 
 @pytest.fixture(scope="module")
@@ -44,9 +47,9 @@ def _fly(tmp_path_factory, name, scenarios, controllers, seconds, faults=LinkFau
 
 @pytest.fixture(scope="module")
 def clean(toolchain, tmp_path_factory):
-    """hover_gusts 2 s and crash_recovery 6 s (through the shutdown), both controllers, no faults."""
-    a = _fly(tmp_path_factory, "hover", ("hover_gusts",), ("tde", "pid"), 2.0)
-    b = _fly(tmp_path_factory, "crash", ("crash_recovery",), ("tde", "pid"), 6.0)
+    """hover_gusts 2 s and crash_recovery 6 s (through the shutdown), every registered law, no faults."""
+    a = _fly(tmp_path_factory, "hover", ("hover_gusts",), LAWS, 2.0)
+    b = _fly(tmp_path_factory, "crash", ("crash_recovery",), LAWS, 6.0)
     return {"hover_gusts": a, "crash_recovery": b}
 
 
@@ -57,7 +60,7 @@ def faulty(toolchain, tmp_path_factory):
 
 
 # --- the wire format (no QEMU) --------------------------------------------------------------------------
-@pytest.mark.parametrize("key", ["tde", "pid"])
+@pytest.mark.parametrize("key", LAWS)
 def test_wire_format_carries_every_input_once_from_the_description(key):
     c = committed().desc.controller(key, "refined", "f32")
     w = wire(c)
@@ -72,7 +75,7 @@ def test_wire_format_carries_every_input_once_from_the_description(key):
 
 # --- equal to the SIL with the target's libm ----------------------------------------------------------------
 @pytest.mark.parametrize("scenario", ["hover_gusts", "crash_recovery"])
-@pytest.mark.parametrize("ctrl", ["tde", "pid"])
+@pytest.mark.parametrize("ctrl", LAWS)
 def test_hil_flight_is_the_sil_flight_with_the_targets_libm_bit_for_bit(clean, scenario, ctrl):
     out, doc = clean[scenario]
     d = doc["flights"][scenario][ctrl]
@@ -92,7 +95,7 @@ def test_hil_flight_is_the_sil_flight_with_the_targets_libm_bit_for_bit(clean, s
 def test_hil_writes_summary_npz_and_plots_like_sil(clean):
     for scenario, (out, doc) in clean.items():
         assert json.loads((out / "summary.json").read_text())["flights"][scenario]["tde"]["scenario"] == scenario
-        for ctrl in ("tde", "pid"):
+        for ctrl in LAWS:
             with np.load(out / f"{scenario}_{ctrl}.npz") as z:
                 assert z["log"].shape[0] == len(z["t"]) and np.isfinite(z["log"]).all()
                 meta = json.loads(str(z["meta"]))
