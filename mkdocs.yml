@@ -41,6 +41,7 @@ nav:
   - Getting started: getting-started.md
   - Concepts: concepts.md
   - Your own controller and vehicle: projects.md
+  - "Worked example: INDI": your-own-controller.md
   - The paper's laws: laws.md
   - Metrics: metrics.md
   - Guides:
