@@ -35,7 +35,7 @@ from mbd.core.integrators import rk4_tick
 from mbd.core.interrupt import checkpoint
 from mbd.core.paramset import NOMINAL, TRUTH, section
 from mbd.core.schedule import schedule
-from mbd.models.controllers import CONTROLLERS, MOTOR_COMMANDS, MOTOR_LIMIT, TICK_S
+from mbd.models.controllers import CONTROLLERS, MOTOR_LIMIT, TICK_S, motor_commands
 from mbd.models.parameters import default_values, load_nominal, load_vehicle
 from mbd.models.vehicle import PLANTS
 
@@ -124,7 +124,7 @@ def controller_model(key: str, variant: Variant, precision: str) -> Model:
     law = CONTROLLERS[key]
     sections = dict(law.sections)
     desc = ControllerDesc(prefix, key, variant.name, precision, law.label, sched, _signals(inputs),
-                          tuple(o for st in steps for o in st.outputs), MOTOR_COMMANDS, (law.motor, MOTOR_LIMIT),
+                          tuple(o for st in steps for o in st.outputs), motor_commands(), (law.motor, MOTOR_LIMIT),
                           tuple(steps), tuple((b.name, sections.get(b.name, "")) for b in blocks))
     validate(desc)
     math, stats = controller_math(desc, splits)

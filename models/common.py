@@ -8,7 +8,8 @@ import casadi as ca
 from mbd.core.blocks import Signal, vec3
 from mbd.core.params import model_ref, switch
 from mbd.models.math3d import lowpass_alpha, quat_canonical, quat_conj, quat_mul, wrap_angle
-from mbd.models.vehicle import ACTUATOR_INPUTS, VEHICLE
+from mbd.models.airframe import effectiveness, n_motors, rotor_params
+from mbd.models.vehicle import actuator_inputs, vehicle_table
 
 
 def _bounded(signals, lo, hi):
@@ -52,7 +53,11 @@ SETPOINT_QUAT = SETPOINT + ((Signal("sp_q_w", "1", "attitude set-point quaternio
                              + vec3("sp_q", "1", "attitude set-point quaternion, vector"))
 # the set-point's own angular rate, in its axes, from successive quaternion set-points (design page 8)
 SETPOINT_BODY_RATES = vec3("sp_w", "rad/s", "angular rate of the attitude set-point, in its axes")
-MOTOR_COMMANDS = ACTUATOR_INPUTS
+
+
+def motor_commands():
+    """The motor commands a law outputs: ``cmd_F_1 .. cmd_F_N``, N the airframe's motors."""
+    return actuator_inputs()
 
 # Switch values shared by several blocks: the index of each name is its value in the law.
 SP_RATES = ("zero", "held", "filtered")
@@ -78,7 +83,18 @@ def lag_model_switch(what: str):
 
 def nominal(*names: str):
     """Model-reference parameters: the controller's nominal values of these vehicle parameters."""
-    return tuple(model_ref(VEHICLE[n]) for n in names)
+    table = vehicle_table()
+    return tuple(model_ref(table[n]) for n in names)
+
+
+def nominal_geometry():
+    """Model-reference parameters of the airframe's geometry (``rotor_<i>_px ... _km``, nominal values)."""
+    return tuple(model_ref(p) for p in rotor_params(n_motors()))
+
+
+def nominal_effectiveness(P):
+    """The effectiveness matrix (4 x N) of the nominal geometry among a block's parameters ``P``."""
+    return effectiveness(P, n_motors())
 
 
 def counter_state() -> Signal:

@@ -10,8 +10,10 @@ entry-point group ``mbd.controllers`` (the entry point names a Law, a sequence o
 
 The contract, checked when a law is registered (one line naming the law and the signal it lacks):
 
-- the motor block outputs every motor command of the vehicle, ``cmd_F_1 .. cmd_F_N`` (N from the
-  vehicle's actuators), and reads the motor limit as its model parameter ``F_max``;
+- the motor block outputs every motor command of the vehicle, ``cmd_F_1 .. cmd_F_N`` (N: the airframe's
+  motors, ``mbd.models.airframe.n_motors()``; ``mbd.models.common.motor_commands()`` gives the signals and
+  ``nominal_geometry()`` / ``nominal_effectiveness(P)`` the nominal rotor geometry), and reads the motor
+  limit as its model parameter ``F_max``;
 - some block outputs the attitude set-point as a quaternion ``sp_q_w, sp_q_x, sp_q_y, sp_q_z`` (body ->
   earth, Hamilton, w first) and the collective thrust ``sp_thrust`` [N];
 - every other output is optional and named by the law (the metrics, ULog topics, plots and the PIL
@@ -42,12 +44,12 @@ from mbd.core import paths
 from mbd.core.blocks import DiscreteBlock
 from mbd.core.errors import ModelError, shown, unknown_key
 from mbd.core.schedule import schedule
-from mbd.models.vehicle import ACTUATOR_INPUTS, PLANTS
+from mbd.models.vehicle import PLANTS, actuator_inputs
 
 TICK_S = 0.0005
 ENTRY_POINTS = "mbd.controllers"
-# the contract's signals: the vehicle's motor commands, the attitude set-point and collective thrust
-MOTOR_COMMANDS = tuple(s.name for s in ACTUATOR_INPUTS)
+# the contract's signals: the vehicle's motor commands (motor_commands()), the attitude set-point and
+# collective thrust
 SETPOINT = ("sp_q_w", "sp_q_x", "sp_q_y", "sp_q_z", "sp_thrust")
 MOTOR_LIMIT = "F_max"
 # names a law cannot take: the generated tree's own folders and the plants' prefixes
@@ -91,6 +93,11 @@ class Law:
         return self.motor_block or self.blocks()[-1].name
 
 
+def motor_commands() -> tuple[str, ...]:
+    """The names of the airframe's motor commands, ``cmd_F_1 .. cmd_F_N``."""
+    return tuple(s.name for s in actuator_inputs())
+
+
 def check(law: Law) -> Law:
     """``law`` with its blocks built, if it meets the contract (see the module's docstring); else ModelError."""
     where = f"{law.source or 'law'}: law '{shown(law.name)}'"
@@ -117,6 +124,7 @@ def check(law: Law) -> Law:
                 raise ModelError(f"{where}: output '{s.name}' of block '{b.name}' is also an output of block "
                                  f"'{produced[s.name]}'")
             produced[s.name] = b.name
+    MOTOR_COMMANDS = motor_commands()
     contract = (f"a law outputs {', '.join(MOTOR_COMMANDS)} from its motor block and {', '.join(SETPOINT)} "
                 f"from any block")
     for m in MOTOR_COMMANDS:

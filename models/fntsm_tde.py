@@ -29,13 +29,15 @@ from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
 from mbd.core.params import gain, limit, switch
 from mbd.models.common import (
     MEAS_ATT_EULER,
-    MOTOR_COMMANDS,
     SETPOINT_BODY_RATES,
     SETPOINT_QUAT,
     counter_state,
     lag_model_switch,
     lag_response,
+    motor_commands,
     nominal,
+    nominal_effectiveness,
+    nominal_geometry,
 )
 from mbd.models.math3d import (
     abs_pow_pair,
@@ -53,8 +55,9 @@ from mbd.models.math3d import (
     sig_pow,
     wrap_angle,
 )
-from mbd.models.mixer import MIXERS, mix
-from mbd.models.vehicle import arm_moment, motor_torques
+from mbd.models.airframe import n_motors
+from mbd.models.allocation import MIXERS, allocate
+from mbd.models.vehicle import motor_torques
 
 PERIOD_S = 0.0025
 ATT_FORMS = ("euler_axis", "euler_vector", "body_rates", "quaternion")
@@ -84,21 +87,37 @@ PARAMS = (
     switch("att_form", ATT_FORMS, "quaternion", "error and TDE form: per-axis Euler (Eq. 27, W = I), Euler "
            "vector (section 4), body rates (4a) or quaternion (body-axis errors from quaternions, section 8)"),
     lag_model_switch("torques"),
-    switch("mixer", MIXERS, "priorities", "mixer: plain clipping or PX4-like priorities (4a)"),
-) + nominal("l", "c_tau", "F_max", "tau_motor")
+    switch("mixer", MIXERS, "priorities", "allocation: plain clipping or PX4's sequential desaturation (4a)"),
+) + nominal("l", "F_max", "tau_motor")
 
-MOTOR_MEMORY = (tuple(Signal(f"Fc_prev_{i}", "N", f"last command, motor {i}") for i in range(1, 5))
-                + tuple(Signal(f"F_lag_{i}", "N", f"motor-lag model, motor {i}") for i in range(1, 5)))
-STATES = ((counter_state(),) + MOTOR_MEMORY
-          + vec3("w_prev", "rad/s", "body rates at the last step")
-          + (Signal("thd_prev_phi", "rad/s", "Euler roll rate measured at the last step"),
-             Signal("thd_prev_theta", "rad/s", "Euler pitch rate measured at the last step"),
-             Signal("thd_prev_psi", "rad/s", "Euler yaw rate measured at the last step"))
-          + vec3("That", "N*m", "filtered TDE estimate"))
-OUTPUTS = (MOTOR_COMMANDS + (Signal("s_phi", "rad", "surface, roll (quaternion form: body x)"),
-                             Signal("s_theta", "rad", "surface, pitch (quaternion form: body y)"),
-                             Signal("s_psi", "rad", "surface, yaw (quaternion form: body z)"))
-           + vec3("tau", "N*m", "achievable torque after the mixer") + (Signal("mix_sat", "1", "mixer saturated"),))
+
+def params():
+    """The block's parameters: the gains above and the nominal geometry of the airframe's rotors."""
+    return PARAMS + nominal_geometry()
+
+
+def motor_memory():
+    """The last command and the motor-lag model of each of the airframe's motors."""
+    n = n_motors()
+    return (tuple(Signal(f"Fc_prev_{i}", "N", f"last command, motor {i}") for i in range(1, n + 1))
+            + tuple(Signal(f"F_lag_{i}", "N", f"motor-lag model, motor {i}") for i in range(1, n + 1)))
+
+
+def states():
+    return ((counter_state(),) + motor_memory()
+            + vec3("w_prev", "rad/s", "body rates at the last step")
+            + (Signal("thd_prev_phi", "rad/s", "Euler roll rate measured at the last step"),
+               Signal("thd_prev_theta", "rad/s", "Euler pitch rate measured at the last step"),
+               Signal("thd_prev_psi", "rad/s", "Euler yaw rate measured at the last step"))
+            + vec3("That", "N*m", "filtered TDE estimate"))
+
+
+def outputs():
+    return (motor_commands() + (Signal("s_phi", "rad", "surface, roll (quaternion form: body x)"),
+                                Signal("s_theta", "rad", "surface, pitch (quaternion form: body y)"),
+                                Signal("s_psi", "rad", "surface, yaw (quaternion form: body z)"))
+            + vec3("tau", "N*m", "achievable torque after the allocation")
+            + (Signal("mix_sat", "1", "allocation saturated"),))
 
 
 def _axis(rp, y):
@@ -107,16 +126,18 @@ def _axis(rp, y):
 
 def motor_memory_next(X, P, L, first, F_now):
     """Next values of the motor memory states after commanding ``F_now``."""
-    Fc = X.v(*[f"Fc_prev_{i}" for i in range(1, 5)])
-    Fl = X.v(*[f"F_lag_{i}" for i in range(1, 5)])
+    n = F_now.shape[0]
+    Fc = X.v(*[f"Fc_prev_{i}" for i in range(1, n + 1)])
+    Fl = X.v(*[f"F_lag_{i}" for i in range(1, n + 1)])
     lag_end, _ = lag_response(Fc, Fl, L, P["tau_motor"])
     F_lag_next = ca.if_else(first, F_now, lag_end)
-    vals = {f"Fc_prev_{i + 1}": F_now[i] for i in range(4)}
-    vals.update({f"F_lag_{i + 1}": F_lag_next[i] for i in range(4)})
+    vals = {f"Fc_prev_{i + 1}": F_now[i] for i in range(n)}
+    vals.update({f"F_lag_{i + 1}": F_lag_next[i] for i in range(n)})
     return vals
 
 
 def fntsm_tde_attitude() -> DiscreteBlock:
+    n, STATES, OUTPUTS, PARAMS = n_motors(), states(), outputs(), params()
     X, U, P = Symbols("x", STATES), Symbols("u", SETPOINT_QUAT + SETPOINT_BODY_RATES + MEAS_ATT_EULER), \
         Symbols("p", PARAMS)
     L = PERIOD_S
@@ -159,26 +180,26 @@ def fntsm_tde_attitude() -> DiscreteBlock:
 
     # memory: what the last commands delivered; F_now is known only after mixing,
     # so the estimate uses the stored states (not the output of this step)
-    Fc = X.v(*[f"Fc_prev_{i}" for i in range(1, 5)])
-    Fl = X.v(*[f"F_lag_{i}" for i in range(1, 5)])
+    Fc = X.v(*[f"Fc_prev_{i}" for i in range(1, n + 1)])
+    Fl = X.v(*[f"F_lag_{i}" for i in range(1, n + 1)])
     _, lag_mean = lag_response(Fc, Fl, L, P["tau_motor"])
     F_seen = ca.if_else(P["lag_model"] == 1, lag_mean, Fc)
-    a_arm, c_tau = arm_moment(P["l"]), P["c_tau"]
-    tau_mem = motor_torques(F_seen, a_arm, c_tau)
+    B = nominal_effectiveness(P)
+    tau_mem = motor_torques(F_seen, B)
     alpha = lowpass_alpha(L, P["tau_tde_a"])
     That_prev = X.v("That_x", "That_y", "That_z")
     That = ca.if_else(first, ca.DM.zeros(3), That_prev + alpha * ((tau_mem - Jb * acc_body) - That_prev))
     That = ca.fmin(ca.fmax(That, -P["That_max"]), P["That_max"])
     tau_req = Jb * cmd_body + That
 
-    F_cmd, tau_ach, sat = mix(U["sp_thrust"], tau_req, P["F_max"], a_arm, c_tau, P["mixer"])
+    F_cmd, tau_ach, sat = allocate(U["sp_thrust"], tau_req, B, P["F_max"], P["mixer"])
     mem_vals = motor_memory_next(X, P, L, first, F_cmd)
     vals = {"k": X["k"] + 1, **mem_vals,
             "w_prev_x": w[0], "w_prev_y": w[1], "w_prev_z": w[2],
             "thd_prev_phi": thd[0], "thd_prev_theta": thd[1], "thd_prev_psi": thd[2],
             "That_x": That[0], "That_y": That[1], "That_z": That[2]}
     x_next = pack(STATES, vals, "fntsm_tde states")
-    y = pack(OUTPUTS, {**{f"cmd_F_{i + 1}": F_cmd[i] for i in range(4)},
+    y = pack(OUTPUTS, {**{f"cmd_F_{i + 1}": F_cmd[i] for i in range(n)},
                        "s_phi": s[0], "s_theta": s[1], "s_psi": s[2],
                        "tau_x": tau_ach[0], "tau_y": tau_ach[1], "tau_z": tau_ach[2], "mix_sat": sat},
              "fntsm_tde outputs")

@@ -31,6 +31,7 @@ from mbd.models.common import (
     setpoint_rates,
     sp_rate_switch,
 )
+from mbd.models.airframe import n_motors
 from mbd.models.math3d import clamp, lowpass_alpha, quat_normalised, quat_to_rot, quat_yaw, sig_pow
 from mbd.models.setpoint import ATTITUDE_MAPS, SETPOINT_PARAMS, attitude_from_force, limit_force
 
@@ -166,7 +167,7 @@ def fpid_tde_position() -> DiscreteBlock:
     reach = ks * s + beta * sig_pow(s, P["rho_p"])
     F_raw = mb * (a_d + KP * ed + KI * e + reach) + Phat
 
-    T_cap = 4 * P["F_max"]
+    T_cap = n_motors() * P["F_max"]
     F_lim, limited = limit_force(F_raw, P["T_min_frac"] * T_cap, P["T_max_frac"] * T_cap, P["tilt_max"])
     T, phi_d, theta_d, q_d = attitude_from_force(F_lim, U["ref_psi"], quat_yaw(q), P["m"], g, P["attitude_map"],
                                                  quaternion=True)

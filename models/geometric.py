@@ -23,12 +23,11 @@ import casadi as ca
 
 from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
 from mbd.core.params import gain, switch
-from mbd.models.common import MEAS_ATT_QUAT, MOTOR_COMMANDS, counter_state, nominal
+from mbd.models.common import MEAS_ATT_QUAT, counter_state, motor_commands, nominal, nominal_effectiveness, nominal_geometry
 from mbd.models.controllers import Law
 from mbd.models.math3d import quat_normalised, quat_to_rot
-from mbd.models.mixer import MIXERS, mix
+from mbd.models.allocation import MIXERS, allocate
 from mbd.models.pid import pid_position
-from mbd.models.vehicle import arm_moment
 
 PERIOD_S = 0.0025
 HERE = Path(__file__).resolve().parent
@@ -45,11 +44,14 @@ PARAMS = (
          (2.0, 80.0, "log")),
     gain("kW_y", "1/s", 0.0, 500.0, "rate gain per unit inertia, yaw", (0.5, 40.0, "log")),
 ) + nominal("Jxx", "Jyy", "Jzz") + (
-    switch("mixer", MIXERS, "priorities", "mixer: plain clipping or PX4-like priorities"),
-) + nominal("l", "c_tau", "F_max")
+    switch("mixer", MIXERS, "priorities", "allocation: plain clipping or PX4's sequential desaturation"),
+) + nominal("F_max")
 STATES = (counter_state(),)
-OUTPUTS = (MOTOR_COMMANDS + vec3("e_R", "rad", "attitude error vee(R_d^T R - R^T R_d) / 2, body axes")
-           + vec3("tau", "N*m", "achievable torque after the mixer") + (Signal("mix_sat", "1", "mixer saturated"),))
+
+
+def outputs():
+    return (motor_commands() + vec3("e_R", "rad", "attitude error vee(R_d^T R - R^T R_d) / 2, body axes")
+            + vec3("tau", "N*m", "achievable torque after the allocation") + (Signal("mix_sat", "1", "allocation saturated"),))
 
 
 def vee(S):
@@ -58,7 +60,8 @@ def vee(S):
 
 
 def geometric_attitude() -> DiscreteBlock:
-    X, U, P = Symbols("x", STATES), Symbols("u", SETPOINT_IN + MEAS_ATT_QUAT), Symbols("p", PARAMS)
+    OUTPUTS = outputs()
+    X, U, P = Symbols("x", STATES), Symbols("u", SETPOINT_IN + MEAS_ATT_QUAT), Symbols("p", PARAMS + nominal_geometry())
     R = quat_to_rot(quat_normalised(U.v("meas_q_w", "meas_q_x", "meas_q_y", "meas_q_z")))
     Rd = quat_to_rot(quat_normalised(U.v("sp_q_w", "sp_q_x", "sp_q_y", "sp_q_z")))
     W = U.v("meas_gyro_x", "meas_gyro_y", "meas_gyro_z")
@@ -67,14 +70,14 @@ def geometric_attitude() -> DiscreteBlock:
     kW = ca.vertcat(P["kW_rp"], P["kW_rp"], P["kW_y"])
     J = ca.vertcat(P["Jxx"], P["Jyy"], P["Jzz"])
     M = J * (-kR * e_R - kW * W) + ca.cross(W, J * W)
-    F_cmd, tau_ach, sat = mix(U["sp_thrust"], M, P["F_max"], arm_moment(P["l"]), P["c_tau"], P["mixer"])
+    F_cmd, tau_ach, sat = allocate(U["sp_thrust"], M, nominal_effectiveness(P), P["F_max"], P["mixer"])
     x_next = pack(STATES, {"k": X["k"] + 1}, "geo_att states")
-    y = pack(OUTPUTS, {**{f"cmd_F_{i + 1}": F_cmd[i] for i in range(len(MOTOR_COMMANDS))},
+    y = pack(OUTPUTS, {**{s.name: F_cmd[i] for i, s in enumerate(OUTPUTS[:F_cmd.shape[0]])},
                        "e_R_x": e_R[0], "e_R_y": e_R[1], "e_R_z": e_R[2],
                        "tau_x": tau_ach[0], "tau_y": tau_ach[1], "tau_z": tau_ach[2], "mix_sat": sat},
              "geo_att outputs")
     step = ca.Function("geo_att_step", [X.vec, U.vec, P.vec], [x_next, y], ["x", "u", "p"], ["x_next", "y"])
-    return DiscreteBlock("geo_att", U.table, OUTPUTS, STATES, PARAMS,
+    return DiscreteBlock("geo_att", U.table, OUTPUTS, STATES, P.table,
                          "geometric attitude control on SO(3) (Lee, Leok, McClamroch 2010)",
                          period_s=PERIOD_S, step=step)
 

@@ -1,7 +1,8 @@
 """Where parameter values come from, under qualified keys (mbd.core.paramset).
 
 - ``truth.*``: the project's vehicle file (``[tool.mbd] vehicle``, else the built-in
-  models/params/vehicle.toml), changed by a
+  models/params/vehicle.toml) and its airframe's geometry (``rotor_<i>_*``; a ``thrust_scale_<i>`` the
+  file does not give is 1), changed by a
   scenario's ``plant_overrides`` and ``--set truth.*``;
 - ``nominal.*``: what the controllers believe: by default the vehicle file's
   values of the nominal-model keys, or a nominal-model file (any subset of
@@ -20,7 +21,8 @@ from mbd.core.params import Param
 from mbd.core.paramset import NOMINAL, TRUTH, ParamSpace
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.variants import VARIANTS
-from mbd.models.vehicle import NOMINAL_PARAMS, PLANTS, VEHICLE, VEHICLE_PARAMS
+from mbd.models.airframe import current as current_airframe
+from mbd.models.vehicle import PLANTS, nominal_params, vehicle_params, vehicle_table
 
 PARAMS_DIR = paths.package_dir("mbd.models") / "params"     # the built-in files (package data)
 VEHICLE_FILE = PARAMS_DIR / "vehicle.toml"                   # the built-in vehicle
@@ -32,16 +34,28 @@ def vehicle_file() -> Path:
 
 
 def load_vehicle(path: Path | None = None) -> dict[str, float]:
-    """The vehicle's physical values by plain name (the truth plant's): ``path``, else the project's file."""
-    return load_params(path or vehicle_file(), VEHICLE)
+    """The vehicle's physical values by plain name (the truth plant's): ``path``, else the project's file,
+    with the airframe's geometry."""
+    path = path or vehicle_file()
+    table = vehicle_table()
+    geometry = current_airframe().values()
+    file_table = {k: p for k, p in table.items() if k not in geometry}
+    out = load_params(path, file_table, require_all=False, skip=("airframe",))
+    missing = [k for k in file_table if k not in out and not k.startswith("thrust_scale_")]
+    if missing:
+        raise ModelError(f"{path}: missing parameter(s) {', '.join(missing)}")
+    out.update({k: 1.0 for k in file_table if k not in out})
+    out.update(geometry)
+    return {k: out[k] for k in table}
 
 
 def load_nominal(path: Path | None = None, vehicle: dict[str, float] | None = None) -> dict[str, float]:
     """The controllers' nominal model by plain name: the vehicle's values, then a nominal file's."""
     vehicle = vehicle if vehicle is not None else load_vehicle()
-    out = {p.name: vehicle[p.name] for p in NOMINAL_PARAMS}
+    params = nominal_params()
+    out = {p.name: vehicle[p.name] for p in params}
     if path is not None:
-        out.update(load_params(path, {p.name: p for p in NOMINAL_PARAMS}, require_all=False))
+        out.update(load_params(path, {p.name: p for p in params}, require_all=False))
     return out
 
 
@@ -63,7 +77,7 @@ def load_gains(controller: str, path: Path | None = None) -> dict[str, float]:
 def space(controller: str) -> ParamSpace:
     """Every key a flight of ``controller`` accepts (truth.*, nominal.*, its blocks'); built once per process
     (building it builds the controller's CasADi blocks). Shared: read it, never change it."""
-    return ParamSpace.of(VEHICLE_PARAMS, NOMINAL_PARAMS, CONTROLLERS[controller].blocks())
+    return ParamSpace.of(vehicle_params(), nominal_params(), CONTROLLERS[controller].blocks())
 
 
 def variant_values(controller: str, variant: str) -> dict[str, float]:

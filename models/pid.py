@@ -16,16 +16,20 @@ from mbd.models.common import (
     ACC_IMU,
     MEAS_ATT_QUAT,
     MEAS_NAV,
-    MOTOR_COMMANDS,
     REFERENCE,
     SETPOINT_QUAT,
     acc_source_switch,
     counter_state,
+    motor_commands,
     nominal,
+    nominal_effectiveness,
+    nominal_geometry,
     setpoint_rates,
     sp_rate_switch,
 )
-from mbd.models.fntsm_tde import MOTOR_MEMORY, motor_memory_next  # same motor memory as FNTSM-TDE
+from mbd.models.airframe import n_motors
+from mbd.models.allocation import MIXERS, allocate
+from mbd.models.fntsm_tde import motor_memory, motor_memory_next  # same motor memory as FNTSM-TDE
 from mbd.models.math3d import (
     clamp,
     euler_rate_matrix,
@@ -37,9 +41,7 @@ from mbd.models.math3d import (
     quat_yaw,
     reduced_attitude_setpoint,
 )
-from mbd.models.mixer import MIXERS, mix
 from mbd.models.setpoint import ATTITUDE_MAPS, SETPOINT_PARAMS, attitude_from_force, limit_force
-from mbd.models.vehicle import arm_moment
 
 POS_PERIOD_S = 0.004
 ATT_PERIOD_S = 0.0025
@@ -96,7 +98,7 @@ def pid_position() -> DiscreteBlock:
     a_sp = (U.v("ref_acc_x", "ref_acc_y", "ref_acc_z") + _axis(P["Kp_vel_xy"], P["Kp_vel_z"]) * ev + Ki * vint
             - _axis(P["Kd_vel_xy"], P["Kd_vel_z"]) * a_f)
     F_raw = P["m"] * (a_sp + ca.vertcat(0, 0, g))
-    T_cap = 4 * P["F_max"]
+    T_cap = n_motors() * P["F_max"]
     F_lim, limited = limit_force(F_raw, P["T_min_frac"] * T_cap, P["T_max_frac"] * T_cap, P["tilt_max"])
     T, phi_d, theta_d, q_sp = attitude_from_force(F_lim, U["ref_psi"], quat_yaw(q), P["m"], g, P["attitude_map"],
                                                   quaternion=True)
@@ -121,7 +123,13 @@ def pid_position() -> DiscreteBlock:
                          period_s=POS_PERIOD_S, step=step)
 
 
-ATT_PARAMS = (
+def att_params():
+    return ATT_PARAMS_HEAD + nominal("Jxx", "Jyy", "Jzz") + (
+        switch("mixer", MIXERS, "priorities", "allocation: plain clipping or PX4's sequential desaturation (4a)"),
+    ) + nominal("l", "F_max", "tau_motor") + nominal_geometry()
+
+
+ATT_PARAMS_HEAD = (
     gain("K_att_rp", "1/s", 0.0, 50.0, "attitude P, roll and pitch", (1.0, 20.0, "log")),
     gain("K_att_y", "1/s", 0.0, 50.0, "attitude P, yaw", (0.5, 10.0, "log")),
     gain("yaw_w", "1", 0.0, 1.0, "weight of the yaw error against roll/pitch (PX4's MC_YAW_WEIGHT)", (0.05, 1.0, "lin")),
@@ -138,17 +146,21 @@ ATT_PARAMS = (
     gain("Kd_rate_y", "1", 0.0, 10.0, "rate D, yaw", (0.005, 1.0, "log")),
     gain("rate_int_max", "rad/s^2", 0.0, 1e4, "clamp of the rate integrator's contribution", (5.0, 300.0, "log")),
     gain("tau_rate_d", "s", 0.0, 0.5, "low-pass of the differenced gyro for the D term", (0.0005, 0.05, "log")),
-) + nominal("Jxx", "Jyy", "Jzz") + (
-    switch("mixer", MIXERS, "priorities", "mixer: plain clipping or PX4-like priorities (4a)"),
-) + nominal("l", "c_tau", "F_max", "tau_motor")
+)
 
-ATT_STATES = ((counter_state(),) + MOTOR_MEMORY + vec3("rint", "rad/s", "body-rate error integral")
-              + vec3("w_prev", "rad/s", "last body rates") + vec3("wd_f", "rad/s^2", "filtered angular acceleration"))
-ATT_OUTPUTS = MOTOR_COMMANDS + vec3("rate_sp", "rad/s", "body-rate set-point") + vec3(
-    "tau", "N*m", "achievable torque after the mixer") + (Signal("mix_sat", "1", "mixer saturated"),)
+
+def att_states():
+    return ((counter_state(),) + motor_memory() + vec3("rint", "rad/s", "body-rate error integral")
+            + vec3("w_prev", "rad/s", "last body rates") + vec3("wd_f", "rad/s^2", "filtered angular acceleration"))
+
+
+def att_outputs():
+    return motor_commands() + vec3("rate_sp", "rad/s", "body-rate set-point") + vec3(
+        "tau", "N*m", "achievable torque after the allocation") + (Signal("mix_sat", "1", "allocation saturated"),)
 
 
 def pid_attitude() -> DiscreteBlock:
+    ATT_STATES, ATT_OUTPUTS, ATT_PARAMS = att_states(), att_outputs(), att_params()
     X, U, P = Symbols("x", ATT_STATES), Symbols("u", SETPOINT_QUAT + MEAS_ATT_QUAT), Symbols("p", ATT_PARAMS)
     L = ATT_PERIOD_S
     first = X["k"] == 0
@@ -172,7 +184,7 @@ def pid_attitude() -> DiscreteBlock:
     rint = X.v("rint_x", "rint_y", "rint_z")
     J = ca.vertcat(P["Jxx"], P["Jyy"], P["Jzz"])
     acc_cmd = _axis(P["Kp_rate_rp"], P["Kp_rate_y"]) * er + Ki * rint - _axis(P["Kd_rate_rp"], P["Kd_rate_y"]) * wd_f
-    F_cmd, tau_ach, sat = mix(U["sp_thrust"], J * acc_cmd, P["F_max"], arm_moment(P["l"]), P["c_tau"], P["mixer"])
+    F_cmd, tau_ach, sat = allocate(U["sp_thrust"], J * acc_cmd, nominal_effectiveness(P), P["F_max"], P["mixer"])
     int_lim = P["rate_int_max"] / ca.fmax(Ki, 1e-12)
     rint_new = clamp(rint + L * er * (1 - sat), -int_lim, int_lim)
     mem_vals = motor_memory_next(X, P, L, first, F_cmd)
@@ -180,7 +192,7 @@ def pid_attitude() -> DiscreteBlock:
                                "rint_x": rint_new[0], "rint_y": rint_new[1], "rint_z": rint_new[2],
                                "w_prev_x": w[0], "w_prev_y": w[1], "w_prev_z": w[2],
                                "wd_f_x": wd_f[0], "wd_f_y": wd_f[1], "wd_f_z": wd_f[2]}, "pid_att states")
-    y = pack(ATT_OUTPUTS, {**{f"cmd_F_{i + 1}": F_cmd[i] for i in range(4)},
+    y = pack(ATT_OUTPUTS, {**{s.name: F_cmd[i] for i, s in enumerate(motor_commands())},
                            "rate_sp_x": rate_sp[0], "rate_sp_y": rate_sp[1], "rate_sp_z": rate_sp[2],
                            "tau_x": tau_ach[0], "tau_y": tau_ach[1], "tau_z": tau_ach[2], "mix_sat": sat},
              "pid_att outputs")

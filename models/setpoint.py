@@ -19,8 +19,8 @@ ATTITUDE_MAP_EXACT, ATTITUDE_MAP_LITERAL = range(2)
 # every position loop that flies this mapping
 SETPOINT_PARAMS = (
     limit("tilt_max", "rad", 0.1, 1.45, "tilt limit of the force set-point"),
-    limit("T_min_frac", "1", 0.0, 0.5, "lowest collective thrust as a share of 4 F_max"),
-    limit("T_max_frac", "1", 0.5, 1.0, "highest collective thrust as a share of 4 F_max"),
+    limit("T_min_frac", "1", 0.0, 0.5, "lowest collective thrust as a share of N F_max (N motors)"),
+    limit("T_max_frac", "1", 0.5, 1.0, "highest collective thrust as a share of N F_max (N motors)"),
     gain("tau_sp", "s", 0.0, 1.0, "filter of the differenced attitude set-point", (0.005, 0.5, "log")),
 )
 

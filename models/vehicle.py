@@ -3,17 +3,20 @@
 Design page section 1 (parameters) and section 2 (plant). SI units, earth
 frame z up, body frame x forward / y left / z up, ZYX Euler angles.
 
-Motor numbering (paper Eq. 3, X layout): 1 rear-left, 2 rear-right,
-3 front-right, 4 front-left; 1 and 3 spin clockwise seen from above.
+The rotors are the airframe's (mbd.models.airframe): their number sets the signals and states
+(``cmd_F_1 .. cmd_F_N``, ``motor_on_*``, ``F_*``, ``thrust_scale_*``), their geometry is parameters
+(``rotor_<i>_px ...``), read by the truth plant from ``truth.*``. The quad X preset is the paper's
+(Eq. 3): 1 rear-left, 2 rear-right, 3 front-right, 4 front-left; 1 and 3 spin clockwise seen from above.
 """
 from __future__ import annotations
 
-import math
+from functools import lru_cache, reduce
 
 import casadi as ca
 
 from mbd.core.blocks import ContinuousBlock, Signal, Symbols, pack, vec3
 from mbd.core.params import physical
+from mbd.models.airframe import effectiveness, n_motors, rotor_params
 from mbd.models.math3d import (
     clamp,
     euler_rate_matrix,
@@ -26,16 +29,13 @@ from mbd.models.math3d import (
     quat_to_rot,
 )
 
-# Per-motor sign of its contribution to (tau_x roll, tau_y pitch, tau_z yaw).
-MOTOR_SIGNS = ((1, 1, 1), (-1, 1, -1), (-1, -1, 1), (1, -1, -1))
-N_MOTORS = 4
-
 # Allowed values for every vehicle parameter; the values themselves live in
 # models/params/vehicle.toml, each with its source. They are the truth plant's.
-VEHICLE_PARAMS = (
+VEHICLE_BASE = (
     physical("g", "m/s^2", 9.0, 10.5, "gravitational acceleration"),
     physical("m", "kg", 0.05, 50.0, "vehicle mass without payload"),
-    physical("l", "m", 0.02, 2.0, "arm length, centre to motor axis"),
+    physical("l", "m", 0.02, 2.0, "arm length, centre to motor axis (the rotational drag's lever; the rotors' "
+             "positions are the airframe's)"),
     physical("Jxx", "kg*m^2", 1e-5, 10.0, "roll inertia"),
     physical("Jyy", "kg*m^2", 1e-5, 10.0, "pitch inertia"),
     physical("Jzz", "kg*m^2", 1e-5, 10.0, "yaw inertia"),
@@ -45,7 +45,6 @@ VEHICLE_PARAMS = (
     physical("rho_air", "kg/m^3", 0.5, 1.5, "air density (Table 1; recorded)"),
     physical("F_max", "N", 0.1, 500.0, "maximum thrust of one motor"),
     physical("tau_motor", "s", 0.001, 0.2, "first-order motor (thrust) time constant"),
-    physical("c_tau", "m", 0.001, 0.1, "yaw torque per newton of rotor thrust"),
     physical("c1", "N*s/m", 0.0, 5.0, "translational drag, earth x"),
     physical("c2", "N*s/m", 0.0, 5.0, "translational drag, earth y"),
     physical("c3", "N*s/m", 0.0, 5.0, "translational drag, earth z"),
@@ -59,22 +58,55 @@ VEHICLE_PARAMS = (
     physical("c_ground", "N*s/m", 0.0, 1e4, "ground contact damping (vertical)"),
     physical("c_friction", "N*s/m", 0.0, 1e4, "ground contact friction (horizontal, viscous)"),
     physical("c_ground_rot", "N*m*s", 0.0, 100.0, "ground contact rotational damping"),
-) + tuple(physical(f"thrust_scale_{i}", "1", 0.2, 1.5, f"thrust of motor {i} per newton commanded (1: as specified; "
-                   f"a weak motor or damaged propeller less)") for i in range(1, 5))
-
-VEHICLE = {p.name: p for p in VEHICLE_PARAMS}
-# What a controller may know of the vehicle: its nominal model. These values come from the
-# nominal-model parameters (by default the vehicle file's), never from the truth plant.
-NOMINAL_PARAMS = tuple(VEHICLE[k] for k in ("g", "m", "l", "Jxx", "Jyy", "Jzz", "F_max", "tau_motor", "c_tau"))
-
-ACTUATOR_INPUTS = tuple(Signal(f"cmd_F_{i + 1}", "N", f"thrust command, motor {i + 1}") for i in range(N_MOTORS))
-GUST_INPUTS = vec3("gust", "N", "gust force, earth frame")
-MOTOR_ON_INPUTS = tuple(Signal(f"motor_on_{i + 1}", "1", f"motor {i + 1} running (1) or shut down (0)", 1.0)
-                        for i in range(N_MOTORS))
-DISTURBANCE_INPUTS = (
-    GUST_INPUTS + MOTOR_ON_INPUTS
-    + (Signal("payload_dm", "kg", "payload mass added to the vehicle (negative: released)"),)
 )
+# What a controller may know of the vehicle: its nominal model (with the airframe's geometry). These values
+# come from the nominal-model parameters (by default the vehicle and airframe files'), never from the truth plant.
+NOMINAL_KEYS = ("g", "m", "l", "Jxx", "Jyy", "Jzz", "F_max", "tau_motor")
+GUST_INPUTS = vec3("gust", "N", "gust force, earth frame")
+PAYLOAD_INPUT = Signal("payload_dm", "kg", "payload mass added to the vehicle (negative: released)")
+
+
+@lru_cache(maxsize=None)
+def _vehicle_params(n: int):
+    scales = tuple(physical(f"thrust_scale_{i}", "1", 0.2, 1.5, f"thrust of motor {i} per newton commanded (1: as "
+                            f"specified; a weak motor or damaged propeller less)") for i in range(1, n + 1))
+    return VEHICLE_BASE + scales + rotor_params(n)
+
+
+def vehicle_params(n: int | None = None):
+    """Every truth-plant parameter of a vehicle of ``n`` rotors (default: the airframe's)."""
+    return _vehicle_params(n_motors() if n is None else n)
+
+
+def vehicle_table(n: int | None = None) -> dict:
+    return {p.name: p for p in vehicle_params(n)}
+
+
+def nominal_params(n: int | None = None):
+    """The nominal model's parameters: the vehicle's nominal keys and the airframe's geometry."""
+    n = n_motors() if n is None else n
+    table = vehicle_table(n)
+    return tuple(table[k] for k in NOMINAL_KEYS) + rotor_params(n)
+
+
+@lru_cache(maxsize=None)
+def actuator_inputs(n: int | None = None):
+    """The motor commands ``cmd_F_1 .. cmd_F_N`` (N: the airframe's motors)."""
+    if n is None:
+        return actuator_inputs(n_motors())
+    return tuple(Signal(f"cmd_F_{i + 1}", "N", f"thrust command, motor {i + 1}") for i in range(n))
+
+
+@lru_cache(maxsize=None)
+def motor_on_inputs(n: int | None = None):
+    if n is None:
+        return motor_on_inputs(n_motors())
+    return tuple(Signal(f"motor_on_{i + 1}", "1", f"motor {i + 1} running (1) or shut down (0)", 1.0)
+                 for i in range(n))
+
+
+def disturbance_inputs(n: int | None = None):
+    return GUST_INPUTS + motor_on_inputs(n) + (PAYLOAD_INPUT,)
 SENSOR_OUTPUTS = (
     vec3("meas_pos", "m", "measured position, earth")
     + vec3("meas_vel", "m/s", "measured velocity, earth")
@@ -91,35 +123,22 @@ NOISE_INPUTS = (vec3("noise_pos", "m", "additive error on meas_pos") + vec3("noi
                 + vec3("noise_att", "rad", "attitude error, rotation vector in body axes")
                 + vec3("noise_gyro", "rad/s", "additive error on meas_gyro")
                 + vec3("noise_acc", "m/s^2", "additive error on meas_acc"))
-PLANT_INPUTS = ACTUATOR_INPUTS + DISTURBANCE_INPUTS + NOISE_INPUTS
 
 
-def arm_moment(l):
-    """Roll/pitch moment arm of an X frame: l / sqrt(2) (design page section 2)."""
-    return l / math.sqrt(2.0)
+def plant_inputs(n: int | None = None):
+    return actuator_inputs(n) + disturbance_inputs(n) + NOISE_INPUTS
 
 
-def rotor_positions(l: float) -> tuple[tuple[float, float, float], ...]:
-    """Each motor's rotor centre in body axes [m] (x forward, y left, z up), in motor order: where its
-    torque signs put it (tau_x = y F gives y = a sx, tau_y = -x F gives x = -a sy). The one place the
-    frame's geometry is read from (the 3D view of mbd.app.writers.rerun)."""
-    a = arm_moment(l)
-    return tuple((-a * sy, a * sx, 0.0) for sx, sy, _ in MOTOR_SIGNS)
-
-
-def motor_torques(F, a, c_tau):
-    """Body torques (tau_x, tau_y, tau_z) of motor thrusts F (paper Eq. 3, corrected)."""
-    return ca.vertcat(
-        a * (F[0] - F[1] - F[2] + F[3]),
-        a * (F[0] + F[1] - F[2] - F[3]),
-        c_tau * (F[0] - F[1] + F[2] - F[3]),
-    )
+def motor_torques(F, B):
+    """Body torques (tau_x, tau_y, tau_z) of motor thrusts F through the effectiveness matrix B (4 x N:
+    its rows 1..3; the paper's Eq. 3, corrected, for the quad X)."""
+    return B[1:4, :] @ F
 
 
 def _actuators(P, U, F_state):
     """Motor lag toward the saturated, enabled command times the motor's thrust scale; returns dF/dt."""
     Fdot = []
-    for i in range(N_MOTORS):
+    for i in range(F_state.shape[0]):
         target = clamp(U[f"cmd_F_{i + 1}"], 0, P["F_max"]) * U[f"motor_on_{i + 1}"] * P[f"thrust_scale_{i + 1}"]
         Fdot.append((target - F_state[i]) / P["tau_motor"])
     return ca.vertcat(*Fdot)
@@ -144,7 +163,8 @@ def _translational_accel(P, U, p, v, body_z, F_state):
     """Earth-frame acceleration and the non-gravity force per unit mass."""
     m = P["m"] + U["payload_dm"]
     g = P["g"]
-    thrust = _ground_effect_gain(P, p[2]) * (F_state[0] + F_state[1] + F_state[2] + F_state[3])
+    total = reduce(lambda a, b: a + b, [F_state[i] for i in range(F_state.shape[0])])
+    thrust = _ground_effect_gain(P, p[2]) * total
     drag = ca.vertcat(P["c1"] * v[0], P["c2"] * v[1], P["c3"] * v[2])
     contact, on = _contact_force(P, p, v, m, g)
     f_nongrav = (thrust * body_z - drag + U.v("gust_x", "gust_y", "gust_z") + contact) / m
@@ -171,40 +191,47 @@ def _sensors(U, pos, vel, q, gyro, f_body):
     return pack(SENSOR_OUTPUTS, vals, "sensor outputs")
 
 
-def _trim(states, attitude: dict) -> ca.Function:
-    """Hover trim: the state at ``pos`` with yaw ``psi`` and the four motors at the thrust that
+def _trim(states, params, n: int, attitude: dict) -> ca.Function:
+    """Hover trim: the state at ``pos`` with yaw ``psi`` and the n motors at the thrust that
     holds the weight (payload and ground effect included); at rest with the motors off when the
     vehicle starts on the ground (z <= 0). ``attitude`` maps state names to their value from yaw."""
-    P = Symbols("p", VEHICLE_PARAMS)
+    P = Symbols("p", params)
     pos, psi, dm = ca.SX.sym("pos", 3), ca.SX.sym("psi"), ca.SX.sym("payload_dm")
-    hover = (P["m"] + dm) * P["g"] / (4 * _ground_effect_gain(P, pos[2]))
+    hover = (P["m"] + dm) * P["g"] / (n * _ground_effect_gain(P, pos[2]))
     vals = {s.name: ca.SX(s.start) for s in states}
     vals.update({"p_x": pos[0], "p_y": pos[1], "p_z": pos[2]})
     vals.update({k: f(psi) for k, f in attitude.items()})
-    vals.update({f"F_{i + 1}": ca.if_else(pos[2] > 0, hover, 0) for i in range(N_MOTORS)})
+    vals.update({f"F_{i + 1}": ca.if_else(pos[2] > 0, hover, 0) for i in range(n)})
     return ca.Function("trim", [pos, psi, dm, P.vec], [pack(states, vals, "trim")],
                        ["pos", "psi", "payload_dm", "p"], ["x"])
 
 
-TRUTH_STATES = (
-    vec3("p", "m", "position, earth")
-    + vec3("v", "m/s", "velocity, earth")
-    + (Signal("q_w", "1", "attitude quaternion, scalar", 1.0),) + vec3("q", "1", "attitude quaternion, vector")
-    + vec3("w", "rad/s", "body angular rate")
-    + tuple(Signal(f"F_{i + 1}", "N", f"thrust of motor {i + 1}") for i in range(N_MOTORS))
-)
+def motor_states(n: int):
+    return tuple(Signal(f"F_{i + 1}", "N", f"thrust of motor {i + 1}") for i in range(n))
+
+
+def truth_states(n: int | None = None):
+    n = n_motors() if n is None else n
+    return (vec3("p", "m", "position, earth")
+            + vec3("v", "m/s", "velocity, earth")
+            + (Signal("q_w", "1", "attitude quaternion, scalar", 1.0),) + vec3("q", "1", "attitude quaternion, vector")
+            + vec3("w", "rad/s", "body angular rate")
+            + motor_states(n))
 
 
 def truth_plant() -> ContinuousBlock:
-    """Rigid body with quaternion attitude, motor lag, drag, ground effect and contact."""
-    X, U, P = Symbols("x", TRUTH_STATES), Symbols("u", PLANT_INPUTS), Symbols("p", VEHICLE_PARAMS)
+    """Rigid body with quaternion attitude, motor lag, drag, ground effect and contact; the rotors of the
+    airframe, their geometry from the truth parameters."""
+    n = n_motors()
+    states, params = truth_states(n), vehicle_params(n)
+    X, U, P = Symbols("x", states), Symbols("u", plant_inputs(n)), Symbols("p", params)
     p, v = X.v("p_x", "p_y", "p_z"), X.v("v_x", "v_y", "v_z")
     q, w = X.v("q_w", "q_x", "q_y", "q_z"), X.v("w_x", "w_y", "w_z")
-    F = X.v("F_1", "F_2", "F_3", "F_4")
+    F = X.v(*[s.name for s in motor_states(n)])
     R = quat_to_rot(q)
     acc, f_nongrav, on_ground = _translational_accel(P, U, p, v, R[:, 2], F)
     J = ca.vertcat(P["Jxx"], P["Jyy"], P["Jzz"])
-    tau = motor_torques(F, arm_moment(P["l"]), P["c_tau"])
+    tau = motor_torques(F, effectiveness(P, n))
     rot_drag = (P["l"] * ca.vertcat(P["c4"], P["c5"], P["c6"])) * w + P["c_ground_rot"] * on_ground * w
     wdot = (tau - ca.cross(w, J * w) - rot_drag) / J
     qdot = 0.5 * quat_mul(q, ca.vertcat(0, w))
@@ -213,43 +240,46 @@ def truth_plant() -> ContinuousBlock:
     y = _sensors(U, p, v, q, w, R.T @ f_nongrav)
     out = ca.Function("truth_out", [X.vec, U.vec, P.vec], [y], ["x", "u", "p"], ["y"])
     # RK4 does not preserve |q| = 1: renormalise after every step.
-    xs = ca.SX.sym("x", len(TRUTH_STATES))
+    xs = ca.SX.sym("x", len(states))
     qn = xs[6:10] / ca.norm_2(xs[6:10])
     project = ca.Function("truth_project", [xs], [ca.vertcat(xs[:6], qn, xs[10:])], ["x"], ["x_proj"])
-    return ContinuousBlock("truth", PLANT_INPUTS, SENSOR_OUTPUTS, TRUTH_STATES, VEHICLE_PARAMS,
+    return ContinuousBlock("truth", plant_inputs(n), SENSOR_OUTPUTS, states, params,
                            "full rigid body, quaternion attitude (design page section 2)",
                            ode=ode, out=out, project=project,
-                           trim=_trim(TRUTH_STATES, {"q_w": lambda a: ca.cos(a / 2), "q_z": lambda a: ca.sin(a / 2)}))
+                           trim=_trim(states, params, n, {"q_w": lambda a: ca.cos(a / 2),
+                                                          "q_z": lambda a: ca.sin(a / 2)}))
 
 
-EULER_STATES = (
-    vec3("p", "m", "position, earth") + vec3("v", "m/s", "velocity, earth")
-    + (Signal("phi", "rad", "roll"), Signal("theta", "rad", "pitch"), Signal("psi", "rad", "yaw"))
-    + (Signal("phid", "rad/s", "roll rate"), Signal("thetad", "rad/s", "pitch rate"),
-       Signal("psid", "rad/s", "yaw rate"))
-    + tuple(Signal(f"F_{i + 1}", "N", f"thrust of motor {i + 1}") for i in range(N_MOTORS))
-)
+def euler_states(n: int | None = None):
+    n = n_motors() if n is None else n
+    return (vec3("p", "m", "position, earth") + vec3("v", "m/s", "velocity, earth")
+            + (Signal("phi", "rad", "roll"), Signal("theta", "rad", "pitch"), Signal("psi", "rad", "yaw"))
+            + (Signal("phid", "rad/s", "roll rate"), Signal("thetad", "rad/s", "pitch rate"),
+               Signal("psid", "rad/s", "yaw rate"))
+            + motor_states(n))
 
 
 def euler_plant() -> ContinuousBlock:
     """The paper's design model (Eq. 4) with the same actuators, gusts and contact."""
-    X, U, P = Symbols("x", EULER_STATES), Symbols("u", PLANT_INPUTS), Symbols("p", VEHICLE_PARAMS)
+    n = n_motors()
+    states, params = euler_states(n), vehicle_params(n)
+    X, U, P = Symbols("x", states), Symbols("u", plant_inputs(n)), Symbols("p", params)
     p, v = X.v("p_x", "p_y", "p_z"), X.v("v_x", "v_y", "v_z")
     e, ed = X.v("phi", "theta", "psi"), X.v("phid", "thetad", "psid")
-    F = X.v("F_1", "F_2", "F_3", "F_4")
+    F = X.v(*[s.name for s in motor_states(n)])
     R = euler_to_rot(e)
     acc, f_nongrav, _ = _translational_accel(P, U, p, v, R[:, 2], F)
     J = ca.vertcat(P["Jxx"], P["Jyy"], P["Jzz"])
-    tau = motor_torques(F, arm_moment(P["l"]), P["c_tau"])
+    tau = motor_torques(F, effectiveness(P, n))
     edd = (tau - P["l"] * ca.vertcat(P["c4"], P["c5"], P["c6"]) * ed) / J
     xdot = ca.vertcat(v, acc, ed, edd, _actuators(P, U, F))
     ode = ca.Function("euler_ode", [X.vec, U.vec, P.vec], [xdot], ["x", "u", "p"], ["xdot"])
     gyro = euler_rate_matrix(euler_trig(e)) @ ed
     y = _sensors(U, p, v, quat_from_euler(e), gyro, R.T @ f_nongrav)
     out = ca.Function("euler_out", [X.vec, U.vec, P.vec], [y], ["x", "u", "p"], ["y"])
-    return ContinuousBlock("euler", PLANT_INPUTS, SENSOR_OUTPUTS, EULER_STATES, VEHICLE_PARAMS,
+    return ContinuousBlock("euler", plant_inputs(n), SENSOR_OUTPUTS, states, params,
                            "the paper's simplified Euler design model (Eq. 4)", ode=ode, out=out,
-                           trim=_trim(EULER_STATES, {"psi": lambda a: a}))
+                           trim=_trim(states, params, n, {"psi": lambda a: a}))
 
 
 PLANTS = {"truth": truth_plant, "euler": euler_plant}

@@ -18,7 +18,7 @@ import pytest
 from mbd.core.integrators import rk4_tick
 from mbd.models.controllers import TICK_S
 from mbd.models.parameters import default_values, load_gains, load_vehicle, space
-from mbd.models.vehicle import arm_moment, euler_plant, truth_plant
+from mbd.models.vehicle import euler_plant, truth_plant
 from mbd.sim.scenario import parse_scenario
 from mbd.sim.signals import signals
 from mbd.sim.simulator import Simulator
@@ -268,8 +268,8 @@ def plant(request, truth, euler):
 
 @pytest.fixture(scope="session")
 def arm(vehicle):
-    """Roll/pitch moment arm of the X frame, l / sqrt(2)."""
-    return arm_moment(vehicle["l"])
+    """Roll/pitch moment arm of the quad X (the airframe's rotor 1: l / sqrt(2) of the paper's l)."""
+    return abs(vehicle["rotor_1_px"])
 
 
 # --- discrete blocks evaluated directly ----------------------------------------

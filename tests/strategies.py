@@ -61,7 +61,7 @@ BAD_NUMBERS = st.sampled_from([math.nan, math.inf, -math.inf, -1.0, 1e9, "1", Tr
 
 # --- scenarios -------------------------------------------------------------------------------------------
 LOG_SIGNALS = ("p_x", "p_y", "p_z", "cmd_F_1", "mix_sat")
-PLANT_KEYS = ("m", "Jxx", "Jzz", "tau_motor", "F_max", "c_tau", "thrust_scale_1", "c1", "ground_effect")
+PLANT_KEYS = ("m", "Jxx", "Jzz", "tau_motor", "F_max", "rotor_2_km", "thrust_scale_1", "c1", "ground_effect")
 
 
 @st.composite
@@ -284,7 +284,7 @@ def fault_specs(draw):
 
 # --- campaigns -----------------------------------------------------------------------------------------------
 CAMPAIGN_SCENARIOS = ("hover_gusts", "crash_recovery")
-TRUTH_KEYS = ("m", "Jxx", "Jyy", "Jzz", "tau_motor", "F_max", "thrust_scale_1", "c1", "c_tau")
+TRUTH_KEYS = ("m", "Jxx", "Jyy", "Jzz", "tau_motor", "F_max", "thrust_scale_1", "c1", "rotor_2_km")
 NOMINAL_KEYS = ("m", "Jxx", "Jzz", "F_max", "tau_motor")
 
 

@@ -299,12 +299,12 @@ def test_keys_holding_a_newline_still_give_one_line(tmp_path):
     """Found by the property tests: a --set key or a quoted TOML key may hold a newline."""
     from mbd.core.paramfile import load_params
     from mbd.core.paramset import parse_assignments
-    from mbd.models.vehicle import VEHICLE
+    from mbd.models.vehicle import vehicle_table
     from mbd.sim.values import apply_overrides, controller_values
     p = tmp_path / "p.toml"
     p.write_text('"a\\nb" = 1\n')
     cases = [lambda: apply_overrides(controller_values(("pid",)), parse_assignments(["0\n0=0"])),
-             lambda: load_params(p, VEHICLE),
+             lambda: load_params(p, vehicle_table()),
              lambda: parse_scenario({"name": "x", "duration_s": 1.0, "a\nb": 1}, "s.toml"),
              lambda: parse_scenario({"name": "x", "duration_s": 1.0, "gust": {"a\nb": 1}}, "s.toml"),
              lambda: load_scenario("no\nsuch")]

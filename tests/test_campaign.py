@@ -59,9 +59,9 @@ dist = "loguniform"
 low = 0.02
 high = 0.06
 
-[vary.truth.c_tau]
+[vary.truth.rotor_1_km]
 dist = "normal"
-mean = 0.016
+mean = -0.016
 std = 0.002
 
 [vary.gust]
@@ -213,7 +213,7 @@ def test_default_campaign_is_valid_and_large_enough():
     c = load_campaign("default")
     assert c.draws >= 500 and set(c.controllers) == {"pid", "tde"}
     assert {"hover_gusts", "crash_recovery"} <= set(c.scenario_names)
-    assert {"truth.m", "truth.Jxx", "truth.Jzz", "truth.tau_motor", "truth.F_max", "truth.c_tau",
+    assert {"truth.m", "truth.Jxx", "truth.Jzz", "truth.tau_motor", "truth.F_max", "truth.rotor_1_km",
             "truth.thrust_scale_1", "truth.ground_effect"} <= set(c.dims)
     # the controllers keep their nominal model: nothing in the campaign draws or sets nominal.*
     assert not [k for k in c.dists if k.startswith("nominal.")]
@@ -244,7 +244,7 @@ def test_draws_stay_in_bounds_and_same_as_ties(small):
         dr = drawn(small, u[d])
         assert 0.7 <= dr["truth.m"] <= 1.3 and dr["truth.Jyy"] == dr["truth.Jxx"]
         assert 0.02 <= dr["truth.tau_motor"] <= 0.06
-        assert 0.010 <= dr["truth.c_tau"] <= 0.022
+        assert -0.022 <= dr["truth.rotor_1_km"] <= -0.010
         assert dr["gust.magnitude_N"] in (1.0, 3.0) and dr["sensors.preset"] in ("none", "gps")
         assert dr["payload.time_s"] == 1.5
     assert draw_seed(small, 3) == draw_seed(small, 3) != draw_seed(small, 4)

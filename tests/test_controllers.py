@@ -12,7 +12,8 @@ import pytest
 from mbd.models.fntsm_tde import fntsm_tde_attitude
 from mbd.models.fpid_tde import fpid_tde_position
 from mbd.models.math3d import abs_pow_pair, sig_pow, wrap_angle
-from mbd.models.mixer import mix
+from mbd.models.airframe import effectiveness_of, load
+from mbd.models.allocation import allocate
 from mbd.models.pid import pid_attitude, pid_position
 from mbd.models.setpoint import attitude_from_force, limit_force
 
@@ -128,13 +129,20 @@ def test_attitude_from_force_literal_small_angle_formula(evalsx):
     assert theta[0] == pytest.approx((F[0] * math.cos(psi_m) + F[1] * math.sin(psi_m)) / (m * g), rel=1e-12)
 
 
-# --- mixer ---------------------------------------------------------------------------------
+# --- allocation on the quad X (mbd.models.allocation; other airframes: test_airframe.py) ---------------------
+QUAD_B = effectiveness_of(load("quad_x"))
+
+
+def mix(T, tau, Fmax, mode=1):
+    return allocate(T, tau, QUAD_B, Fmax, mode)
+
+
 @pytest.fixture(scope="module")
 def mixer(evalsx, vehicle, arm):
-    Fmax, c = vehicle["F_max"], vehicle["c_tau"]
+    Fmax = vehicle["F_max"]
 
     def run(T, tau, mode=1):
-        F, tau_out, sat = evalsx(lambda t_, ta: mix(t_, ta, Fmax, arm, c, mode), T, tau)
+        F, tau_out, sat = evalsx(lambda t_, ta: mix(t_, ta, Fmax, mode), T, tau)
         return F, tau_out, bool(sat[0])
     return run
 
@@ -142,7 +150,7 @@ def mixer(evalsx, vehicle, arm):
 def test_mixer_unsaturated_reproduces_thrust_and_torques(mixer, vehicle, arm):
     T, tau = 7.4, np.array([0.02, -0.03, 0.005])
     F, tau_out, sat = mixer(T, tau)
-    np.testing.assert_allclose(F, unsaturated_mix_np(T, tau, arm, vehicle["c_tau"]), rtol=1e-12)
+    np.testing.assert_allclose(F, unsaturated_mix_np(T, tau, arm, abs(vehicle["rotor_1_km"])), rtol=1e-12)
     np.testing.assert_allclose(tau_out, tau, rtol=1e-12, atol=1e-15)
     assert F.sum() == pytest.approx(T, rel=1e-12)
     assert not sat
@@ -167,17 +175,17 @@ def test_mixer_lowers_collective_to_keep_roll_pitch(mixer, vehicle, arm):
 
 
 def test_mixer_reduces_yaw_first(mixer, vehicle, arm):
-    """Roll 0.5 N/motor, yaw 2 N/motor at 5 N collective: roll and collective kept, yaw scaled to the
-    headroom of the fullest motor: k = (6.45 - 5.5) / 2 = 0.475."""
-    Fmax, c = vehicle["F_max"], vehicle["c_tau"]
+    """Roll 0.5 N/motor, yaw 2 N/motor at 5 N collective (PX4's sequence): roll kept whole; yaw may use 15 %
+    of the range above F_max (7.4175 N: motor 1 at 7.5 gives 0.0825 N of each motor's yaw back), then the
+    collective drops 0.9675 N to bring motor 1 to F_max: [6.45, 1.615, 5.45, 2.615]."""
+    Fmax, c = vehicle["F_max"], abs(vehicle["rotor_1_km"])
     tau = np.array([4 * arm * 0.5, 0.0, 4 * c * 2.0])
     F, tau_out, sat = mixer(20.0, tau)
-    k = (Fmax - 5.5) / 2.0
-    np.testing.assert_allclose(F, [5.5 + 2 * k, 4.5 - 2 * k, 4.5 + 2 * k, 5.5 - 2 * k], rtol=1e-12)
+    np.testing.assert_allclose(F, [6.45, 1.615, 5.45, 2.615], rtol=1e-12)
     assert tau_out[0] == pytest.approx(tau[0], rel=1e-12)
     assert tau_out[1] == pytest.approx(0.0, abs=1e-12)
-    assert tau_out[2] == pytest.approx(k * tau[2], rel=1e-12)
-    assert F.sum() == pytest.approx(20.0, rel=1e-12)
+    assert tau_out[2] == pytest.approx(c * 7.67, rel=1e-12) and tau_out[2] < tau[2]
+    assert F.sum() == pytest.approx(16.13, rel=1e-12)
     assert sat
 
 
@@ -194,9 +202,9 @@ def test_mixer_scales_roll_pitch_near_zero_thrust(mixer, arm):
 def test_mixer_outputs_always_within_motor_range(evalsx, vehicle, arm, mode):
     """Whatever is asked, every motor command lies in [0, F_max] and the torque output is what those give."""
     import casadi as ca
-    Fmax, c = vehicle["F_max"], vehicle["c_tau"]
+    Fmax, c = vehicle["F_max"], abs(vehicle["rotor_1_km"])
     T, tau = ca.SX.sym("T"), ca.SX.sym("tau", 3)
-    F, tau_out, _ = mix(T, tau, Fmax, arm, c, mode)
+    F, tau_out, _ = mix(T, tau, Fmax, mode)
     f = ca.Function("m", [T, tau], [F, tau_out])
     rng = np.random.default_rng(3)
     for _ in range(300):
@@ -466,7 +474,7 @@ def w_cmd_np(e, ed, beta, gam, k1, k2, rho, geo):
 def check_motor_outputs(y, T, tau, vehicle, arm):
     F = np.array([y[f"cmd_F_{i}"] for i in range(1, 5)])
     np.testing.assert_allclose(vec(y, "tau"), tau, rtol=1e-10, atol=1e-15)
-    np.testing.assert_allclose(F, unsaturated_mix_np(T, tau, arm, vehicle["c_tau"]), rtol=1e-12)
+    np.testing.assert_allclose(F, unsaturated_mix_np(T, tau, arm, abs(vehicle["rotor_1_km"])), rtol=1e-12)
     assert y["mix_sat"] == 0.0
     return F
 
@@ -488,7 +496,7 @@ def test_fntsm_tde_per_axis_step_by_hand(fntsm, geo, vehicle, arm):
     xn, y = fntsm.step(x, fntsm_u(fntsm, sp, sp_rates, att, w), fntsm.p(**over))
     e, ed = sp - att, sp_rates - w
     s, wc = w_cmd_np(e, ed, beta, gam, k1, k2, rho, geo)
-    tau_mem = motor_torques_np(Fc, arm, vehicle["c_tau"])
+    tau_mem = motor_torques_np(Fc, arm, abs(vehicle["rotor_1_km"]))
     tau = Jb * wc + tau_mem - Jb * thdd
     np.testing.assert_allclose([y["s_phi"], y["s_theta"], y["s_psi"]], s, rtol=1e-12)
     F = check_motor_outputs(y, 7.4, tau, vehicle, arm)
@@ -551,7 +559,7 @@ def test_fntsm_tde_body_rate_form_with_lag_model(fntsm, geo, vehicle, arm, That_
             / (2 * h))
     cmd_body = geo.W(att[0], att[1]) @ wc + Wdot @ thd
     F_mean = Fc + (Fl - Fc) * (tau_m / L_ATT) * (1 - math.exp(-L_ATT / tau_m))
-    raw = motor_torques_np(F_mean, arm, vehicle["c_tau"]) - Jb * (w - w_prev) / L_ATT
+    raw = motor_torques_np(F_mean, arm, abs(vehicle["rotor_1_km"])) - Jb * (w - w_prev) / L_ATT
     That = That_prev + L_ATT / (tau_a + L_ATT) * (raw - That_prev)
     if That_max is not None:
         assert np.any(np.abs(That) > That_max), "the tight clamp must bind on some axis"

@@ -7,7 +7,7 @@ from mbd.core.errors import ModelError
 from mbd.core.paramfile import load_params, write_params
 from mbd.core.params import Param, switch
 from mbd.models.parameters import VEHICLE_FILE, gain_table, gains_file, load_gains, load_vehicle
-from mbd.models.vehicle import VEHICLE_PARAMS
+from mbd.models.vehicle import vehicle_params
 from mbd.sim.scenario import list_scenarios, load_scenario, parse_scenario
 
 
@@ -142,5 +142,5 @@ def test_block_rejects_bad_names():
 
 
 def test_vehicle_table_has_a_unit_and_range_for_every_parameter():
-    for p in VEHICLE_PARAMS:
+    for p in vehicle_params():
         assert p.unit and p.lo <= p.hi

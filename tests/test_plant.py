@@ -192,11 +192,11 @@ def test_ground_contact_holds_the_vehicle_with_static_deflection(plant, vehicle)
 # --- rotational ----------------------------------------------------------------
 @pytest.mark.parametrize("axis", ["roll", "pitch", "yaw"])
 def test_motor_thrust_differences_give_tau_over_J(plant, vehicle, arm, axis):
-    """Zero rates: roll a(F1-F2-F3+F4), pitch a(F1+F2-F3-F4), yaw c_tau(F1-F2+F3-F4); wdot = tau / J."""
+    """Zero rates: roll a(F1-F2-F3+F4), pitch a(F1+F2-F3-F4), yaw c_tau(F1-F2+F3-F4) (c_tau: |rotor_1_km|); wdot = tau / J."""
     h, d = 1.5, 0.2
     pattern = {"roll": (1, -1, -1, 1), "pitch": (1, 1, -1, -1), "yaw": (1, -1, 1, -1)}[axis]
     F = [h + d * s for s in pattern]
-    tau = {"roll": arm * 4 * d, "pitch": arm * 4 * d, "yaw": vehicle["c_tau"] * 4 * d}[axis]
+    tau = {"roll": arm * 4 * d, "pitch": arm * 4 * d, "yaw": abs(vehicle["rotor_1_km"]) * 4 * d}[axis]
     J = {"roll": vehicle["Jxx"], "pitch": vehicle["Jyy"], "yaw": vehicle["Jzz"]}[axis]
     xd = plant.ode(plant.x(p_z=10.0, **thrusts(F=F)), plant.u(**commands(F)), plant.p())
     names = ("w_x", "w_y", "w_z") if plant.is_truth else ("phid", "thetad", "psid")
@@ -204,7 +204,7 @@ def test_motor_thrust_differences_give_tau_over_J(plant, vehicle, arm, axis):
     assert got[axis] == pytest.approx(tau / J, rel=1e-12)
     for other in set(got) - {axis}:
         assert abs(got[other]) < 1e-12
-    assert arm == pytest.approx(vehicle["l"] / math.sqrt(2), rel=1e-15)
+    assert arm == pytest.approx(vehicle["l"] / math.sqrt(2), rel=1e-15)   # the paper's quad
 
 
 def test_motor_torques_match_x_frame_geometry(truth, vehicle, arm):
@@ -216,7 +216,7 @@ def test_motor_torques_match_x_frame_geometry(truth, vehicle, arm):
     rng = np.random.default_rng(5)
     for _ in range(5):
         F = rng.uniform(0.5, 4.0, 4)
-        tau = sum(np.cross(r[i], [0, 0, F[i]]) for i in range(4)) + [0, 0, vehicle["c_tau"] * spin @ F]
+        tau = sum(np.cross(r[i], [0, 0, F[i]]) for i in range(4)) + [0, 0, abs(vehicle["rotor_1_km"]) * spin @ F]
         xd = truth.ode(truth.x(p_z=10.0, **thrusts(F=F)), truth.u(**commands(F)), truth.p())
         np.testing.assert_allclose([xd["w_x"], xd["w_y"], xd["w_z"]], tau / J, rtol=1e-12, atol=1e-12)
 

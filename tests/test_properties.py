@@ -29,7 +29,9 @@ from mbd.core.paramfile import load_params
 from mbd.core.paramset import parse_assignments, vector
 from mbd.models.common import REFERENCE
 from mbd.models.parameters import gain_table, load_vehicle, space
-from mbd.models.vehicle import DISTURBANCE_INPUTS, NOISE_INPUTS, VEHICLE
+from mbd.models.vehicle import NOISE_INPUTS, disturbance_inputs, vehicle_table
+
+VEHICLE = vehicle_table()
 from mbd.sim.campaign import design, drawn, parse_campaign
 from mbd.sim.campaign import spec as campaign
 from mbd.sim.campaign.draws import draw_scenario, draw_values
@@ -52,7 +54,7 @@ from mbd.sim.values import apply_overrides, controller_values
 SETTINGS = dict(derandomize=True, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much,
                                        HealthCheck.data_too_large])
-EXO = tuple(s.name for s in REFERENCE + DISTURBANCE_INPUTS + NOISE_INPUTS)
+EXO = tuple(s.name for s in REFERENCE + disturbance_inputs() + NOISE_INPUTS)
 
 
 def one_line(exc: ModelError, where: str) -> None:

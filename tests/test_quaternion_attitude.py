@@ -97,7 +97,7 @@ def test_quaternion_step_by_hand(fntsm, geo, vehicle, arm):
     e, ed = rotvec(q_e), geo.quat_rot(q_e) @ sp_w - w
     s, wc = w_cmd_np(e, ed, beta, v["gamma_a"], k1, k2, v["rho_a"], geo)
     assert np.all(np.abs(wc) < v["wcmd_max"])
-    tau = Jb * wc + motor_torques_np(Fc, arm, vehicle["c_tau"]) - Jb * (w - w_prev) / L_ATT
+    tau = Jb * wc + motor_torques_np(Fc, arm, abs(vehicle["rotor_1_km"])) - Jb * (w - w_prev) / L_ATT
     np.testing.assert_allclose([y["s_phi"], y["s_theta"], y["s_psi"]], s, rtol=1e-10)
     check_motor_outputs(y, 7.4, tau, vehicle, arm)
     np.testing.assert_allclose(vec(xn, "w_prev"), w, rtol=1e-15)

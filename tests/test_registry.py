@@ -16,10 +16,11 @@ from mbd.core import project as project_file
 from mbd.core.blocks import DiscreteBlock, Signal, Symbols
 from mbd.core.errors import ModelError
 from mbd.models.common import counter_state, nominal
-from mbd.models.controllers import CONTROLLERS, MOTOR_COMMANDS, SETPOINT, Law, check, registry, run_order
+from mbd.models.controllers import CONTROLLERS, SETPOINT, motor_commands, Law, check, registry, run_order
 from mbd.models.paper import PARAMS
 
 ROOT = Path(__file__).resolve().parents[1]
+MOTOR_COMMANDS = motor_commands()
 REQUIRED = MOTOR_COMMANDS + SETPOINT
 
 

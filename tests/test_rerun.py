@@ -34,7 +34,8 @@ from helpers import mbd, missing_tool, one_line_exit_2
 from mbd.app.view import recordings, rerun_program, web_url
 from mbd.app.writers import rerun as rrw
 from mbd.models.controllers import CONTROLLERS
-from mbd.models.vehicle import ACTUATOR_INPUTS, MOTOR_SIGNS, arm_moment, motor_torques, rotor_positions
+from mbd.models.airframe import current, effectiveness_of, positions_flu
+from mbd.models.vehicle import actuator_inputs, motor_torques
 from mbd.sim.scenario import load_scenario
 
 SCENARIOS = ("hover_gusts", "crash_recovery", "motor_off_sweep")
@@ -139,7 +140,7 @@ def test_pose_and_motor_commands_are_the_npz_at_the_logged_times(run, dataset, s
         tab = table(dataset, scenario, ent)
         t = times_ns(tab)
         assert len(t) == math.ceil(sc.duration_s * rrw.PLOT_HZ), (key, len(t))
-        cmd = [s.name for s in ACTUATOR_INPUTS]
+        cmd = [s.name for s in actuator_inputs()]
         assert np.array_equal(col(tab, ent, "Scalars:scalars"), at(npz, cmd, t))
         # the position plots: this flight's series of each axis (named by its legend label), the NPZ's values
         for a in "xyz":
@@ -151,7 +152,7 @@ def test_pose_and_motor_commands_are_the_npz_at_the_logged_times(run, dataset, s
 
 def thrust_arrows(tab, ent, npz, t):
     """(commands at t, arrow lengths, whether each arrow is red) of one flight's thrust arrows."""
-    cmd = at(npz, [s.name for s in ACTUATOR_INPUTS], t)
+    cmd = at(npz, [s.name for s in actuator_inputs()], t)
     vec = np.array([np.array(v, dtype=float) for v in tab.column(f"{ent}:Arrows3D:vectors").to_pylist()])
     colors = np.array(tab.column(f"{ent}:Arrows3D:colors").to_pylist(), dtype=np.uint32)
     return cmd, vec[:, :, 2], colors == int.from_bytes(bytes(rrw._rgba(rrw.SATURATED_COLOR)), "big")
@@ -195,7 +196,7 @@ def test_rotors_shut_down_by_the_scenario_are_marked_while_off(dataset):
         tab = table(dataset, "crash_recovery", ent, at_s=probe)
         colors = [np.array(c, dtype=np.uint32) for c in tab.column(f"{ent}:Ellipsoids3D:colors").to_pylist()]
         on, off = (int.from_bytes(bytes(rrw._rgba(c)), "big") for c in (rrw.ROTOR_COLOR, rrw.ROTOR_OFF_COLOR))
-        n = len(rotor_positions(1.0))
+        n = current().n
         assert [list(c) for c in colors] == [[on] * n, [off if m + 1 in f["motors"] else on for m in range(n)],
                                              [on] * n]
         labels = tab.column(f"{ent}:Ellipsoids3D:labels").to_pylist()[1]
@@ -264,13 +265,13 @@ def test_info_panel_names_scenario_controllers_seed_and_metrics(run, dataset):
 def test_rotor_positions_are_where_the_torque_signs_put_them():
     """A rotor at (x, y) pushing F up gives the torque r x F = (y F, -x F): the plant's tau_x and tau_y."""
     import casadi as ca
-    l = 0.2
-    pos = np.array(rotor_positions(l))
-    assert len(pos) == len(MOTOR_SIGNS) and np.allclose(np.hypot(pos[:, 0], pos[:, 1]), l)
+    af = current()
+    pos = np.array(positions_flu(af))
+    assert len(pos) == af.n and np.allclose(np.hypot(pos[:, 0], pos[:, 1]), 0.125)
     for i in range(len(pos)):
         F = np.zeros(len(pos))
         F[i] = 1.0
-        tau = np.array(ca.DM(motor_torques(ca.DM(F), arm_moment(l), 0.01))).ravel()
+        tau = np.array(ca.DM(motor_torques(ca.DM(F), effectiveness_of(af)))).ravel()
         assert np.allclose(tau[:2], [pos[i, 1], -pos[i, 0]])
 
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mbd.models.vehicle import DISTURBANCE_INPUTS, NOISE_INPUTS
+from mbd.models.vehicle import NOISE_INPUTS, disturbance_inputs
 from mbd.sim.scenario import parse_scenario
 from mbd.sim.signals import Signals, signals
 
 DT = 0.0005
-NAMES = tuple(s.name for s in DISTURBANCE_INPUTS + NOISE_INPUTS)
+NAMES = tuple(s.name for s in disturbance_inputs() + NOISE_INPUTS)
 
 
 def _scenario(**extra):

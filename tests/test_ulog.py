@@ -23,7 +23,10 @@ from mbd.app.sil import run_sil
 from mbd.app.writers.ulog import frd, ned, px4_motor_order, quat_ned_frd, quat_zyx
 from mbd.core.ulogfile import ULogWriter
 from mbd.models.parameters import default_values
+from mbd.models.airframe import effectiveness_of, load
 from mbd.models.vehicle import motor_torques
+
+QUAD_B = effectiveness_of(load("quad_x"))
 
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -168,7 +171,7 @@ def test_motors_are_numbered_as_px4s_quad_x():
     for j, mot in enumerate(order):
         F = ca.DM.zeros(4)
         F[mot - 1] = 1.0
-        tau_flu = np.array(motor_torques(F, 0.1, 0.016)).ravel()
+        tau_flu = np.array(motor_torques(F, QUAD_B)).ravel()
         tau_frd = frd(tau_flu)
         front, right = px4_positions[j]
         assert np.sign(tau_frd[1]) == front and np.sign(tau_frd[0]) == -right
@@ -176,7 +179,7 @@ def test_motors_are_numbered_as_px4s_quad_x():
     # above, and so yaws the body clockwise: positive FRD yaw); the README says so
     F = ca.DM.zeros(4)
     F[order[0] - 1] = 1.0
-    assert frd(np.array(motor_torques(F, 0.1, 0.016)).ravel())[2] < 0
+    assert frd(np.array(motor_torques(F, QUAD_B)).ravel())[2] < 0
 
 
 # --- every flight of `make sil` ------------------------------------------------------------------

@@ -30,7 +30,7 @@ from mbd.sim.values import controller_values, flight_values
 
 CTRL = "tde"
 # truth.m is set here and overridden by the scenario (scenario > --set); the others stay as set
-SET = {"fpid_tde.m_bar": "0.5", "truth.m": "0.6", "truth.c_tau": "0.015", "nominal.m": "0.8"}
+SET = {"fpid_tde.m_bar": "0.5", "truth.m": "0.6", "truth.rotor_1_km": "0.015", "nominal.m": "0.8"}
 SCENARIO = textwrap.dedent("""
     name = "values_probe"
     duration_s = 1.0
@@ -93,7 +93,7 @@ def test_precedence_files_variant_set_scenario_draw(probe):
     assert vals["fpid_tde.KP_xy"] == load_gains(CTRL)["fpid_tde.KP_xy"] == files["fpid_tde.KP_xy"]   # files
     assert vals["fpid_tde.ks_xy"] == 0.0 != files["fpid_tde.ks_xy"]                       # variant over files
     assert vals["fpid_tde.mem_mode"] == 1 and default_values(CTRL, "literal")["fpid_tde.mem_mode"] == 0  # set > variant
-    assert vals["fpid_tde.m_bar"] == 0.5 and vals["truth.c_tau"] == 0.015                  # set over files
+    assert vals["fpid_tde.m_bar"] == 0.5 and vals["truth.rotor_1_km"] == 0.015                  # set over files
     assert vals["truth.m"] == 0.9                                                          # scenario over set
     assert vals["truth.tau_motor"] == 0.05                                                 # draw over scenario
     assert vals["nominal.m"] == 0.8 * 1.1                                                  # a relative draw

@@ -28,33 +28,33 @@ import casadi as ca
 
 from mbd.core.blocks import DiscreteBlock, Symbols, pack, vec3
 from mbd.core.params import gain
-from mbd.models.common import MEAS_ATT_QUAT, MOTOR_COMMANDS, SETPOINT_QUAT, counter_state, nominal
+from mbd.models.allocation import allocate
+from mbd.models.common import (MEAS_ATT_QUAT, SETPOINT_QUAT, counter_state, motor_commands, nominal,
+                               nominal_effectiveness, nominal_geometry)
 from mbd.models.controllers import Law
 from mbd.models.math3d import quat_conj, quat_mul, quat_normalised, rotation_vector
-from mbd.models.mixer import mix
 from mbd.models.pid import pid_position
-from mbd.models.vehicle import arm_moment
 
 PARAMS = (gain("kp", "1/s^2", 0.0, 5000.0, "attitude gain", (10.0, 800.0, "log")),
           gain("kd", "1/s", 0.0, 500.0, "rate gain", (1.0, 80.0, "log")))
-PARAMS += nominal("Jxx", "Jyy", "Jzz", "l", "c_tau", "F_max")
+PARAMS += nominal("Jxx", "Jyy", "Jzz", "F_max")
 STATES = (counter_state(),)
-OUTPUTS = MOTOR_COMMANDS + vec3("att_err", "rad", "rotation vector of the attitude error")
 
 
 def qpd_attitude():
-    X, U, P = Symbols("x", STATES), Symbols("u", SETPOINT_QUAT + MEAS_ATT_QUAT), Symbols("p", PARAMS)
+    OUTPUTS = motor_commands() + vec3("att_err", "rad", "rotation vector of the attitude error")
+    X, U, P = Symbols("x", STATES), Symbols("u", SETPOINT_QUAT + MEAS_ATT_QUAT), Symbols("p", PARAMS + nominal_geometry())
     q = quat_normalised(U.v("meas_q_w", "meas_q_x", "meas_q_y", "meas_q_z"))
     q_d = quat_normalised(U.v("sp_q_w", "sp_q_x", "sp_q_y", "sp_q_z"))
     e = rotation_vector(quat_mul(quat_conj(q), q_d))
     w = U.v("meas_gyro_x", "meas_gyro_y", "meas_gyro_z")
     tau = ca.vertcat(P["Jxx"], P["Jyy"], P["Jzz"]) * (P["kp"] * e - P["kd"] * w)
-    F, _, _ = mix(U["sp_thrust"], tau, P["F_max"], arm_moment(P["l"]), P["c_tau"])
-    y = pack(OUTPUTS, {**{f"cmd_F_{i + 1}": F[i] for i in range(len(MOTOR_COMMANDS))},
+    F, _, _ = allocate(U["sp_thrust"], tau, nominal_effectiveness(P), P["F_max"])
+    y = pack(OUTPUTS, {**{f"cmd_F_{i + 1}": F[i] for i in range(F.shape[0])},
                        "att_err_x": e[0], "att_err_y": e[1], "att_err_z": e[2]}, "qpd outputs")
     x_next = pack(STATES, {"k": X["k"] + 1}, "qpd states")
     step = ca.Function("qpd_att_step", [X.vec, U.vec, P.vec], [x_next, y], ["x", "u", "p"], ["x_next", "y"])
-    return DiscreteBlock("qpd_att", U.table, OUTPUTS, STATES, PARAMS, "quaternion PD", period_s=0.0025, step=step)
+    return DiscreteBlock("qpd_att", U.table, OUTPUTS, STATES, P.table, "quaternion PD", period_s=0.0025, step=step)
 
 
 LAWS = (Law("quat_pd", "PID position + quaternion PD attitude", (pid_position, qpd_attitude),

@@ -2,7 +2,9 @@
 way every command fails: bad input is one line and exit code 2, an interruption exit code 130.
 
 Every command but `init` takes ``--project DIR`` (mbd.core.paths): it is read before the parser is made,
-so that the help of ``--controller`` and ``--scenario`` lists that project's laws and scenarios."""
+so that the help of ``--controller`` and ``--scenario`` lists that project's laws and scenarios; likewise
+``--airframe NAME|FILE`` (mbd.models.airframe: a preset or an airframe file), which sets the motor count of
+every model the command builds."""
 from __future__ import annotations
 
 import argparse
@@ -14,6 +16,8 @@ from mbd.core import paths
 from mbd.core.errors import ModelError, shown
 
 COMMANDS = (init, sil, campaign, tune, bench, codegen, fmu, cosim, cross, pil, hil, scenarios, view)
+AIRFRAME_HELP = ("the airframe: a preset name (quad_x, quad_plus, hexa_x, octo_x) or an airframe .toml file "
+                 "(default: the vehicle file's airframe; docs/airframes.md)")
 PROJECT_HELP = ("the project: a folder whose pyproject.toml has a [tool.mbd] table (default: the nearest one from "
                 "the current folder up; without one, the current folder with the toolchain's defaults)")
 
@@ -38,23 +42,37 @@ def parser() -> argparse.ArgumentParser:
         p = command.add(sub)
         if command is not init:
             p.add_argument("--project", default=None, metavar="DIR", help=PROJECT_HELP)
+            p.add_argument("--airframe", default=None, metavar="NAME|FILE", help=AIRFRAME_HELP)
     return ap
 
 
-def _project(argv) -> None:
-    """``--project DIR`` (or ``--project=DIR``) of the command line, set before the parser is made."""
+def _early(argv, option: str, apply) -> None:
+    """``option VALUE`` (or ``option=VALUE``) of the command line, applied before the parser is made."""
     argv = list(argv)
     for i, a in enumerate(argv):
-        if a == "--project" and i + 1 < len(argv):
-            paths.set_project(argv[i + 1])
-        elif a.startswith("--project="):
-            paths.set_project(a.split("=", 1)[1])
+        if a == option and i + 1 < len(argv):
+            apply(argv[i + 1])
+        elif a.startswith(option + "="):
+            apply(a.split("=", 1)[1])
+
+
+def _project(argv) -> None:
+    """``--project DIR``: the project of this process and of those it starts."""
+    _early(argv, "--project", paths.set_project)
+
+
+def _airframe(argv) -> None:
+    """``--airframe NAME|FILE``: the airframe of every model the command builds (after the project: a file
+    is read relative to it)."""
+    from mbd.models import airframe
+    _early(argv, "--airframe", airframe.select)
 
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         _project(argv)
+        _airframe(argv)
     except ModelError as exc:
         print(f"error: {shown(exc)}", file=sys.stderr)
         return 2

@@ -39,11 +39,14 @@ def _entries(data: dict, path: Path, prefix: str = ""):
             yield from _entries(val, path, qkey + ".")
 
 
-def load_params(path: Path, table: Mapping[str, Param], *, require_all: bool = True) -> dict[str, float]:
-    """Values for the keys of ``table`` (key -> Param) read from ``path``; ModelError naming the key."""
+def load_params(path: Path, table: Mapping[str, Param], *, require_all: bool = True,
+                skip: tuple[str, ...] = ()) -> dict[str, float]:
+    """Values for the keys of ``table`` (key -> Param) read from ``path``; ModelError naming the key.
+    ``skip``: top-level keys that are no parameter (the vehicle file's ``airframe``)."""
     path = Path(path)
     out: dict[str, float] = {}
-    for key, entry in _entries(read_toml(path), path):
+    data = {k: v for k, v in read_toml(path).items() if k not in skip}
+    for key, entry in _entries(data, path):
         if key not in table:
             raise unknown_key(str(path), key, table)
         prm = table[key]

@@ -51,14 +51,15 @@ _PER_PROJECT: list = []
 
 
 def per_project(fn):
-    """``fn`` cached per project and arguments: what depends on the project's files (its laws, vehicle,
-    parameter spaces) is built once per project and process."""
-    cached = lru_cache(maxsize=None)(lambda proj, *a: fn(*a))
+    """``fn`` cached per project, airframe choice (``MBD_AIRFRAME``, mbd.models.airframe) and arguments:
+    what depends on the project's files (its laws, vehicle, parameter spaces) is built once per project
+    and process."""
+    cached = lru_cache(maxsize=None)(lambda proj, airframe, *a: fn(*a))
     _PER_PROJECT.append(cached)
 
     @wraps(fn)
     def wrapper(*a):
-        return cached(project(), *a)
+        return cached(project(), os.environ.get("MBD_AIRFRAME") or None, *a)
     wrapper.cache_clear = cached.cache_clear
     return wrapper
 

@@ -62,7 +62,8 @@ class Feasibility:
 
 def available_thrust(F_max: float, scales) -> float:
     """Most collective thrust with no torque about any axis: every motor at the weakest one's maximum."""
-    return 4.0 * F_max * min(scales)
+    scales = list(scales)
+    return len(scales) * F_max * min(scales)
 
 
 def needed_thrust(m: float, g: float, vel: np.ndarray, acc: np.ndarray, drag=(0.0, 0.0, 0.0),
@@ -97,11 +98,11 @@ def shutdown_drop(m: float, g: float, T_avail: float, off_s: float) -> float:
 def assess(truth: Mapping[str, float], t: np.ndarray, vel: np.ndarray, acc: np.ndarray, *,
            gust_N=(0.0, 0.0, 0.0), payload_kg: float = 0.0, shutdown_s: float = 0.0,
            height_m: float = math.inf) -> Feasibility:
-    """The verdict for a truth vehicle (plain names: m, g, F_max, tau_motor, thrust_scale_1..4, c1..c3)
+    """The verdict for a truth vehicle (plain names: m, g, F_max, tau_motor, thrust_scale_1..N, c1..c3)
     following a reference sampled at times ``t`` (velocity and acceleration, earth frame)."""
     m_max = truth["m"] + max(0.0, payload_kg)
     g = truth["g"]
-    scales = [truth[f"thrust_scale_{i}"] for i in range(1, 5)]
+    scales = [v for k, v in sorted(truth.items()) if k.startswith("thrust_scale_")]   # every motor's
     T_avail = available_thrust(truth["F_max"], scales)
     f = needed_thrust(m_max, g, vel, acc, (truth["c1"], truth["c2"], truth["c3"]), gust_N)
     norm = np.linalg.norm(f, axis=1)

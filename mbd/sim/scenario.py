@@ -23,7 +23,8 @@ from mbd.core.inputfile import read_toml
 from mbd.core.paramset import TRUTH, ParamSpace, section
 from mbd.models.common import ACC_RANGE_M_S2, POS_RANGE_M, VEL_RANGE_M_S
 from mbd.models.parameters import load_vehicle
-from mbd.models.vehicle import VEHICLE, VEHICLE_PARAMS
+from mbd.models.airframe import n_motors
+from mbd.models.vehicle import vehicle_params, vehicle_table
 
 SCENARIO_DIR = paths.package_dir("mbd.models") / "scenarios"   # the built-in ones (package data)
 
@@ -39,7 +40,6 @@ FORCE_N = 100.0
 NOISE_MAX = {"position": 100.0, "velocity": 10.0, "attitude": 1.0, "gyro": 10.0, "accel": 50.0}
 NOISE_UNITS = {"position": "m", "velocity": "m/s", "attitude": "rad", "gyro": "rad/s", "accel": "m/s^2"}
 REF_LIMITS = {"pos": POS_RANGE_M, "vel": VEL_RANGE_M_S, "acc": ACC_RANGE_M_S2}
-_TRUTH_SPACE = ParamSpace.of(VEHICLE_PARAMS, (), ())
 MIN_WINDOW_S = 0.01        # at least a few logged samples (the log runs at 400 Hz)
 NAME_RE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_@.-]{0,63}")
 # the paper's experiments (design page section 7), flown by `make sil` (a project's default, unless its
@@ -161,9 +161,10 @@ def _check_value(where: str, spec, val):
     elif isinstance(spec, tuple) and spec[0] == "noise":
         _check_value(where, noise_keys(spec[1]), val)
     elif spec == "motors":
+        n = n_motors()
         if not isinstance(val, list) or not val or not all(
-                isinstance(m, int) and not isinstance(m, bool) and 1 <= m <= 4 for m in val):
-            _bad(where, f"must be a non-empty list of motor numbers 1..4, got {val!r}")
+                isinstance(m, int) and not isinstance(m, bool) and 1 <= m <= n for m in val):
+            _bad(where, f"must be a non-empty list of motor numbers 1..{n} (the airframe's), got {val!r}")
     elif spec == "names":
         if not isinstance(val, list) or not val or not all(isinstance(v, str) and SIGNAL_RE.fullmatch(v) for v in val):
             _bad(where, f"must be a non-empty list of signal names (letters, digits, _), got {val!r}")
@@ -252,7 +253,8 @@ def parse_scenario(data: dict, where: str, truth_m: float | None = None) -> Scen
             _bad(where, f"missing key '{req}'")
     for k, v in data.items():
         _check_value(f"{where}: {k}", SCHEMA[k], v)
-    overrides = {f"{TRUTH}.{k}": _TRUTH_SPACE.parse(f"{TRUTH}.{k}", v, f"{where}: plant_overrides")
+    truth_space = ParamSpace.of(vehicle_params(), (), ())
+    overrides = {f"{TRUTH}.{k}": truth_space.parse(f"{TRUTH}.{k}", v, f"{where}: plant_overrides")
                  for k, v in data.get("plant_overrides", {}).items()}     # checked: known key, unit range
     sc = Scenario(data["name"], data.get("title", data["name"]), data, None,
                   float(data["duration_s"]), int(data.get("seed", 0)), overrides)
@@ -315,7 +317,7 @@ def truth_values(sc: Scenario) -> dict[str, float]:
 
 def check_mass(sc: Scenario, m_kg: float, where: str) -> None:
     """The vehicle's mass plus every payload change so far stays within the mass the plant allows."""
-    prm = VEHICLE["m"]
+    prm = vehicle_table()["m"]
     total = m_kg
     for i, e in sorted(enumerate(sc.data.get("payload", [])), key=lambda ie: ie[1]["time_s"]):
         total += e["mass_kg"]

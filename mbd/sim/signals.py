@@ -100,7 +100,7 @@ class Signals:
             self.noise[g] = (names, np.asarray(spec["std"], dtype=float), np.asarray(spec["offset"], dtype=float),
                              _Held(np.random.Generator(np.random.PCG64(ss)), every, 3, _normal, a))
         known = ({f"ref_{k}_{a}" for k in ("pos", "vel", "acc") for a in "xyz"} | {"ref_psi", "payload_dm"}
-                 | {f"gust_{a}" for a in "xyz"} | {f"motor_on_{i}" for i in range(1, 5)}
+                 | {f"gust_{a}" for a in "xyz"} | {nm for nm in self.names if nm.startswith("motor_on_")}
                  | {n for names in NOISE_GROUPS.values() for n in names})
         missing = [nm for nm in self.names if nm not in known]
         if missing:
@@ -124,7 +124,9 @@ class Signals:
             mean, amp, w, held = self.gust
             d = held.rows(k0, k1)
             self._put(out, ("gust_x", "gust_y", "gust_z"), mean + amp * np.sin(w * t)[:, None] + d)
-        self._put(out, tuple(f"motor_on_{i}" for i in range(1, 5)), 1.0)
+        for nm in self.names:                      # every motor of the airframe runs unless a fault stops it
+            if nm.startswith("motor_on_"):
+                out[:, self._col[nm]] = 1.0
         for f in sc.faults:
             m = (t >= f["start_s"]) & (t < f["start_s"] + f["duration_s"])
             for mot in f["motors"]:

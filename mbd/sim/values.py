@@ -22,11 +22,14 @@ from mbd.core.errors import ModelError, unknown_key
 from mbd.core.paramset import NOMINAL, TRUTH, ParamSpace
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.parameters import default_values, load_nominal, load_vehicle, space
-from mbd.models.vehicle import NOMINAL_PARAMS, VEHICLE_PARAMS
+from mbd.models.vehicle import nominal_params, vehicle_params
 from mbd.sim.scenario import Scenario
 
-# what a draw may set: the truth plant and the nominal model (the same keys for every controller)
-_DRAWABLE = ParamSpace.of(VEHICLE_PARAMS, NOMINAL_PARAMS, ())
+
+
+def _drawable() -> ParamSpace:
+    """What a draw may set: the truth plant and the nominal model (the same keys for every controller)."""
+    return ParamSpace.of(vehicle_params(), nominal_params(), ())
 
 
 def apply_overrides(values: dict[str, dict[str, float]], assignments: Mapping[str, str],
@@ -68,8 +71,9 @@ def flight_values(run: Mapping[str, float], scenario: Scenario | None = None,
     values = dict(run)
     if scenario is not None:
         values.update(scenario.plant_overrides)
+    drawable = _drawable().table if draw else {}
     for key, v in (draw or {}).items():
-        if key.split(".")[0] not in (TRUTH, NOMINAL) or key not in _DRAWABLE.table:
+        if key.split(".")[0] not in (TRUTH, NOMINAL) or key not in drawable:
             raise ModelError(f"{where}.{key}: a draw sets truth.* and nominal.* values only")
-        values[key] = _DRAWABLE.table[key].check(v * values[key] if key in relative else v, f"{where}.{key}")
+        values[key] = drawable[key].check(v * values[key] if key in relative else v, f"{where}.{key}")
     return values

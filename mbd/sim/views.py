@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mbd.models.controllers import MOTOR_COMMANDS
+from mbd.models.controllers import motor_commands as motor_command_names
 
 SETPOINT_EULER = ("sp_phi", "sp_theta", "sp_psi")
 SETPOINT_QUAT = ("sp_q_w", "sp_q_x", "sp_q_y", "sp_q_z")
@@ -46,7 +46,7 @@ def setpoint_euler(log) -> np.ndarray:
 
 def motor_commands(log) -> np.ndarray:
     """(n, N) the motor commands ``cmd_F_1 .. cmd_F_N`` [N] (N from the vehicle)."""
-    return np.column_stack([log[n] for n in MOTOR_COMMANDS])
+    return np.column_stack([log[n] for n in motor_command_names()])
 
 
 class Columns:

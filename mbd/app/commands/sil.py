@@ -44,7 +44,7 @@ def add(sub):
                         "(truth.tau_motor=0.05) or the controllers' nominal model (nominal.m=0.8); "
                         "a switch changes the compiled model (compiled once, cached)")
     p.add_argument("--nominal", default=None, metavar="FILE",
-                   help="nominal-model parameter file (keys g, m, l, Jxx, Jyy, Jzz, F_max, tau_motor, c_tau; "
+                   help="nominal-model parameter file (keys g, m, l, Jxx, Jyy, Jzz, F_max, tau_motor, rotor_<i>_px/py/pz/km; "
                         "default: the vehicle file's values)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--ulog", action="store_true",

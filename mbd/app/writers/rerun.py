@@ -5,7 +5,7 @@ native or in a browser) plays back on the simulation's clock, every flight of th
 
 - **the scene** (``/world``, z up, at ``SCENE_HZ``): the ground and the ground-effect zone; the reference
   path; per flight ``/world/<flight>/``: the flown path, the vehicle (arms and rotors from
-  ``rotor_positions`` of the flight's truth values, posed by the true state), one thrust arrow per rotor
+  ``positions_of`` (mbd.models.airframe) the flight's truth values, posed by the true state), one thrust arrow per rotor
   scaled by its command (red when the command is at 0 or F_max), a rotor shut down by the scenario drawn
   dark and labelled, the attitude set-point as a ghost frame at the vehicle, the gust force as an arrow,
   payload steps and motor faults as events (markers in the scene, lines in the event log);
@@ -54,7 +54,7 @@ from mbd.app.writers.rerun_scene import (  # noqa: F401  (the recording's consta
     _slim,
     flights_of,
 )
-from mbd.models.vehicle import ACTUATOR_INPUTS
+from mbd.models.vehicle import actuator_inputs
 from mbd.sim.result import SimResult
 from mbd.sim.scenario import Scenario
 
@@ -71,7 +71,7 @@ def recording_id(flights: list[Flown]) -> str:
     for f in flights:
         h.update(json.dumps([f.key, f.result.meta], sort_keys=True, default=str).encode())
         h.update(np.ascontiguousarray(_cols(f.result, POSITION + tuple(
-            s.name for s in ACTUATOR_INPUTS if f.result.has(s.name)))).tobytes())
+            s.name for s in actuator_inputs() if f.result.has(s.name)))).tobytes())
     return h.hexdigest()[:32]
 
 

@@ -14,7 +14,8 @@ import numpy as np
 from mbd.app.writers.ulog import quat_zyx
 from mbd.models.controllers import CONTROLLERS, TICK_S
 from mbd.models.parameters import load_vehicle
-from mbd.models.vehicle import ACTUATOR_INPUTS, GUST_INPUTS, MOTOR_ON_INPUTS, rotor_positions
+from mbd.models.airframe import positions_of
+from mbd.models.vehicle import GUST_INPUTS, actuator_inputs, motor_on_inputs
 from mbd.sim.metrics import true_euler
 from mbd.sim.result import SimResult
 from mbd.sim.scenario import Scenario, reference
@@ -113,7 +114,7 @@ def _setpoint_xyzw(res: SimResult, idx) -> np.ndarray:
 def _slim(res: SimResult) -> SimResult:
     """What of a flight the recording reads: its samples at ``PLOT_HZ`` and the signals it shows (the copy a
     worker is handed, a third of the log)."""
-    used = set(POSITION + QUATERNION + EULER + SETPOINT) | {s.name for s in ACTUATOR_INPUTS}
+    used = set(POSITION + QUATERNION + EULER + SETPOINT) | {s.name for s in actuator_inputs()}
     if res.meta.get("controller") in CONTROLLERS:
         used |= {s.name for _, outs in _block_outputs(res.meta["controller"]) for s in outs}
     cols = [i for i, n in enumerate(res.names) if n in used]
@@ -236,9 +237,9 @@ class SceneWriter:
             self.static("/world/reference", rr.LineStrips3D([ref], colors=[REFERENCE_COLOR], radii=[0.003],
                                                             labels=["reference"], show_labels=False))
 
-    def frame(self, l: float, R: float):
-        """Arms (centre to each rotor) and rotor discs of the frame, body axes."""
-        rotors = np.array(rotor_positions(l))
+    def frame(self, truth: dict, R: float):
+        """Arms (centre to each rotor) and rotor discs of the frame, body axes (the truth geometry)."""
+        rotors = np.array(positions_of(truth))
         arms = [np.array([(0.0, 0.0, 0.0), r]) for r in rotors]
         return rotors, arms, [(R, R, 0.004)] * len(rotors)
 
@@ -251,9 +252,9 @@ class SceneWriter:
         color = self.colors[f.controller]
         truth = _truth(res)
         l, R, f_max = float(truth["l"]), float(truth["R_rotor"]), float(truth["F_max"])
-        rotors, arms, discs = self.frame(l, R)
+        rotors, arms, discs = self.frame(truth, R)
         n_mot = len(rotors)
-        cmd_names = [s.name for s in ACTUATOR_INPUTS][:n_mot]
+        cmd_names = [s.name for s in actuator_inputs()][:n_mot]
 
         self.static(f"{base}/path", rr.LineStrips3D([pos], colors=[_tint(color)], radii=[0.003], labels=[f.label],
                                                     show_labels=False))
@@ -264,7 +265,7 @@ class SceneWriter:
         self.static(f"{base}/vehicle/rotors", rr.Ellipsoids3D(centers=rotors, half_sizes=discs, fill_mode="solid"))
         # the scenario's inputs at the scene's times: which motors run, the gust
         gusty = bool(sc.data.get("gust", {}).get("enabled", False))
-        names = (tuple(s.name for s in MOTOR_ON_INPUTS[:n_mot]) if sc.faults else ()) + \
+        names = (tuple(s.name for s in motor_on_inputs()[:n_mot]) if sc.faults else ()) + \
             (tuple(s.name for s in GUST_INPUTS) if gusty else ())
         exo = self.inputs(sc, res.meta.get("seed"), t, names) if names else np.zeros((t.size, 0))
         on_log = exo[:, :n_mot] if sc.faults else np.ones((t.size, n_mot))
@@ -372,12 +373,12 @@ class SceneWriter:
             res = f.result
             idx = slice(None, None, _step(res.t, PLOT_HZ))
             t = res.t[idx]
-            cmd_sig = [s for s in ACTUATOR_INPUTS if res.has(s.name)]
+            cmd_sig = [s for s in actuator_inputs() if res.has(s.name)]
             self.series(f"/plots/motors/{f.key}", t, _cols(res, [s.name for s in cmd_sig], idx),
                         [f"{s.name} [{s.unit}]" for s in cmd_sig])
             lay["motors"].append(f)
             # the law's own signals: every other output of each of its blocks, by block and unit
-            shown = {s.name for s in ACTUATOR_INPUTS} | set(SETPOINT)
+            shown = {s.name for s in actuator_inputs()} | set(SETPOINT)
             groups: dict = {}
             for block, outputs in (_block_outputs(f.controller) if f.controller in CONTROLLERS else ()):
                 for s in outputs:

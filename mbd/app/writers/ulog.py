@@ -19,7 +19,7 @@ vehicle_attitude_setpoint            100 Hz  sp_q_*, sp_thrust, sp_psid (NaN whe
 vehicle_angular_velocity             400 Hz  meas_gyro_* (the law's rate feedback)
 vehicle_angular_velocity_groundtruth 400 Hz  w_*
 vehicle_rates_setpoint               400 Hz  rate_sp_* (where a law outputs them)
-actuator_motors                      400 Hz  cmd_F_i / nominal.F_max, PX4's quad-X motor order
+actuator_motors                      400 Hz  cmd_F_i / nominal.F_max, PX4's motor order of the airframe
 sensor_combined                      400 Hz  meas_gyro_*, meas_acc_* (specific force)
 mbd_<block>                          400 Hz  every output of each controller block, in the
                                              model's own names, units and frames
@@ -53,9 +53,9 @@ import numpy as np
 from mbd.codegen.generate import committed
 from mbd.core import paths
 from mbd.core.ulogfile import ULogWriter
-from mbd.models.controllers import CONTROLLERS, MOTOR_COMMANDS
+from mbd.models.controllers import CONTROLLERS, motor_commands
 from mbd.models.parameters import space
-from mbd.models.vehicle import MOTOR_SIGNS
+from mbd.models.airframe import current as current_airframe
 from mbd.sim.result import SimResult
 from mbd.sim.scenario import Scenario, load_scenario, reference
 from mbd.sim.views import setpoint_quaternion
@@ -65,9 +65,6 @@ ATTITUDE_RATE_HZ = 400.0
 SYS_NAME = "mbd-multirotor"
 FRAMES_NOTE = ("PX4 topics: earth NED, body FRD, quaternions Hamilton w-first body->earth, time [us] from the "
                "flight's start; mbd_* topics: the model's own names and units, earth ENU (z up), body FLU")
-# PX4's quad-X (CA_AIRFRAME quadrotor x): motor 1 front right, 2 rear left, 3 front left, 4 rear right,
-# as (front, right) signs of the motor positions.
-PX4_QUAD_X = ((1, 1), (-1, -1), (1, -1), (-1, 1))
 
 
 # --- frames ------------------------------------------------------------------
@@ -117,12 +114,9 @@ def yaw_of(q: np.ndarray) -> np.ndarray:
 
 
 def px4_motor_order() -> list[int]:
-    """Our motor number (1-based) for each of PX4's quad-X motors 1..4, matched by position.
-
-    Our motor i sits where its torque signs put it: roll (tau_x = y F) gives left (+y), pitch (tau_y = -x F)
-    gives rear; PX4 numbers front right, rear left, front left, rear right."""
-    ours = {(-sy, -sx): i + 1 for i, (sx, sy, _) in enumerate(MOTOR_SIGNS)}   # (front, right) -> motor
-    return [ours[pos] for pos in PX4_QUAD_X]
+    """Our motor number (1-based) for each of PX4's motors 1..N of the airframe (its ``px4_order``: for the
+    quad X, PX4 numbers front right, rear left, front left, rear right)."""
+    return list(current_airframe().px4_order)
 
 
 # --- software and model identity ---------------------------------------------
@@ -246,8 +240,9 @@ def _information(w: ULogWriter, meta: dict) -> None:
         w.info("mbd_model_hash", hashes[0])
         w.info("mbd_plant_hash", hashes[1])
     order = px4_motor_order()
-    w.info("mbd_motor_map", "actuator_motors.control[0..3] = " + ", ".join(f"cmd_F_{i}" for i in order)
-           + " / nominal.F_max (PX4 quad-X: front right, rear left, front left, rear right)")
+    af = current_airframe()
+    w.info("mbd_motor_map", f"actuator_motors.control[0..{len(order) - 1}] = " + ", ".join(f"cmd_F_{i}" for i in order)
+           + f" / nominal.F_max (PX4's motor order of the airframe {af.name})")
     w.info("mbd_frames", FRAMES_NOTE)
 
 
@@ -318,7 +313,7 @@ def _position_topics(w: ULogWriter, res: SimResult, sc: Scenario | None, t: _Tim
         t, _cols(res, ("p_x", "p_y", "p_z")), _cols(res, ("v_x", "v_y", "v_z")), yaw_of(q_true)))
     n, ip = t.n, t.ip
     q_sp = quat_ned_frd(setpoint_quaternion(res))
-    thrust_n = res["sp_thrust"] / (len(MOTOR_COMMANDS) * f_max)
+    thrust_n = res["sp_thrust"] / (len(motor_commands()) * f_max)
     thrust_body = np.column_stack([np.zeros(n), np.zeros(n), -thrust_n])
     if sc is not None:
         ref = reference(sc, res.t)
@@ -371,7 +366,7 @@ def _attitude_topics(w: ULogWriter, res: SimResult, t: _Times, thrust_body: np.n
 
 
 def _motor_topics(w: ULogWriter, res: SimResult, t: _Times, f_max: float) -> None:
-    """The motor commands in PX4's quad-X order (normalised by nominal.F_max) and the IMU."""
+    """The motor commands in PX4's motor order of the airframe (normalised by nominal.F_max) and the IMU."""
     ia, na = t.ia, t.na
     control = np.full((na, 12), np.nan)
     for j, mot in enumerate(px4_motor_order()):
@@ -393,7 +388,7 @@ def _law_topics(w: ULogWriter, res: SimResult, t: _Times, ctrl: str) -> None:
     """The law's own signals and the truth plant's motors, in the model's names, units and frames."""
     units = dict(zip(res.names, res.units))
     groups = [(f"mbd_{b}", list(outs)) for b, outs in _law_outputs(ctrl)] if ctrl in CONTROLLERS else []
-    groups.append(("mbd_truth", [f"F_{i + 1}" for i in range(len(MOTOR_COMMANDS))]))
+    groups.append(("mbd_truth", [f"F_{i + 1}" for i in range(len(motor_commands()))]))
     for topic, names in groups:
         names = [nm for nm in names if res.has(nm)]
         if names:

@@ -10,6 +10,7 @@ import math
 from typing import Any, Mapping
 
 from mbd.core.paramset import NOMINAL, TRUTH
+from mbd.models.airframe import n_motors
 from mbd.sim.campaign.spec import Campaign
 from mbd.sim.scenario import GPS_PRESET, NOISE_GROUPS, Scenario, parse_scenario
 from mbd.sim.values import flight_values
@@ -57,7 +58,7 @@ def draw_scenario(c: Campaign, sc: Scenario, dr: Mapping[str, Any], truth_m: flo
         mass = dr["payload.mass_kg"] if "payload.mass_kg" in dr else dr["payload.mass_share"] * truth_m
         data["payload"] = list(data.get("payload", [])) + [{"time_s": dr["payload.time_s"], "mass_kg": mass}]
     if c.applies("motor_fault", sc.name):
-        faults = [dict(f) for f in sc.faults] or [{"start_s": 0.0, "duration_s": 0.0, "motors": [1, 2, 3, 4]}]
+        faults = [dict(f) for f in sc.faults] or [{"start_s": 0.0, "duration_s": 0.0, "motors": list(range(1, n_motors() + 1))}]
         if c.fault_motors:
             faults[0]["motors"] = list(c.fault_motors)
         for q in ("start_s", "duration_s"):

@@ -22,7 +22,8 @@ from mbd.core.paramset import NOMINAL, TRUTH
 from mbd.models.controllers import CONTROLLERS, run_order
 from mbd.models.parameters import space
 from mbd.models.variants import VARIANTS
-from mbd.models.vehicle import PLANTS, VEHICLE
+from mbd.models.airframe import n_motors
+from mbd.models.vehicle import PLANTS, vehicle_table
 from mbd.sim.campaign.dists import Dist, bad, flatten, is_num, parse_dist
 from mbd.sim.scenario import Scenario, load_scenario, parse_scenario
 from mbd.sim.values import controller_values, flight_values
@@ -271,8 +272,9 @@ def _group(where: str, group: str, body, by_name: dict, dists: dict) -> tuple[tu
             continue
         if q == "motors" and group == "motor_fault":
             if (not isinstance(spec, list) or not spec or len(set(spec)) != len(spec)
-                    or not all(isinstance(m, int) and not isinstance(m, bool) and 1 <= m <= 4 for m in spec)):
-                bad(f"{where}: vary.motor_fault.motors", f"must be distinct motor numbers 1..4, got {spec!r}")
+                    or not all(isinstance(m, int) and not isinstance(m, bool) and 1 <= m <= n_motors() for m in spec)):
+                bad(f"{where}: vary.motor_fault.motors", f"must be distinct motor numbers 1..{n_motors()} (the "
+                                                         f"airframe's), got {spec!r}")
             motors = tuple(spec)
             continue
         if q not in GROUPS[group]:
@@ -383,7 +385,7 @@ def _check_total_mass(c: Campaign) -> None:
     scenario's own, the drawn step) stays within the plant's mass range at every instant, for every
     scenario. Refused with the bound that allows an impossible vehicle (a draw would otherwise be one
     the simulator refuses)."""
-    prm = VEHICLE["m"]
+    prm = vehicle_table()["m"]
     md = _source(c, "truth.m")
     for sc in c.scenarios:
         base = flight_values(c.values[c.controllers[0]], sc)[f"{TRUTH}.m"]

@@ -1,0 +1,219 @@
+"""Airframes as data (mbd.models.airframe) and the allocation on them (mbd.models.allocation): each preset's
+effectiveness matrix against one worked by hand, PX4's own test vectors of its sequential desaturation,
+property tests over random demands, bad airframe files, and the quad X flying as it did before."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mbd.core.blocks import Symbols
+from mbd.core.errors import ModelError
+from mbd.models import airframe
+from mbd.models.allocation import MIXER_CLIP, allocate
+
+PINNED = Path(__file__).resolve().parent / "pinned" / "quad_x_before_airframes.npz"
+
+# --- each preset's matrix, worked by hand from its drawing (rows: thrust, roll, pitch, yaw in FLU) ----------
+a, c = 0.125 / np.sqrt(2.0), 0.016          # the paper's quad: arm l / sqrt 2, c_tau
+L, C, S = 0.125, 0.125 * np.cos(np.radians(30)), 0.125 * np.sin(np.radians(30))
+B8, s8 = 0.125 * np.cos(np.radians(22.5)), 0.125 * np.sin(np.radians(22.5))
+BY_HAND = {
+    # the paper's Eq. 3 (corrected): roll a(F1 - F2 - F3 + F4), pitch a(F1 + F2 - F3 - F4), yaw c(F1 - F2 + F3 - F4)
+    "quad_x": [[1, 1, 1, 1], [a, -a, -a, a], [a, a, -a, -a], [c, -c, c, -c]],
+    # 1 right, 2 left (CCW: yaw -c), 3 front, 4 rear (CW: yaw +c); a rotor on the left rolls right-side up
+    "quad_plus": [[1, 1, 1, 1], [-L, L, 0, 0], [0, 0, -L, L], [-c, -c, c, c]],
+    # 1 right CW, 2 left CCW, 3 front left CW, 4 rear right CCW, 5 front right CCW, 6 rear left CW
+    "hexa_x": [[1] * 6, [-L, L, S, -S, -S, S], [0, 0, -C, C, -C, C], [c, -c, c, -c, -c, c]],
+    # headings 22.5 CW, 202.5 CW, 67.5 CCW, 157.5 CCW, 337.5 CCW, 247.5 CCW, 292.5 CW, 112.5 CW
+    "octo_x": [[1] * 8, [-s8, s8, -B8, -s8, s8, B8, B8, -B8], [-B8, B8, -s8, B8, -B8, s8, -s8, s8],
+               [c, c, -c, -c, -c, -c, c, c]],
+}
+
+
+def _symbolic(af):
+    """The matrix as the models build it: of the geometry parameters, evaluated at the file's values."""
+    params = airframe.rotor_params(af.n)
+    P = Symbols("p", params)
+    f = ca.Function("B", [P.vec], [airframe.effectiveness(P, af.n)])
+    vals = af.values()
+    return np.array(f([vals[p.name] for p in params]))
+
+
+@pytest.mark.parametrize("name", sorted(BY_HAND))
+def test_each_preset_has_the_effectiveness_matrix_worked_by_hand(name):
+    af = airframe.load(name)
+    assert af.n == len(BY_HAND[name][0])
+    np.testing.assert_allclose(_symbolic(af), np.array(BY_HAND[name], dtype=float), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(np.array(airframe.effectiveness_of(af)), np.array(BY_HAND[name], dtype=float),
+                               rtol=0, atol=1e-15)
+
+
+def test_the_presets_are_the_four_of_the_issue():
+    assert set(airframe.presets()) >= {"quad_x", "quad_plus", "hexa_x", "octo_x"}
+    assert airframe.load("quad_x").px4_order == (3, 1, 4, 2)      # PX4: front right, rear left, front left, rear right
+
+
+# --- PX4's ControlAllocationSequentialDesaturationTest (airmode disabled), its quad and its numbers -----------
+# PX4's test quad (FRD, range [0, 1]): rotors at (1, 1), (-1, -1) with KM 0.05 and (1, -1), (-1, 1) with -0.05.
+PX4_GEOMETRY = ((1, 1, 0.05), (-1, -1, 0.05), (1, -1, -0.05), (-1, 1, -0.05))
+PX4_B = ca.DM([[1] * 4, [-py for _, py, _ in PX4_GEOMETRY], [-px for px, _, _ in PX4_GEOMETRY],
+               [-km for _, _, km in PX4_GEOMETRY]])
+
+
+def _fn(B, F_max, mode=None):
+    T, tau = ca.SX.sym("T"), ca.SX.sym("tau", 3)
+    F, ach, sat = allocate(T, tau, B, F_max) if mode is None else allocate(T, tau, B, F_max, mode)
+    return ca.Function("alloc", [T, tau], [F, ach, sat])
+
+
+PX4_ALLOC = _fn(PX4_B, 1.0)
+
+
+def _px4(roll, pitch, yaw, thrust_z):
+    """PX4's control set-point (FRD torques, thrust_z < 0 up) through our allocator (FLU, thrust up)."""
+    F, _, _ = PX4_ALLOC(-thrust_z, ca.vertcat(roll, -pitch, -yaw))
+    return np.array(F).ravel()
+
+
+@pytest.mark.parametrize("control, want", [
+    ((0, 0, 1, 0), [0, 0, 0, 0]),                                          # AirmodeDisabledOnlyYaw
+    ((0, 0, 0, -0.75), [0.1875] * 4),                                      # AirmodeDisabledThrustZ
+    ((0, 0, 0.02, -0.75), [0.2875, 0.2875, 0.0875, 0.0875]),               # ...ThrustAndYaw (yaw factor 5)
+    ((0, 0, 0.25, -0.75), [0.375, 0.375, 0, 0]),                           # ...ThrustAndSaturatedYaw
+    ((0, 0.1, 0, -0.75), [0.2125, 0.1625, 0.2125, 0.1625]),                # ...ThrustAndPitch
+    ((0, 0, 1, -3.2), [1.0, 1.0, 0.3, 0.3]),                               # ...ReducedThrustAndYaw (15 % margin)
+    ((0, 2, 0, -3.0), [1.0, 0.0, 1.0, 0.0]),                               # ...ReducedThrustAndPitch
+])
+def test_px4_sequential_desaturation_test_vectors(control, want):
+    np.testing.assert_allclose(_px4(*control), want, atol=1e-4)          # PX4's EXPECT_NEAR_TOL
+
+
+# --- properties over random demands on every preset ------------------------------------------------------------
+F_MAX = 6.45
+ALLOC = {name: _fn(ca.DM(BY_HAND[name]), F_MAX) for name in BY_HAND}
+CLIP = {name: _fn(ca.DM(BY_HAND[name]), F_MAX, MIXER_CLIP) for name in BY_HAND}
+demands = st.tuples(st.sampled_from(sorted(BY_HAND)), st.floats(-5.0, 60.0), st.floats(-1.5, 1.5),
+                    st.floats(-1.5, 1.5), st.floats(-0.4, 0.4))
+
+
+def _run(name, T, tx, ty, tz, table=ALLOC):
+    F, ach, sat = table[name](T, ca.vertcat(tx, ty, tz))
+    return np.array(F).ravel(), np.array(ach).ravel(), float(sat)
+
+
+@settings(max_examples=400, deadline=None)
+@given(demands)
+def test_allocation_is_the_pseudo_inverse_when_it_fits_and_within_the_limits_always(d):
+    name, T, tx, ty, tz = d
+    B = np.array(BY_HAND[name], dtype=float)
+    plain = np.linalg.pinv(B) @ np.array([T, tx, ty, tz])
+    F, ach, sat = _run(name, T, tx, ty, tz)
+    assert np.all(F >= 0.0) and np.all(F <= F_MAX)
+    if np.all(plain >= 1e-9) and np.all(plain <= F_MAX - 1e-9):
+        np.testing.assert_allclose(F, plain, rtol=0, atol=1e-12)
+        assert sat == 0.0
+    elif np.any(plain < -1e-9) or np.any(plain > F_MAX + 1e-9):
+        assert sat == 1.0
+    np.testing.assert_allclose(ach, B[1:] @ F, atol=1e-12)
+    Fc, _, _ = _run(name, T, tx, ty, tz, CLIP)
+    np.testing.assert_allclose(Fc, np.clip(plain, 0, F_MAX), atol=1e-12)
+
+
+@settings(max_examples=400, deadline=None)
+@given(demands)
+def test_roll_and_pitch_come_before_thrust_and_yaw(d):
+    """Where thrust, roll and pitch fit without yaw, roll and pitch are delivered whole; yaw gives way, never
+    reversed nor grown; thrust is never raised above the demand."""
+    name, T, tx, ty, tz = d
+    B = np.array(BY_HAND[name], dtype=float)
+    M = np.linalg.pinv(B)
+    no_yaw = M @ np.array([T, tx, ty, 0.0])
+    F, ach, _ = _run(name, T, tx, ty, tz)
+    thrust = F.sum()
+    assert thrust <= max(T, 0.0) + 1e-9
+    if np.all(no_yaw >= 1e-9) and np.all(no_yaw <= F_MAX - 1e-9):
+        np.testing.assert_allclose(ach[:2], [tx, ty], atol=1e-9)
+        assert ach[2] * tz >= -1e-12 and abs(ach[2]) <= abs(tz) + 1e-12
+
+
+# --- bad airframe files: one line naming the file and key ---------------------------------------------------------
+@pytest.mark.parametrize("text, says", [
+    ('name = "x"\n', "rotor"),
+    ('name = "x"\n[[rotor]]\npx = 0.1\npy = 0.1\n', "km missing"),
+    ('name = "x"\n' + "".join(f"[[rotor]]\npx = {p}\npy = 0.0\nkm = 0.01\n" for p in (0.1, -0.1, 0.2, -0.2)), "rank"),
+    ('name = "x"\n[[rotor]]\npx = 0.1\npy = 0.1\nkm = 0.01\naxis = [1, 0, 0]\n', "axis"),
+    ('name = "x"\n[[rotor]]\npx = "far"\npy = 0.1\nkm = 0.01\n', "px"),
+    ('name = "x"\nrotors = 4\n', "unknown key 'rotors'"),
+    ('name = "x"\npx4_order = [1, 1, 2, 3]\n' + "".join(
+        f"[[rotor]]\npx = {x}\npy = {y}\nkm = {k}\n" for x, y, k in ((1, 1, .01), (-1, -1, .01), (1, -1, -.01), (-1, 1, -.01))),
+     "px4_order"),
+])
+def test_a_bad_airframe_file_is_one_line_naming_it(tmp_path, text, says):
+    f = tmp_path / "frame.toml"
+    f.write_text(text)
+    with pytest.raises(ModelError) as err:
+        airframe.load(str(f))
+    msg = str(err.value)
+    assert "\n" not in msg and str(f) in msg and says in msg
+
+
+def test_airframe_option_refuses_an_unknown_name_with_exit_2_and_one_line(tmp_path):
+    env = dict(os.environ)
+    env.pop(airframe.ENV, None)
+    res = subprocess.run([sys.executable, "-m", "mbd", "sil", "--airframe", "hexa_y", "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True, env=env)
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1
+    assert "hexa_y" in res.stderr and "hexa_x" in res.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_airframe_sets_the_motor_count_of_the_laws_and_plant(monkeypatch):
+    from mbd.core import paths
+    from mbd.models.controllers import registry
+    from mbd.models.vehicle import truth_plant
+    monkeypatch.setenv(airframe.ENV, "hexa_x")
+    try:
+        assert airframe.n_motors() == 6
+        for law in registry().laws.values():
+            motor = [b for b in law.blocks() if b.name == law.motor][0]
+            assert [s.name for s in motor.outputs if s.name.startswith("cmd_F_")] == [f"cmd_F_{i}" for i in range(1, 7)]
+            assert not any(p.name.startswith("rotor_7") for p in motor.params)
+        plant = truth_plant()
+        assert [s.name for s in plant.states if s.name.startswith("F_")] == [f"F_{i}" for i in range(1, 7)]
+        assert "motor_on_6" in {s.name for s in plant.inputs}
+    finally:
+        monkeypatch.delenv(airframe.ENV)
+        paths.forget()
+
+
+# --- the quad X flies as it did before airframes were data, wherever no motor saturated ---------------------------
+def test_quad_x_flights_agree_with_the_quad_before_airframes_while_no_motor_saturates(sil_paper):
+    """tests/pinned/quad_x_before_airframes.npz: every logged signal of every `make sil` flight of the quad-only
+    toolchain (branch merge21, commit c8ee174), every 200th row up to the flight's first saturated step (mix_sat,
+    its priority mixer's flag). Flights are deterministic: the allocator is the pseudo-inverse there, so every
+    signal agrees within 1e-9 (rounding of a different summation order, ~1e-13, grows no further)."""
+    out, _ = sil_paper
+    ref = np.load(PINNED)
+    index = json.loads(str(ref["index"]))
+    assert len(index) == 20
+    for key, info in index.items():
+        got = np.load(out / f"{key}.npz")
+        names = [str(n) for n in got["names"]]
+        assert set(info["names"]) <= set(names), key
+        k = info["first_saturated_row"]
+        rows = np.arange(0, k, 200)
+        np.testing.assert_array_equal(got["t"][rows], ref[f"{key}.t"])
+        cols = [names.index(n) for n in info["names"]]
+        diff = np.abs(got["log"][rows][:, cols] - ref[key])
+        worst = np.unravel_index(np.argmax(diff), diff.shape) if diff.size else None
+        assert diff.size == 0 or diff.max() <= 1e-9, (f"{key}: {info['names'][worst[1]]} differs by {diff.max():.3g} "
+                                                      f"at row {rows[worst[0]]}")
