@@ -42,6 +42,7 @@ ENV = "MBD_AIRFRAME"
 DEFAULT = "quad_x"
 MAX_ROTORS = 12                   # PX4's actuator_motors has 12 outputs
 PRESETS_DIR = paths.package_dir("mbd.models") / "airframes"
+VEHICLE_FILE = paths.package_dir("mbd.models") / "params" / "vehicle.toml"     # the built-in vehicle
 VERTICAL = (0.0, 0.0, -1.0)       # FRD: thrust up
 KEYS = {"name": "a name (letters, digits, _)", "doc": "a one-line description",
         "px4_order": "a list of every motor number once, in PX4's output order", "rotor": "[[rotor]] tables"}
@@ -155,8 +156,12 @@ def load(spec: str, where: str = "--airframe") -> Airframe:
     return parse(read_toml(path), str(path))
 
 
+def vehicle_file() -> Path:
+    """The project's vehicle file, else the built-in one (it names the airframe)."""
+    return paths.project().vehicle or VEHICLE_FILE
+
+
 def _vehicle_choice() -> str | None:
-    from mbd.models.parameters import vehicle_file
     path = vehicle_file()
     v = read_toml(path).get("airframe")
     if v is not None and not isinstance(v, str):

@@ -97,6 +97,22 @@ def nominal_effectiveness(P):
     return effectiveness(P, n_motors())
 
 
+def motor_health():
+    """What the failure detector tells a law: ``motor_ok_<i>``, 1 running, 0 lost (an exogenous input)."""
+    return tuple(Signal(f"motor_ok_{i}", "1", f"motor {i} running (1) or reported lost (0)", 1.0, lo=0.0, hi=1.0)
+                 for i in range(1, n_motors() + 1))
+
+
+def allocate_nominal(T, tau, P, U, mode):
+    """The allocation of a law's motor block on its nominal geometry, told which motors are lost (``U`` has
+    :func:`motor_health`); returns motor thrusts, achievable torques, saturation flag."""
+    from mbd.models.airframe import current, effectiveness_of
+    from mbd.models.allocation import allocate, keeps_yaw
+    ok = U.v(*[s.name for s in motor_health()])
+    return allocate(T, tau, nominal_effectiveness(P), P["F_max"], mode, ok=ok,
+                    yaw_kept=keeps_yaw(effectiveness_of(current())))
+
+
 def counter_state() -> Signal:
     return Signal("k", "1", "steps taken since start")
 

@@ -33,8 +33,10 @@ from mbd.models.common import (
     SETPOINT_QUAT,
     counter_state,
     lag_model_switch,
+    allocate_nominal,
     lag_response,
     motor_commands,
+    motor_health,
     nominal,
     nominal_effectiveness,
     nominal_geometry,
@@ -56,7 +58,7 @@ from mbd.models.math3d import (
     wrap_angle,
 )
 from mbd.models.airframe import n_motors
-from mbd.models.allocation import MIXERS, allocate
+from mbd.models.allocation import MIXERS
 from mbd.models.vehicle import motor_torques
 
 PERIOD_S = 0.0025
@@ -138,8 +140,8 @@ def motor_memory_next(X, P, L, first, F_now):
 
 def fntsm_tde_attitude() -> DiscreteBlock:
     n, STATES, OUTPUTS, PARAMS = n_motors(), states(), outputs(), params()
-    X, U, P = Symbols("x", STATES), Symbols("u", SETPOINT_QUAT + SETPOINT_BODY_RATES + MEAS_ATT_EULER), \
-        Symbols("p", PARAMS)
+    X, U, P = Symbols("x", STATES), Symbols("u", SETPOINT_QUAT + SETPOINT_BODY_RATES + MEAS_ATT_EULER
+                                            + motor_health()), Symbols("p", PARAMS)
     L = PERIOD_S
     first = X["k"] == 0
     th = U.v("meas_phi", "meas_theta", "meas_psi")
@@ -192,7 +194,7 @@ def fntsm_tde_attitude() -> DiscreteBlock:
     That = ca.fmin(ca.fmax(That, -P["That_max"]), P["That_max"])
     tau_req = Jb * cmd_body + That
 
-    F_cmd, tau_ach, sat = allocate(U["sp_thrust"], tau_req, B, P["F_max"], P["mixer"])
+    F_cmd, tau_ach, sat = allocate_nominal(U["sp_thrust"], tau_req, P, U, P["mixer"])
     mem_vals = motor_memory_next(X, P, L, first, F_cmd)
     vals = {"k": X["k"] + 1, **mem_vals,
             "w_prev_x": w[0], "w_prev_y": w[1], "w_prev_z": w[2],

@@ -23,10 +23,11 @@ import casadi as ca
 
 from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
 from mbd.core.params import gain, switch
-from mbd.models.common import MEAS_ATT_QUAT, counter_state, motor_commands, nominal, nominal_effectiveness, nominal_geometry
+from mbd.models.common import (MEAS_ATT_QUAT, allocate_nominal, counter_state, motor_commands, motor_health, nominal,
+                               nominal_geometry)
 from mbd.models.controllers import Law
 from mbd.models.math3d import quat_normalised, quat_to_rot
-from mbd.models.allocation import MIXERS, allocate
+from mbd.models.allocation import MIXERS
 from mbd.models.pid import pid_position
 
 PERIOD_S = 0.0025
@@ -61,7 +62,8 @@ def vee(S):
 
 def geometric_attitude() -> DiscreteBlock:
     OUTPUTS = outputs()
-    X, U, P = Symbols("x", STATES), Symbols("u", SETPOINT_IN + MEAS_ATT_QUAT), Symbols("p", PARAMS + nominal_geometry())
+    X, U, P = Symbols("x", STATES), Symbols("u", SETPOINT_IN + MEAS_ATT_QUAT + motor_health()), \
+        Symbols("p", PARAMS + nominal_geometry())
     R = quat_to_rot(quat_normalised(U.v("meas_q_w", "meas_q_x", "meas_q_y", "meas_q_z")))
     Rd = quat_to_rot(quat_normalised(U.v("sp_q_w", "sp_q_x", "sp_q_y", "sp_q_z")))
     W = U.v("meas_gyro_x", "meas_gyro_y", "meas_gyro_z")
@@ -70,7 +72,7 @@ def geometric_attitude() -> DiscreteBlock:
     kW = ca.vertcat(P["kW_rp"], P["kW_rp"], P["kW_y"])
     J = ca.vertcat(P["Jxx"], P["Jyy"], P["Jzz"])
     M = J * (-kR * e_R - kW * W) + ca.cross(W, J * W)
-    F_cmd, tau_ach, sat = allocate(U["sp_thrust"], M, nominal_effectiveness(P), P["F_max"], P["mixer"])
+    F_cmd, tau_ach, sat = allocate_nominal(U["sp_thrust"], M, P, U, P["mixer"])
     x_next = pack(STATES, {"k": X["k"] + 1}, "geo_att states")
     y = pack(OUTPUTS, {**{s.name: F_cmd[i] for i, s in enumerate(OUTPUTS[:F_cmd.shape[0]])},
                        "e_R_x": e_R[0], "e_R_y": e_R[1], "e_R_z": e_R[2],

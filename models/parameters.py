@@ -19,18 +19,13 @@ from mbd.core.errors import ModelError
 from mbd.core.paramfile import load_params
 from mbd.core.params import Param
 from mbd.core.paramset import NOMINAL, TRUTH, ParamSpace
+from mbd.models.airframe import VEHICLE_FILE, vehicle_file
+from mbd.models.airframe import current as current_airframe
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.variants import VARIANTS
-from mbd.models.airframe import current as current_airframe
 from mbd.models.vehicle import PLANTS, nominal_params, vehicle_params, vehicle_table
 
 PARAMS_DIR = paths.package_dir("mbd.models") / "params"     # the built-in files (package data)
-VEHICLE_FILE = PARAMS_DIR / "vehicle.toml"                   # the built-in vehicle
-
-
-def vehicle_file() -> Path:
-    """The project's vehicle file, else the built-in one."""
-    return paths.project().vehicle or VEHICLE_FILE
 
 
 def load_vehicle(path: Path | None = None) -> dict[str, float]:

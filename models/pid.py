@@ -19,16 +19,17 @@ from mbd.models.common import (
     REFERENCE,
     SETPOINT_QUAT,
     acc_source_switch,
+    allocate_nominal,
     counter_state,
     motor_commands,
+    motor_health,
     nominal,
-    nominal_effectiveness,
     nominal_geometry,
     setpoint_rates,
     sp_rate_switch,
 )
 from mbd.models.airframe import n_motors
-from mbd.models.allocation import MIXERS, allocate
+from mbd.models.allocation import MIXERS
 from mbd.models.fntsm_tde import motor_memory, motor_memory_next  # same motor memory as FNTSM-TDE
 from mbd.models.math3d import (
     clamp,
@@ -161,7 +162,8 @@ def att_outputs():
 
 def pid_attitude() -> DiscreteBlock:
     ATT_STATES, ATT_OUTPUTS, ATT_PARAMS = att_states(), att_outputs(), att_params()
-    X, U, P = Symbols("x", ATT_STATES), Symbols("u", SETPOINT_QUAT + MEAS_ATT_QUAT), Symbols("p", ATT_PARAMS)
+    X, U, P = (Symbols("x", ATT_STATES), Symbols("u", SETPOINT_QUAT + MEAS_ATT_QUAT + motor_health()),
+               Symbols("p", ATT_PARAMS))
     L = ATT_PERIOD_S
     first = X["k"] == 0
     w = U.v("meas_gyro_x", "meas_gyro_y", "meas_gyro_z")
@@ -184,7 +186,7 @@ def pid_attitude() -> DiscreteBlock:
     rint = X.v("rint_x", "rint_y", "rint_z")
     J = ca.vertcat(P["Jxx"], P["Jyy"], P["Jzz"])
     acc_cmd = _axis(P["Kp_rate_rp"], P["Kp_rate_y"]) * er + Ki * rint - _axis(P["Kd_rate_rp"], P["Kd_rate_y"]) * wd_f
-    F_cmd, tau_ach, sat = allocate(U["sp_thrust"], J * acc_cmd, nominal_effectiveness(P), P["F_max"], P["mixer"])
+    F_cmd, tau_ach, sat = allocate_nominal(U["sp_thrust"], J * acc_cmd, P, U, P["mixer"])
     int_lim = P["rate_int_max"] / ca.fmax(Ki, 1e-12)
     rint_new = clamp(rint + L * er * (1 - sat), -int_lim, int_lim)
     mem_vals = motor_memory_next(X, P, L, first, F_cmd)

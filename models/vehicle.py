@@ -90,23 +90,37 @@ def nominal_params(n: int | None = None):
 
 
 @lru_cache(maxsize=None)
-def actuator_inputs(n: int | None = None):
+def _actuator_inputs(n: int):
     """The motor commands ``cmd_F_1 .. cmd_F_N`` (N: the airframe's motors)."""
-    if n is None:
-        return actuator_inputs(n_motors())
     return tuple(Signal(f"cmd_F_{i + 1}", "N", f"thrust command, motor {i + 1}") for i in range(n))
 
 
+def actuator_inputs(n: int | None = None):
+    return _actuator_inputs(n_motors() if n is None else n)
+
+
 @lru_cache(maxsize=None)
-def motor_on_inputs(n: int | None = None):
-    if n is None:
-        return motor_on_inputs(n_motors())
+def _motor_on_inputs(n: int):
     return tuple(Signal(f"motor_on_{i + 1}", "1", f"motor {i + 1} running (1) or shut down (0)", 1.0)
                  for i in range(n))
 
 
+def motor_on_inputs(n: int | None = None):
+    return _motor_on_inputs(n_motors() if n is None else n)
+
+
+@lru_cache(maxsize=None)
+def _motor_stuck_inputs(n: int):
+    return tuple(Signal(f"motor_stuck_{i + 1}", "1", f"motor {i + 1} shut down: thrust it is stuck at, share of "
+                        f"F_max (0: none)", 0.0) for i in range(n))
+
+
+def motor_stuck_inputs(n: int | None = None):
+    return _motor_stuck_inputs(n_motors() if n is None else n)
+
+
 def disturbance_inputs(n: int | None = None):
-    return GUST_INPUTS + motor_on_inputs(n) + (PAYLOAD_INPUT,)
+    return GUST_INPUTS + motor_on_inputs(n) + motor_stuck_inputs(n) + (PAYLOAD_INPUT,)
 SENSOR_OUTPUTS = (
     vec3("meas_pos", "m", "measured position, earth")
     + vec3("meas_vel", "m/s", "measured velocity, earth")
@@ -136,10 +150,13 @@ def motor_torques(F, B):
 
 
 def _actuators(P, U, F_state):
-    """Motor lag toward the saturated, enabled command times the motor's thrust scale; returns dF/dt."""
+    """Motor lag toward the saturated command of a running motor (a stopped one: its stuck share of F_max)
+    times the motor's thrust scale; returns dF/dt."""
     Fdot = []
     for i in range(F_state.shape[0]):
-        target = clamp(U[f"cmd_F_{i + 1}"], 0, P["F_max"]) * U[f"motor_on_{i + 1}"] * P[f"thrust_scale_{i + 1}"]
+        on = U[f"motor_on_{i + 1}"]
+        held = (1 - on) * U[f"motor_stuck_{i + 1}"] * P["F_max"]       # exactly 0 while the motor runs
+        target = (clamp(U[f"cmd_F_{i + 1}"], 0, P["F_max"]) * on + held) * P[f"thrust_scale_{i + 1}"]
         Fdot.append((target - F_state[i]) / P["tau_motor"])
     return ca.vertcat(*Fdot)
 

@@ -131,18 +131,21 @@ def test_allocation_is_the_pseudo_inverse_when_it_fits_and_within_the_limits_alw
 @settings(max_examples=400, deadline=None)
 @given(demands)
 def test_roll_and_pitch_come_before_thrust_and_yaw(d):
-    """Where thrust, roll and pitch fit without yaw, roll and pitch are delivered whole; yaw gives way, never
-    reversed nor grown; thrust is never raised above the demand."""
+    """Where thrust, roll and pitch fit without yaw, roll and pitch are delivered whole unless the motors span
+    the whole range [0, F_max] (PX4's last step, lowering the thrust after the yaw's 15 % margin, may push a
+    motor below zero, which the final clip cuts); yaw gives way, never reversed; thrust is never raised."""
     name, T, tx, ty, tz = d
     B = np.array(BY_HAND[name], dtype=float)
     M = np.linalg.pinv(B)
     no_yaw = M @ np.array([T, tx, ty, 0.0])
     F, ach, _ = _run(name, T, tx, ty, tz)
-    thrust = F.sum()
-    assert thrust <= max(T, 0.0) + 1e-9
+    assert F.sum() <= max(T, 0.0) + 1e-9
     if np.all(no_yaw >= 1e-9) and np.all(no_yaw <= F_MAX - 1e-9):
-        np.testing.assert_allclose(ach[:2], [tx, ty], atol=1e-9)
-        assert ach[2] * tz >= -1e-12 and abs(ach[2]) <= abs(tz) + 1e-12
+        whole = np.allclose(ach[:2], [tx, ty], rtol=0, atol=1e-9)
+        assert whole or (F.min() <= 1e-12 and F.max() >= F_MAX - 1e-12)
+        assert ach[2] * tz >= -1e-12
+        if tz == 0.0:
+            assert whole
 
 
 # --- bad airframe files: one line naming the file and key ---------------------------------------------------------
@@ -217,3 +220,61 @@ def test_quad_x_flights_agree_with_the_quad_before_airframes_while_no_motor_satu
         worst = np.unravel_index(np.argmax(diff), diff.shape) if diff.size else None
         assert diff.size == 0 or diff.max() <= 1e-9, (f"{key}: {info['names'][worst[1]]} differs by {diff.max():.3g} "
                                                       f"at row {rows[worst[0]]}")
+
+
+# --- flying on after a motor is lost --------------------------------------------------------------------------
+def _fn_ok(B, F_max, ok):
+    from mbd.models.allocation import keeps_yaw
+    T, tau = ca.SX.sym("T"), ca.SX.sym("tau", 3)
+    F, ach, sat = allocate(T, tau, B, F_max, ok=ca.DM(ok), yaw_kept=keeps_yaw(B))
+    return ca.Function("alloc_ok", [T, tau], [F, ach, sat])
+
+
+def test_which_airframes_hold_yaw_after_losing_a_motor():
+    """A quad cannot hover holding yaw on three rotors; a hexa X (alternating spins) can, with no room (the
+    rotor opposite the lost one at zero); an octo X can with room."""
+    from mbd.models.allocation import keeps_yaw
+    assert keeps_yaw(BY_HAND["quad_x"]) == (False,) * 4 and keeps_yaw(BY_HAND["quad_plus"]) == (False,) * 4
+    assert keeps_yaw(BY_HAND["hexa_x"]) == (True,) * 6 and keeps_yaw(BY_HAND["octo_x"]) == (True,) * 8
+
+
+@pytest.mark.parametrize("name", sorted(BY_HAND))
+@pytest.mark.parametrize("lost", [0, 2])
+def test_a_lost_motor_is_commanded_zero_and_the_others_hover(name, lost):
+    from mbd.models.allocation import keeps_yaw
+    B = np.array(BY_HAND[name], dtype=float)
+    n = B.shape[1]
+    ok = [1.0] * n
+    ok[lost] = 0.0
+    f = _fn_ok(ca.DM(B), F_MAX, ok)
+    T = 0.4 * n * F_MAX * 0.5
+    F, ach, _ = (np.array(v).ravel() for v in f(T, ca.vertcat(0.0, 0.0, 0.0)))
+    assert F[lost] == 0.0 and np.all(F >= 0.0) and np.all(F <= F_MAX)
+    assert F.sum() == pytest.approx(T, rel=1e-12)
+    np.testing.assert_allclose(ach[:2], [0.0, 0.0], atol=1e-12)               # level
+    if keeps_yaw(B)[lost]:
+        assert abs(ach[2]) < 1e-12                                            # and no yaw torque
+    else:
+        assert abs(ach[2]) > 1e-4                                             # a quad gives up yaw
+
+
+@settings(max_examples=200, deadline=None)
+@given(demands, st.integers(0, 7))
+def test_after_a_loss_yaw_goes_before_roll_and_pitch(d, lost):
+    """With a motor lost, the others stay in [0, F_max], the lost one at 0; where roll and pitch with the
+    thrust fit on the remaining rotors without any yaw, they are delivered whole (yaw gives way first)."""
+    from mbd.models.allocation import keeps_yaw
+    name, T, tx, ty, tz = d
+    B = np.array(BY_HAND[name], dtype=float)
+    n = B.shape[1]
+    lost %= n
+    ok = [1.0] * n
+    ok[lost] = 0.0
+    F, ach, _ = (np.array(v).ravel() for v in _fn_ok(ca.DM(B), F_MAX, ok)(T, ca.vertcat(tx, ty, tz)))
+    assert F[lost] == 0.0 and np.all(F >= 0.0) and np.all(F <= F_MAX)
+    Bk = B.copy()
+    Bk[:, lost] = 0.0
+    rows = 4 if keeps_yaw(B)[lost] else 3
+    no_yaw = np.linalg.pinv(Bk[:rows]) @ np.array([T, tx, ty, 0.0][:rows])
+    if np.all(no_yaw[np.arange(n) != lost] >= 1e-9) and np.all(no_yaw <= F_MAX - 1e-9):
+        np.testing.assert_allclose(ach[:2], [tx, ty], atol=1e-9)

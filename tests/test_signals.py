@@ -49,3 +49,29 @@ def test_ranges_are_asked_for_in_order():
     gen.rows(0, 4000)
     with pytest.raises(Exception, match="forward only"):
         gen.rows(0, 10)
+
+
+def test_a_motor_stuck_at_a_fraction_and_its_detection_delay():
+    """motor_on_<i> drops at the fault's start, motor_stuck_<i> holds its fraction of F_max meanwhile, and the
+    law's motor_ok_<i> drops detect_s later, all back at the fault's end; a fault without detect_s is never
+    reported (the allocator keeps every motor)."""
+    names = NAMES + ("motor_ok_1", "motor_ok_2", "motor_ok_3")
+    sc = _scenario(motor_fault=[{"start_s": 1.0, "duration_s": 1.0, "motors": [2], "fraction": 0.3, "detect_s": 0.1},
+                                {"start_s": 0.5, "duration_s": 0.2, "motors": [3]}])
+    rows = signals(sc, names, DT)
+    col = {n: rows[:, names.index(n)] for n in names}
+    assert col["motor_on_2"][:2000].min() == 1 and col["motor_on_2"][2000:4000].max() == 0
+    assert col["motor_on_2"][4000:].min() == 1
+    assert np.all(col["motor_stuck_2"][2000:4000] == 0.3) and not col["motor_stuck_2"][:2000].any()
+    assert not col["motor_stuck_2"][4000:].any()
+    ok2 = col["motor_ok_2"]
+    assert ok2[:2200].min() == 1 and ok2[2200:4000].max() == 0 and ok2[4000:].min() == 1
+    assert col["motor_on_3"][1000:1400].max() == 0 and col["motor_ok_3"].min() == 1 and col["motor_ok_1"].min() == 1
+
+
+def test_bad_fault_fraction_or_delay_is_named():
+    from mbd.core.errors import ModelError
+    for bad in ({"fraction": 1.5}, {"detect_s": -1.0}, {"fraction": "half"}):
+        with pytest.raises(ModelError) as err:
+            _scenario(motor_fault=[dict({"start_s": 1.0, "duration_s": 1.0, "motors": [2]}, **bad)])
+        assert next(iter(bad)) in str(err.value) and "\n" not in str(err.value)

@@ -37,7 +37,7 @@ MBD_EXPORT int mbd_rollout_euler_tde_f32(const double* x0, const double* exo, lo
 }
 
 /* The same closed loop, also recording per tick the controller's inputs (rec_in: n_ticks rows of
- * 26) and outputs plus status (rec_out: n_ticks rows of 32 + 1), as
+ * 30) and outputs plus status (rec_out: n_ticks rows of 32 + 1), as
  * the controller saw them (in its precision). */
 MBD_EXPORT int mbd_record_euler_tde_f32(const double* x0, const double* exo, long n_ticks, const double* p,
                             double* log, double* x_final, double* rec_in, double* rec_out)
@@ -253,7 +253,7 @@ MBD_EXPORT int mbd_record_euler_tde_f32(const double* x0, const double* exo, lon
     fc.out.tau_z = (float)x0[94];
     fc.out.mix_sat = (float)x0[95];
     for (k = 0; k < n_ticks; ++k) {
-        const double* e = exo + k * 33;
+        const double* e = exo + k * 41;
         double* row = log + (k / 5) * 67;
         pin.gust_x = e[0];
         pin.gust_y = e[1];
@@ -262,35 +262,39 @@ MBD_EXPORT int mbd_record_euler_tde_f32(const double* x0, const double* exo, lon
         pin.motor_on_2 = e[4];
         pin.motor_on_3 = e[5];
         pin.motor_on_4 = e[6];
-        pin.payload_dm = e[7];
-        pin.noise_pos_x = e[8];
-        pin.noise_pos_y = e[9];
-        pin.noise_pos_z = e[10];
-        pin.noise_vel_x = e[11];
-        pin.noise_vel_y = e[12];
-        pin.noise_vel_z = e[13];
-        pin.noise_att_x = e[14];
-        pin.noise_att_y = e[15];
-        pin.noise_att_z = e[16];
-        pin.noise_gyro_x = e[17];
-        pin.noise_gyro_y = e[18];
-        pin.noise_gyro_z = e[19];
-        pin.noise_acc_x = e[20];
-        pin.noise_acc_y = e[21];
-        pin.noise_acc_z = e[22];
+        pin.motor_stuck_1 = e[7];
+        pin.motor_stuck_2 = e[8];
+        pin.motor_stuck_3 = e[9];
+        pin.motor_stuck_4 = e[10];
+        pin.payload_dm = e[11];
+        pin.noise_pos_x = e[12];
+        pin.noise_pos_y = e[13];
+        pin.noise_pos_z = e[14];
+        pin.noise_vel_x = e[15];
+        pin.noise_vel_y = e[16];
+        pin.noise_vel_z = e[17];
+        pin.noise_att_x = e[18];
+        pin.noise_att_y = e[19];
+        pin.noise_att_z = e[20];
+        pin.noise_gyro_x = e[21];
+        pin.noise_gyro_y = e[22];
+        pin.noise_gyro_z = e[23];
+        pin.noise_acc_x = e[24];
+        pin.noise_acc_y = e[25];
+        pin.noise_acc_z = e[26];
         if (k % 5 == 0 || k % 8 == 0) {
             euler_output(&pl, &pin, &pout);
         }
-        cin.ref_pos_x = (float)e[23];
-        cin.ref_pos_y = (float)e[24];
-        cin.ref_pos_z = (float)e[25];
-        cin.ref_vel_x = (float)e[26];
-        cin.ref_vel_y = (float)e[27];
-        cin.ref_vel_z = (float)e[28];
-        cin.ref_acc_x = (float)e[29];
-        cin.ref_acc_y = (float)e[30];
-        cin.ref_acc_z = (float)e[31];
-        cin.ref_psi = (float)e[32];
+        cin.ref_pos_x = (float)e[27];
+        cin.ref_pos_y = (float)e[28];
+        cin.ref_pos_z = (float)e[29];
+        cin.ref_vel_x = (float)e[30];
+        cin.ref_vel_y = (float)e[31];
+        cin.ref_vel_z = (float)e[32];
+        cin.ref_acc_x = (float)e[33];
+        cin.ref_acc_y = (float)e[34];
+        cin.ref_acc_z = (float)e[35];
+        cin.ref_psi = (float)e[36];
         cin.meas_pos_x = (float)pout.meas_pos_x;
         cin.meas_pos_y = (float)pout.meas_pos_y;
         cin.meas_pos_z = (float)pout.meas_pos_z;
@@ -307,8 +311,12 @@ MBD_EXPORT int mbd_record_euler_tde_f32(const double* x0, const double* exo, lon
         cin.meas_gyro_x = (float)pout.meas_gyro_x;
         cin.meas_gyro_y = (float)pout.meas_gyro_y;
         cin.meas_gyro_z = (float)pout.meas_gyro_z;
+        cin.motor_ok_1 = (float)e[37];
+        cin.motor_ok_2 = (float)e[38];
+        cin.motor_ok_3 = (float)e[39];
+        cin.motor_ok_4 = (float)e[40];
         status = tde_f32_tick(&fc, &cin, &cout);
-        if (rec_in) copy_float_to_double(rec_in + k * 26, (const float*)(const void*)&cin, 26);
+        if (rec_in) copy_float_to_double(rec_in + k * 30, (const float*)(const void*)&cin, 30);
         if (rec_out) {
             copy_float_to_double(rec_out + k * 33, (const float*)(const void*)&cout, 32);
             rec_out[k * 33 + 32] = (double)status;

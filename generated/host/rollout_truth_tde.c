@@ -37,7 +37,7 @@ MBD_EXPORT int mbd_rollout_truth_tde(const double* x0, const double* exo, long n
 }
 
 /* The same closed loop, also recording per tick the controller's inputs (rec_in: n_ticks rows of
- * 26) and outputs plus status (rec_out: n_ticks rows of 32 + 1), as
+ * 30) and outputs plus status (rec_out: n_ticks rows of 32 + 1), as
  * the controller saw them (in its precision). */
 MBD_EXPORT int mbd_record_truth_tde(const double* x0, const double* exo, long n_ticks, const double* p,
                             double* log, double* x_final, double* rec_in, double* rec_out)
@@ -254,7 +254,7 @@ MBD_EXPORT int mbd_record_truth_tde(const double* x0, const double* exo, long n_
     fc.out.tau_z = (double)x0[95];
     fc.out.mix_sat = (double)x0[96];
     for (k = 0; k < n_ticks; ++k) {
-        const double* e = exo + k * 33;
+        const double* e = exo + k * 41;
         double* row = log + (k / 5) * 68;
         pin.gust_x = e[0];
         pin.gust_y = e[1];
@@ -263,35 +263,39 @@ MBD_EXPORT int mbd_record_truth_tde(const double* x0, const double* exo, long n_
         pin.motor_on_2 = e[4];
         pin.motor_on_3 = e[5];
         pin.motor_on_4 = e[6];
-        pin.payload_dm = e[7];
-        pin.noise_pos_x = e[8];
-        pin.noise_pos_y = e[9];
-        pin.noise_pos_z = e[10];
-        pin.noise_vel_x = e[11];
-        pin.noise_vel_y = e[12];
-        pin.noise_vel_z = e[13];
-        pin.noise_att_x = e[14];
-        pin.noise_att_y = e[15];
-        pin.noise_att_z = e[16];
-        pin.noise_gyro_x = e[17];
-        pin.noise_gyro_y = e[18];
-        pin.noise_gyro_z = e[19];
-        pin.noise_acc_x = e[20];
-        pin.noise_acc_y = e[21];
-        pin.noise_acc_z = e[22];
+        pin.motor_stuck_1 = e[7];
+        pin.motor_stuck_2 = e[8];
+        pin.motor_stuck_3 = e[9];
+        pin.motor_stuck_4 = e[10];
+        pin.payload_dm = e[11];
+        pin.noise_pos_x = e[12];
+        pin.noise_pos_y = e[13];
+        pin.noise_pos_z = e[14];
+        pin.noise_vel_x = e[15];
+        pin.noise_vel_y = e[16];
+        pin.noise_vel_z = e[17];
+        pin.noise_att_x = e[18];
+        pin.noise_att_y = e[19];
+        pin.noise_att_z = e[20];
+        pin.noise_gyro_x = e[21];
+        pin.noise_gyro_y = e[22];
+        pin.noise_gyro_z = e[23];
+        pin.noise_acc_x = e[24];
+        pin.noise_acc_y = e[25];
+        pin.noise_acc_z = e[26];
         if (k % 5 == 0 || k % 8 == 0) {
             truth_output(&pl, &pin, &pout);
         }
-        cin.ref_pos_x = (double)e[23];
-        cin.ref_pos_y = (double)e[24];
-        cin.ref_pos_z = (double)e[25];
-        cin.ref_vel_x = (double)e[26];
-        cin.ref_vel_y = (double)e[27];
-        cin.ref_vel_z = (double)e[28];
-        cin.ref_acc_x = (double)e[29];
-        cin.ref_acc_y = (double)e[30];
-        cin.ref_acc_z = (double)e[31];
-        cin.ref_psi = (double)e[32];
+        cin.ref_pos_x = (double)e[27];
+        cin.ref_pos_y = (double)e[28];
+        cin.ref_pos_z = (double)e[29];
+        cin.ref_vel_x = (double)e[30];
+        cin.ref_vel_y = (double)e[31];
+        cin.ref_vel_z = (double)e[32];
+        cin.ref_acc_x = (double)e[33];
+        cin.ref_acc_y = (double)e[34];
+        cin.ref_acc_z = (double)e[35];
+        cin.ref_psi = (double)e[36];
         cin.meas_pos_x = (double)pout.meas_pos_x;
         cin.meas_pos_y = (double)pout.meas_pos_y;
         cin.meas_pos_z = (double)pout.meas_pos_z;
@@ -308,8 +312,12 @@ MBD_EXPORT int mbd_record_truth_tde(const double* x0, const double* exo, long n_
         cin.meas_gyro_x = (double)pout.meas_gyro_x;
         cin.meas_gyro_y = (double)pout.meas_gyro_y;
         cin.meas_gyro_z = (double)pout.meas_gyro_z;
+        cin.motor_ok_1 = (double)e[37];
+        cin.motor_ok_2 = (double)e[38];
+        cin.motor_ok_3 = (double)e[39];
+        cin.motor_ok_4 = (double)e[40];
         status = tde_tick(&fc, &cin, &cout);
-        if (rec_in) copy_double_to_double(rec_in + k * 26, (const double*)(const void*)&cin, 26);
+        if (rec_in) copy_double_to_double(rec_in + k * 30, (const double*)(const void*)&cin, 30);
         if (rec_out) {
             copy_double_to_double(rec_out + k * 33, (const double*)(const void*)&cout, 32);
             rec_out[k * 33 + 32] = (double)status;

@@ -100,6 +100,8 @@ def section(values: Mapping[str, float], prefix: str) -> dict[str, float]:
 
 
 def mismatch(values: Mapping[str, float]) -> dict[str, float]:
-    """truth / nominal for every nominal-model value the truth plant also has."""
+    """truth / nominal for every nominal-model value the truth plant also has (1 where both are 0: a rotor
+    in the plane of the centre, pz = 0)."""
     truth, nom = section(values, TRUTH), section(values, NOMINAL)
-    return {k: (truth[k] / v if v else float("nan")) for k, v in sorted(nom.items()) if k in truth}
+    return {k: (truth[k] / v if v else 1.0 if truth[k] == 0 else float("nan")) for k, v in sorted(nom.items())
+            if k in truth}

@@ -87,7 +87,12 @@ def noise_keys(group: str) -> dict:
             "tau_s": ("num", 0.0, 100.0)}
 
 
-FAULT_KEYS = {"start_s": ("num", 0.0, 3600.0), "duration_s": ("num", 0.0, 3600.0), "motors": "motors"}
+# a motor fault: the motors stop (their thrust stuck at ``fraction`` of F_max, 0 by default) from start_s for
+# duration_s;
+# with ``detect_s`` the allocator is told (motor_ok_<i> = 0, as PX4's failure detector tells its allocator)
+# that long after the start, for as long as the fault lasts
+FAULT_KEYS = {"start_s": ("num", 0.0, 3600.0), "duration_s": ("num", 0.0, 3600.0), "motors": "motors",
+              "fraction": ("num", 0.0, 1.0), "detect_s": ("num", 0.0, 3600.0)}
 PAYLOAD_KEYS = {"time_s": ("num", 0.0, 3600.0), "mass_kg": ("num", -50.0, 50.0)}
 STEP_KEYS = {"time_s": ("num", 0.0, 3600.0), "position_m": POSITION, "yaw_rad": ("num", -math.pi, math.pi)}
 # keys every entry of an array of tables must have

@@ -100,7 +100,8 @@ class Signals:
             self.noise[g] = (names, np.asarray(spec["std"], dtype=float), np.asarray(spec["offset"], dtype=float),
                              _Held(np.random.Generator(np.random.PCG64(ss)), every, 3, _normal, a))
         known = ({f"ref_{k}_{a}" for k in ("pos", "vel", "acc") for a in "xyz"} | {"ref_psi", "payload_dm"}
-                 | {f"gust_{a}" for a in "xyz"} | {nm for nm in self.names if nm.startswith("motor_on_")}
+                 | {f"gust_{a}" for a in "xyz"}
+                 | {nm for nm in self.names if nm.startswith(("motor_on_", "motor_ok_", "motor_stuck_"))}
                  | {n for names in NOISE_GROUPS.values() for n in names})
         missing = [nm for nm in self.names if nm not in known]
         if missing:
@@ -124,14 +125,20 @@ class Signals:
             mean, amp, w, held = self.gust
             d = held.rows(k0, k1)
             self._put(out, ("gust_x", "gust_y", "gust_z"), mean + amp * np.sin(w * t)[:, None] + d)
-        for nm in self.names:                      # every motor of the airframe runs unless a fault stops it
-            if nm.startswith("motor_on_"):
+        for nm in self.names:                      # every motor of the airframe runs (and is known to) unless
+            if nm.startswith(("motor_on_", "motor_ok_")):   # a fault stops it
                 out[:, self._col[nm]] = 1.0
         for f in sc.faults:
-            m = (t >= f["start_s"]) & (t < f["start_s"] + f["duration_s"])
+            end = f["start_s"] + f["duration_s"]
+            m = (t >= f["start_s"]) & (t < end)
+            told = (t >= f["start_s"] + f["detect_s"]) & (t < end) if "detect_s" in f else np.zeros(n, dtype=bool)
             for mot in f["motors"]:
                 if f"motor_on_{mot}" in self._col:
                     out[m, self._col[f"motor_on_{mot}"]] = 0.0
+                if f"motor_stuck_{mot}" in self._col:
+                    out[m, self._col[f"motor_stuck_{mot}"]] = f.get("fraction", 0.0)
+                if f"motor_ok_{mot}" in self._col:
+                    out[told, self._col[f"motor_ok_{mot}"]] = 0.0
         if sc.data.get("payload"):
             dm = np.zeros(n)
             for ev in sc.data["payload"]:

@@ -61,9 +61,11 @@ def draw_scenario(c: Campaign, sc: Scenario, dr: Mapping[str, Any], truth_m: flo
         faults = [dict(f) for f in sc.faults] or [{"start_s": 0.0, "duration_s": 0.0, "motors": list(range(1, n_motors() + 1))}]
         if c.fault_motors:
             faults[0]["motors"] = list(c.fault_motors)
-        for q in ("start_s", "duration_s"):
+        for q in ("start_s", "duration_s", "detect_s", "fraction"):
             if f"motor_fault.{q}" in dr:
                 faults[0][q] = dr[f"motor_fault.{q}"]
+        if "motor_fault.motor" in dr:          # a number outside the airframe's motors: parse_scenario names it
+            faults[0]["motors"] = [int(round(dr["motor_fault.motor"]))]
         data["motor_fault"] = faults
     out = parse_scenario(data, f"{c.where}: scenario '{sc.name}' as drawn", truth_m)    # the drawn vehicle's mass
     out.path = sc.path

@@ -47,7 +47,11 @@ GROUPS: dict[str, dict[str, tuple]] = {
                 "mass_share": (-0.9, 10.0, "1", "payload added at time_s, as a share of the drawn truth.m"),
                 "time_s": (0.0, None, "s", "time of the payload step")},
     "motor_fault": {"start_s": (0.0, None, "s", "time the motors stop"),
-                    "duration_s": (0.0, 3600.0, "s", "how long they stay off")},
+                    "duration_s": (0.0, 3600.0, "s", "how long they stay off"),
+                    "motor": (1.0, 12.0, "1", "the one motor that fails, a whole number 1..N of the airframe "
+                                              "(e.g. a choice; rounded)"),
+                    "detect_s": (0.0, 3600.0, "s", "how long until the allocator is told"),
+                    "fraction": (0.0, 1.0, "1", "share of F_max the failed motor's thrust is stuck at")},
 }
 GROUP_EXTRA = {"scenarios", "motors"}     # per group: which scenarios it applies to; fault: which motors
 PRESETS = ("none", "gps")
