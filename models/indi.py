@@ -20,17 +20,17 @@ of the position loop, per body axis (roll/pitch gains on x and y, yaw gains on z
     actuator state   tau_a = A(tau_c): the nominal first-order motor lag (tau_motor) of the torques commanded,
                      taken as its mean over the last period, then  tau_f = H(tau_a)   (the same filter H)
     increment        tau_req = tau_f + J (nu - wdot_f)                    (= u_f + G^-1 (nu - wdot_f))
-    mixer            F = mix(T, tau_req) (models/mixer.py), tau_c = the torque of F for the next step
+    allocation       F = allocate(T, tau_req) (models/allocation.py), tau_c = the torque of F for the next step
 
 H is the second-order low-pass ``w_f^2 / (s^2 + 2 zeta_f w_f s + w_f^2)``, discretised by the bilinear
 transform pre-warped at ``w_f`` (Paparazzi's ``init_second_order_low_pass``; Butterworth at zeta_f = 0.7071).
 
-Why in torque space: G = J^-1 B (B the X frame's torque per motor thrust, from arm l/sqrt(2) and c_tau) and
-the mixer solves ``[1..1; B] F = [T; tau]``, so ``B F_f + J (nu - wdot_f)`` mixed with T is the paper's
+Why in torque space: G = J^-1 B (B the airframe's torque per motor thrust, from the rotor geometry) and
+the allocation solves ``[1..1; B] F = [T; tau]``, so ``B F_f + J (nu - wdot_f)`` mixed with T is the paper's
 ``u_f + G^-1 (nu - wdot_f)`` with the collective thrust taken from the position loop (as Paparazzi passes its
 thrust through); filter and lag are linear and the motors share one lag, so filtering the three torques is
 filtering the motors' thrusts and mapping them (tests/test_indi.py checks this per motor). The law therefore
-holds no per-motor state; motor count and geometry enter only through the mixer.
+holds no per-motor state; motor count and geometry enter only through the allocation.
 
 Why the mean of the lag over the period (Paparazzi takes its end value): the finite difference of the
 filtered rates is the filter applied to ``(w[k] - w[k-1]) / L``, the mean angular acceleration over the last
@@ -49,7 +49,8 @@ import casadi as ca
 
 from mbd.core.blocks import DiscreteBlock, Signal, Symbols, pack, vec3
 from mbd.core.params import gain, limit, switch
-from mbd.models.common import MEAS_ATT_QUAT, MOTOR_COMMANDS, SETPOINT_QUAT, counter_state, lag_response, nominal
+from mbd.models.common import (MEAS_ATT_QUAT, SETPOINT_QUAT, allocate_nominal, counter_state, lag_response, motor_commands,
+                               motor_health, nominal, nominal_geometry)
 from mbd.models.controllers import Law
 from mbd.models.math3d import (
     clamp,
@@ -61,9 +62,8 @@ from mbd.models.math3d import (
     reduced_attitude_setpoint,
     rotation_vector,
 )
-from mbd.models.mixer import MIXERS, mix
+from mbd.models.allocation import MIXERS
 from mbd.models.pid import pid_position
-from mbd.models.vehicle import arm_moment
 
 HERE = Path(__file__).resolve().parent
 
@@ -84,8 +84,8 @@ PARAMS = (
          (15.0, 200.0, "log")),
     gain("zeta_f", "1", 0.2, 2.0, "damping of the filter H (0.7071: Butterworth)", (0.4, 1.2, "lin")),
     limit("nu_max", "rad/s^2", 1.0, 1e5, "clamp of the desired angular acceleration"),
-    switch("mixer", MIXERS, "priorities", "mixer: plain clipping or PX4-like priorities (4a)"),
-) + nominal("Jxx", "Jyy", "Jzz", "l", "c_tau", "F_max", "tau_motor")
+    switch("mixer", MIXERS, "priorities", "allocation: plain clipping or PX4's sequential desaturation (4a)"),
+) + nominal("Jxx", "Jyy", "Jzz", "F_max", "tau_motor")
 
 # the filter's memory per channel (direct form I: the last two inputs and outputs)
 TAPS = ("in1", "in2", "out1", "out2")
@@ -96,16 +96,21 @@ def _filter_states(prefix: str, unit: str, what: str):
 
 
 STATES = ((counter_state(),)
-          + vec3("tau_c", "N*m", "torque of the last motor commands (after the mixer)")
+          + vec3("tau_c", "N*m", "torque of the last motor commands (after the allocation)")
           + vec3("tau_a", "N*m", "actuator model: the motors' torque at the end of the last period")
           + _filter_states("wf", "rad/s", "gyro")
           + _filter_states("tf", "N*m", "actuator torque"))
-OUTPUTS = (MOTOR_COMMANDS + vec3("rate_sp", "rad/s", "body-rate set-point")
+
+
+def outputs():
+    """The block's outputs: the airframe's motor commands first, then what the law computed."""
+    return (motor_commands() + vec3("rate_sp", "rad/s", "body-rate set-point")
            + vec3("nu", "rad/s^2", "desired angular acceleration (outer law)")
            + vec3("wdot_f", "rad/s^2", "filtered angular acceleration (differenced after H)")
            + vec3("tau_f", "N*m", "filtered actuator torque (the same H)")
            + vec3("dtau", "N*m", "INDI increment J (nu - wdot_f)")
-           + vec3("tau", "N*m", "achievable torque after the mixer") + (Signal("mix_sat", "1", "mixer saturated"),))
+            + vec3("tau", "N*m", "achievable torque after the allocation")
+            + (Signal("mix_sat", "1", "allocation saturated"),))
 
 
 def _axis(rp, y):
@@ -149,7 +154,9 @@ def rate_setpoint(P, q, U):
 
 
 def indi_attitude() -> DiscreteBlock:
-    X, U, P = Symbols("x", STATES), Symbols("u", SETPOINT_QUAT + MEAS_ATT_QUAT), Symbols("p", PARAMS)
+    OUTPUTS = outputs()
+    X, U, P = (Symbols("x", STATES), Symbols("u", SETPOINT_QUAT + MEAS_ATT_QUAT + motor_health()),
+               Symbols("p", PARAMS + nominal_geometry()))
     L = PERIOD_S
     first = X["k"] == 0
     w = U.v("meas_gyro_x", "meas_gyro_y", "meas_gyro_z")
@@ -170,20 +177,19 @@ def indi_attitude() -> DiscreteBlock:
 
     J = ca.vertcat(P["Jxx"], P["Jyy"], P["Jzz"])
     dtau = J * (nu - wdot_f)
-    a_arm, c_tau = arm_moment(P["l"]), P["c_tau"]
-    F_cmd, tau_ach, sat = mix(U["sp_thrust"], tau_f + dtau, P["F_max"], a_arm, c_tau, P["mixer"])
+    F_cmd, tau_ach, sat = allocate_nominal(U["sp_thrust"], tau_f + dtau, P, U, P["mixer"])
 
     vals = {"k": X["k"] + 1, **{f"tau_c_{a}": tau_ach[i] for i, a in enumerate("xyz")},
             **{f"tau_a_{a}": tau_a_end[i] for i, a in enumerate("xyz")},
             **_tap_values("wf", w, wt, w_f), **_tap_values("tf", tau_a_mean, tt, tau_f)}
     x_next = pack(STATES, vals, "indi states")
     outs = {"rate_sp": w_sp, "nu": nu, "wdot_f": wdot_f, "tau_f": tau_f, "dtau": dtau, "tau": tau_ach}
-    y = pack(OUTPUTS, {**{s.name: F_cmd[i] for i, s in enumerate(MOTOR_COMMANDS)},
+    y = pack(OUTPUTS, {**{s.name: F_cmd[i] for i, s in enumerate(OUTPUTS[:F_cmd.shape[0]])},
                        **{f"{n}_{a}": v[i] for n, v in outs.items() for i, a in enumerate("xyz")}, "mix_sat": sat},
              "indi outputs")
     step = ca.Function("indi_step", [X.vec, U.vec, P.vec], [x_next, y], ["x", "u", "p"], ["x_next", "y"])
-    return DiscreteBlock("indi", U.table, OUTPUTS, STATES, PARAMS,
-                         "INDI attitude loop (Smeur, Chu, de Croon 2016) with PX4-like mixer",
+    return DiscreteBlock("indi", U.table, OUTPUTS, STATES, P.table,
+                         "INDI attitude loop (Smeur, Chu, de Croon 2016) with PX4's allocation",
                          period_s=PERIOD_S, step=step)
 
 

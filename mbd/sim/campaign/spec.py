@@ -22,7 +22,8 @@ from mbd.core.paramset import NOMINAL, TRUTH
 from mbd.models.controllers import CONTROLLERS, run_order
 from mbd.models.parameters import space
 from mbd.models.variants import VARIANTS
-from mbd.models.vehicle import PLANTS, VEHICLE
+from mbd.models.airframe import n_motors
+from mbd.models.vehicle import PLANTS, vehicle_table
 from mbd.sim.campaign.dists import Dist, bad, flatten, is_num, parse_dist
 from mbd.sim.scenario import Scenario, load_scenario, parse_scenario
 from mbd.sim.values import controller_values, flight_values
@@ -46,7 +47,11 @@ GROUPS: dict[str, dict[str, tuple]] = {
                 "mass_share": (-0.9, 10.0, "1", "payload added at time_s, as a share of the drawn truth.m"),
                 "time_s": (0.0, None, "s", "time of the payload step")},
     "motor_fault": {"start_s": (0.0, None, "s", "time the motors stop"),
-                    "duration_s": (0.0, 3600.0, "s", "how long they stay off")},
+                    "duration_s": (0.0, 3600.0, "s", "how long they stay off"),
+                    "motor": (1.0, 12.0, "1", "the one motor that fails, a whole number 1..N of the airframe "
+                                              "(e.g. a choice; rounded)"),
+                    "detect_s": (0.0, 3600.0, "s", "how long until the allocator is told"),
+                    "fraction": (0.0, 1.0, "1", "share of F_max the failed motor's thrust is stuck at")},
 }
 GROUP_EXTRA = {"scenarios", "motors"}     # per group: which scenarios it applies to; fault: which motors
 PRESETS = ("none", "gps")
@@ -271,8 +276,9 @@ def _group(where: str, group: str, body, by_name: dict, dists: dict) -> tuple[tu
             continue
         if q == "motors" and group == "motor_fault":
             if (not isinstance(spec, list) or not spec or len(set(spec)) != len(spec)
-                    or not all(isinstance(m, int) and not isinstance(m, bool) and 1 <= m <= 4 for m in spec)):
-                bad(f"{where}: vary.motor_fault.motors", f"must be distinct motor numbers 1..4, got {spec!r}")
+                    or not all(isinstance(m, int) and not isinstance(m, bool) and 1 <= m <= n_motors() for m in spec)):
+                bad(f"{where}: vary.motor_fault.motors", f"must be distinct motor numbers 1..{n_motors()} (the "
+                                                         f"airframe's), got {spec!r}")
             motors = tuple(spec)
             continue
         if q not in GROUPS[group]:
@@ -383,7 +389,7 @@ def _check_total_mass(c: Campaign) -> None:
     scenario's own, the drawn step) stays within the plant's mass range at every instant, for every
     scenario. Refused with the bound that allows an impossible vehicle (a draw would otherwise be one
     the simulator refuses)."""
-    prm = VEHICLE["m"]
+    prm = vehicle_table()["m"]
     md = _source(c, "truth.m")
     for sc in c.scenarios:
         base = flight_values(c.values[c.controllers[0]], sc)[f"{TRUTH}.m"]
