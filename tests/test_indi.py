@@ -119,14 +119,14 @@ def test_one_step_by_hand(kit, geo, vehicle, arm):
     end, mean = lag_np(tau_c, tau_a, L_ATT, v["tau_motor"])
     tau_f = filt(mean, tt)
     dtau = J * (nu - wdot_f)
-    M = np.vstack([np.ones(4), B_np(arm, vehicle["c_tau"])])
+    M = np.vstack([np.ones(4), B_np(arm, abs(vehicle["rotor_1_km"]))])
     F = np.linalg.solve(M, np.concatenate([[7.4], tau_f + dtau]))
 
     for name, want in (("rate_sp", w_sp), ("nu", nu), ("wdot_f", wdot_f), ("tau_f", tau_f), ("dtau", dtau)):
         np.testing.assert_allclose(vec(y, name), want, rtol=1e-10, atol=1e-13, err_msg=name)
     np.testing.assert_allclose([y[f"cmd_F_{i}"] for i in range(1, 5)], F, rtol=1e-12)
     assert y["mix_sat"] == 0.0
-    np.testing.assert_allclose(vec(xn, "tau_c"), motor_torques_np(F, arm, vehicle["c_tau"]), rtol=1e-10)
+    np.testing.assert_allclose(vec(xn, "tau_c"), motor_torques_np(F, arm, abs(vehicle["rotor_1_km"])), rtol=1e-10)
     np.testing.assert_allclose(vec(xn, "tau_a"), end, rtol=1e-13)
     for pre, x0, t, out in (("wf", w, wt, w_f), ("tf", mean, tt, tau_f)):   # the memory shifts by one
         for name, want in (("in1", x0), ("in2", t[0]), ("out1", out), ("out2", t[2])):
@@ -188,7 +188,7 @@ def test_torque_space_is_the_papers_per_motor_increment(kit, geo, vehicle, arm):
     u = u_f + G^+ (nu - wdot_f) with G = J^-1 B, the collective thrust from the position loop. Over a flight
     of steps it is the block's command to 1e-12 (the block filters the three torques instead)."""
     v, J, _, _ = gains(kit)
-    B = B_np(arm, vehicle["c_tau"])
+    B = B_np(arm, abs(vehicle["rotor_1_km"]))
     G_pinv = np.linalg.pinv(B / J[:, None])
     b, a = biquad_np(v["omega_f"], v["zeta_f"], L_ATT)
     x, p = kit.x(), kit.p()
@@ -247,8 +247,10 @@ def test_high_tilt_points_the_thrust_back(kit, geo, tilt):
 
 
 def test_folded_block_takes_no_euler_angle(registered):
-    """Its set-point is the quaternion with the Euler rates as feed-forward; no Euler angle enters."""
-    names = {s.name for s in indi_attitude().fold().inputs}
+    """Its set-point is the quaternion with the Euler rates as feed-forward; no Euler angle enters (beside
+    them only what the failure detector says of each motor)."""
+    from mbd.models.common import motor_health
+    names = {s.name for s in indi_attitude().fold().inputs} - {s.name for s in motor_health()}
     assert names == {"sp_thrust", "sp_phid", "sp_thetad", "sp_psid", "meas_q_w", "meas_q_x", "meas_q_y", "meas_q_z",
                      "sp_q_w", "sp_q_x", "sp_q_y", "sp_q_z", "meas_gyro_x", "meas_gyro_y", "meas_gyro_z"}
 
