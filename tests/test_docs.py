@@ -38,16 +38,17 @@ def test_the_committed_references_are_what_the_code_gives():
 def test_a_parameter_added_without_regenerating_makes_the_reference_stale(monkeypatch):
     """The staleness check can fail: one more vehicle parameter changes the page."""
     extra = physical("zz_new", "m", 0.0, 1.0, "a parameter added to the table")
-    monkeypatch.setattr(params, "VEHICLE_PARAMS", (*params.VEHICLE_PARAMS, extra))
+    table = params.vehicle_params
+    monkeypatch.setattr(params, "vehicle_params", lambda: (*table(), extra))
     text = params.page()
     assert "`truth.zz_new`" in text and text != (REFERENCE / "parameters.md").read_text()
 
 
 def test_every_parameter_of_every_law_is_in_the_reference():
     from mbd.models.controllers import CONTROLLERS
-    from mbd.models.vehicle import NOMINAL_PARAMS, VEHICLE_PARAMS
+    from mbd.models.vehicle import nominal_params, vehicle_params
     text = (REFERENCE / "parameters.md").read_text()
-    keys = [f"truth.{p.name}" for p in VEHICLE_PARAMS] + [f"nominal.{p.name}" for p in NOMINAL_PARAMS]
+    keys = [f"truth.{p.name}" for p in vehicle_params()] + [f"nominal.{p.name}" for p in nominal_params()]
     keys += [f"{b.name}.{p.name}" for law in CONTROLLERS.values() for b in law.blocks() for p in b.params]
     missing = [k for k in keys if f"| `{k}` |" not in text]
     assert not missing and len(keys) > 100, missing

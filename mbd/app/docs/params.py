@@ -11,7 +11,7 @@ from mbd.core.paramset import NOMINAL, TRUTH
 from mbd.models.controllers import CONTROLLERS, run_order
 from mbd.models.parameters import default_values, gains_file, load_nominal, load_vehicle, vehicle_file
 from mbd.models.variants import VARIANT_DOCS, VARIANTS
-from mbd.models.vehicle import NOMINAL_PARAMS, VEHICLE_PARAMS
+from mbd.models.vehicle import nominal_params, vehicle_params
 
 
 def _range(p: Param) -> str:
@@ -63,12 +63,12 @@ def page() -> str:
     vehicle = load_vehicle()
     out += ["## Vehicle: `truth.*`", "", f"The simulated vehicle; defaults from `{paths.shown(vehicle_file())}`, changed "
             "by a scenario's `plant_overrides` and `--set truth.<p>`.", "",
-            table(["key", "kind", "unit", "range", "default", "description"], _plant_rows(VEHICLE_PARAMS, TRUTH, vehicle)),
+            table(["key", "kind", "unit", "range", "default", "description"], _plant_rows(vehicle_params(), TRUTH, vehicle)),
             "", "## Nominal model: `nominal.*`", "",
             "What the controllers believe: by default the vehicle file's values, or `--nominal FILE`, and "
             "`--set nominal.<p>`. A block's *model* parameters read these.", "",
             table(["key", "kind", "unit", "range", "default", "description"],
-                  _plant_rows(NOMINAL_PARAMS, NOMINAL, load_nominal(vehicle=vehicle)))]
+                  _plant_rows(nominal_params(), NOMINAL, load_nominal(vehicle=vehicle)))]
     seen: dict[str, list[str]] = {}
     blocks = {}
     for law in run_order():
