@@ -42,6 +42,7 @@ nav:
   - Concepts: concepts.md
   - Your own controller and vehicle: projects.md
   - "Worked example: INDI": your-own-controller.md
+  - Airframes and motor loss: airframes.md
   - The paper's laws: laws.md
   - Metrics: metrics.md
   - Guides:
