@@ -26,6 +26,7 @@ from mbd.app.cli import main
 from mbd.core import fsutil
 from mbd.core.errors import ModelError
 from mbd.core.paths import build_dir, cache_dir
+from mbd.models.controllers import run_order
 from mbd.sim.campaign import design, fly_draw, load_campaign
 
 TINY = """
@@ -289,14 +290,14 @@ def test_a_refused_draw_is_a_row_of_its_own_kind_reported_apart(tmp_path):
     rows = read_rows(out).to_pylist()
     refused = [r for r in rows if r["refused"]]
     flown = [r for r in rows if not r["refused"]]
-    assert refused and flown and len(rows) == 16
+    assert refused and flown and len(rows) == 8 * len(run_order())      # every registered law flies
     assert all(r["sensors.scale"] > 2.5 and not r["failed"] and "sensors.attitude.std" in r["error"]
                and r["rmse_x"] is None for r in refused)
     assert all(r["sensors.scale"] <= 2.5 and not r["error"] for r in flown)
     doc = json.loads((out / "summary.json").read_text())["scenarios"]["noisy"]
     n_refused = len({r["draw"] for r in refused})
     assert doc["refused"]["draws"] == n_refused and "sensors.attitude.std" in next(iter(doc["refused"]["reasons"]))
-    for ctrl in ("pid", "tde"):
+    for ctrl in run_order():
         st = doc["controllers"][ctrl]
         assert st["n"] == 8 - n_refused
         assert st["failures"]["count"] == sum(r["failed"] for r in flown if r["controller"] == ctrl)
@@ -390,7 +391,8 @@ def test_ctrl_c_stops_a_large_campaign_with_130_and_no_traceback(tmp_path):
     assert "interrupted" in stdout + stderr
     files = sorted((out / "rows").glob("batch-*.parquet"))
     assert files and all(store.check_batch(p, json.loads((out / "campaign.json").read_text())["key"],
-                                           *map(int, p.stem.split("-")[1:]), 2) is None for p in files)
+                                           *map(int, p.stem.split("-")[1:]), len(run_order())) is None
+                         for p in files)
 
 
 # --- item 6: damaged rows and manifests ----------------------------------------------------------------------------
