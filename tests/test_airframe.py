@@ -278,3 +278,31 @@ def test_after_a_loss_yaw_goes_before_roll_and_pitch(d, lost):
     no_yaw = np.linalg.pinv(Bk[:rows]) @ np.array([T, tx, ty, 0.0][:rows])
     if np.all(no_yaw[np.arange(n) != lost] >= 1e-9) and np.all(no_yaw <= F_MAX - 1e-9):
         np.testing.assert_allclose(ach[:2], [tx, ty], atol=1e-9)
+
+
+def test_a_campaign_draws_which_motor_fails_within_the_airframe(monkeypatch):
+    """hexa_motor_loss draws motor 1..6; on the hexa each drawn flight loses that one motor (detected 0.1 s
+    later); a motor number the airframe lacks is one line naming it."""
+    from mbd.core import paths
+    from mbd.sim.campaign import design, drawn, load_campaign
+    from mbd.sim.campaign.draws import draw_scenario
+    from mbd.sim.scenario import load_scenario
+    monkeypatch.setenv(airframe.ENV, "hexa_x")
+    try:
+        c = load_campaign("hexa_motor_loss")
+        u = design(c)
+        sc = load_scenario("hover_gusts_motor_loss")
+        seen = set()
+        for d in range(c.draws):
+            dr = drawn(c, u[d])
+            f = draw_scenario(c, sc, dr, 0.752).faults[0]
+            assert f["motors"] == [int(dr["motor_fault.motor"])] and f["detect_s"] == 0.1
+            seen.add(f["motors"][0])
+        assert seen == set(range(1, 7))
+        monkeypatch.setenv(airframe.ENV, "quad_x")
+        with pytest.raises(ModelError) as err:
+            draw_scenario(c, sc, dict(drawn(c, u[0]), **{"motor_fault.motor": 6.0}), 0.752)
+        assert "1..4" in str(err.value) and "\n" not in str(err.value)
+    finally:
+        monkeypatch.delenv(airframe.ENV)
+        paths.forget()

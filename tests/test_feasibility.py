@@ -202,3 +202,14 @@ def test_campaign_rows_report_and_plots_carry_the_verdict(tmp_path):
         paths = scenario_plots(c, next(x for x in c.scenarios if x.name == s), table, summ[s], tmp_path)
         assert (tmp_path / f"feasibility_{s}.png") in paths
         assert (tmp_path / f"feasibility_{s}.png").stat().st_size > 10_000
+
+
+def test_a_lost_motor_takes_its_thrust_and_is_no_shutdown():
+    """A fault of some motors (the motor-loss scenario) leaves the others' thrust for the whole flight, no
+    shutdown drop; a fault of every motor is the shutdown of crash recovery."""
+    t, v, a = still()
+    lost = assess(NOMINAL, t, v, a, lost_motors=(1,))
+    assert lost.thrust_ratio == pytest.approx(0.752 * 9.8 / (3 * 6.45))
+    f = scenario_feasibility(load_scenario("hover_gusts_motor_loss"), NOMINAL)
+    assert f.drop_ratio == 0.0 and f.feasible
+    assert f.thrust_ratio > scenario_feasibility(load_scenario("hover_gusts"), NOMINAL).thrust_ratio

@@ -97,12 +97,14 @@ def shutdown_drop(m: float, g: float, T_avail: float, off_s: float) -> float:
 
 def assess(truth: Mapping[str, float], t: np.ndarray, vel: np.ndarray, acc: np.ndarray, *,
            gust_N=(0.0, 0.0, 0.0), payload_kg: float = 0.0, shutdown_s: float = 0.0,
-           height_m: float = math.inf) -> Feasibility:
+           height_m: float = math.inf, lost_motors=()) -> Feasibility:
     """The verdict for a truth vehicle (plain names: m, g, F_max, tau_motor, thrust_scale_1..N, c1..c3)
-    following a reference sampled at times ``t`` (velocity and acceleration, earth frame)."""
+    following a reference sampled at times ``t`` (velocity and acceleration, earth frame); ``lost_motors``
+    (numbers) give no thrust."""
     m_max = truth["m"] + max(0.0, payload_kg)
     g = truth["g"]
-    scales = [v for k, v in sorted(truth.items()) if k.startswith("thrust_scale_")]   # every motor's
+    n = sum(1 for k in truth if k.startswith("thrust_scale_"))
+    scales = [truth[f"thrust_scale_{i}"] for i in range(1, n + 1) if i not in lost_motors]   # the running ones
     T_avail = available_thrust(truth["F_max"], scales)
     f = needed_thrust(m_max, g, vel, acc, (truth["c1"], truth["c2"], truth["c3"]), gust_N)
     norm = np.linalg.norm(f, axis=1)
@@ -118,8 +120,8 @@ def assess(truth: Mapping[str, float], t: np.ndarray, vel: np.ndarray, acc: np.n
 
 def scenario_feasibility(sc: Scenario, truth: Mapping[str, float]) -> Feasibility:
     """:func:`assess` for a scenario as flown (mbd.sim.scenario.Scenario): its reference sampled at 100 Hz,
-    its gust's mean force (when enabled), its largest payload, its first motor shutdown (taken as all
-    motors) at the reference height."""
+    its gust's mean force (when enabled), its largest payload, its first motor fault: of every motor, a
+    shutdown at the reference height; of some, those motors' thrust lost for the flight."""
     t = np.append(np.arange(0.0, sc.duration_s, SAMPLE_S), sc.duration_s)
     ref = reference(sc, t)
     gust = sc.data.get("gust", {})
@@ -129,10 +131,13 @@ def scenario_feasibility(sc: Scenario, truth: Mapping[str, float]) -> Feasibilit
         payload += ev["mass_kg"]
         top = max(top, payload)
     faults = sc.faults
-    off = faults[0]["duration_s"] if faults else 0.0
+    n = sum(1 for k in truth if k.startswith("thrust_scale_"))
+    every = bool(faults) and set(faults[0]["motors"]) >= set(range(1, n + 1))
+    off = faults[0]["duration_s"] if every else 0.0
+    lost = tuple(faults[0]["motors"]) if faults and not every else ()
     height = math.inf
     if faults:
         i = min(int(np.searchsorted(t, faults[0]["start_s"])), len(t) - 1)
         height = float(ref["pos"][i, 2])
     return assess(truth, t, ref["vel"], ref["acc"], gust_N=gust_N, payload_kg=top, shutdown_s=off,
-                  height_m=height)
+                  height_m=height, lost_motors=lost)
