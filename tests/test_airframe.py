@@ -306,3 +306,16 @@ def test_a_campaign_draws_which_motor_fails_within_the_airframe(monkeypatch):
     finally:
         monkeypatch.delenv(airframe.ENV)
         paths.forget()
+
+
+def test_all_motors_of_a_fault_are_the_airframes(monkeypatch):
+    """crash_recovery stops "all" motors: four on the quad, six on the hexa."""
+    from mbd.core import paths
+    from mbd.sim.scenario import load_scenario
+    assert load_scenario("crash_recovery").faults[0]["motors"] == [1, 2, 3, 4]
+    monkeypatch.setenv(airframe.ENV, "hexa_x")
+    try:
+        assert load_scenario("crash_recovery").faults[0]["motors"] == [1, 2, 3, 4, 5, 6]
+    finally:
+        monkeypatch.delenv(airframe.ENV)
+        paths.forget()

@@ -100,7 +100,7 @@ FAULT = {"start_s": 0.5, "duration_s": 0.5, "motors": [1, 2, 3, 4]}
     ({**BASE, "payload": [{"mass_kg": 0.1}]}, "payload[0]: missing key 'time_s' (needed: time_s, mass_kg)"),
     ({**BASE, "payload": [{"time_s": 0.1}]}, "payload[0]: missing key 'mass_kg'"),
     ({**BASE, "motor_fault": [{"start_s": 0.5, "motors": [1]}]}, "motor_fault[0]: missing key 'duration_s'"),
-    ({**BASE, "motor_fault": [{**FAULT, "motors": [True]}]}, "motor_fault[0].motors: must be a non-empty list"),
+    ({**BASE, "motor_fault": [{**FAULT, "motors": [True]}]}, "motor_fault[0].motors: must be \"all\" or a non-empty list"),
     ({**BASE, "sweep": {"motor_off_s": [0.5]}}, "sweep: a sweep varies the first [[motor_fault]]"),
     ({**BASE, "duration_s": 100.0, "reference": {"kind": "spiral", "amplitude_m_per_s": 10.0, "omega_rad_s": 50.0}},
      "reference: the spiral reaches a speed of"),

@@ -104,7 +104,7 @@ BASE = {"name": "t", "duration_s": 1.0}
     ({**BASE, "gust": {"mean_N": [1, 2]}}, "gust.mean_N: must be a list of 3 finite numbers"),
     ({**BASE, "reference": {"kind": "figure8"}}, "reference.kind: = 'figure8'; allowed: hold, spiral, steps, circle"),
     ({**BASE, "motor_fault": [{"start_s": 1.0, "duration_s": 0.5, "motors": [5]}]},
-     "motor_fault[0].motors: must be a non-empty list of motor numbers 1..4"),
+     "motor_fault[0].motors: must be \"all\" or a non-empty list of motor numbers 1..4"),
     ({**BASE, "motor_fault": [{"start_s": 1.0, "motors": [1]}]}, "motor_fault[0]: missing key 'duration_s'"),
     ({**BASE, "sensors": {"preset": "rtk"}}, "sensors.preset: = 'rtk'; allowed: none, gps"),
     ({**BASE, "sensors": {"gyro": {"std": [0.1, 0.1, float("nan")]}}}, "sensors.gyro.std: must be a list of 3 finite"),

@@ -167,9 +167,9 @@ def _check_value(where: str, spec, val):
         _check_value(where, noise_keys(spec[1]), val)
     elif spec == "motors":
         n = n_motors()
-        if not isinstance(val, list) or not val or not all(
-                isinstance(m, int) and not isinstance(m, bool) and 1 <= m <= n for m in val):
-            _bad(where, f"must be a non-empty list of motor numbers 1..{n} (the airframe's), got {val!r}")
+        if val != "all" and (not isinstance(val, list) or not val or not all(
+                isinstance(m, int) and not isinstance(m, bool) and 1 <= m <= n for m in val)):
+            _bad(where, f"must be \"all\" or a non-empty list of motor numbers 1..{n} (the airframe's), got {val!r}")
     elif spec == "names":
         if not isinstance(val, list) or not val or not all(isinstance(v, str) and SIGNAL_RE.fullmatch(v) for v in val):
             _bad(where, f"must be a non-empty list of signal names (letters, digits, _), got {val!r}")
@@ -258,6 +258,10 @@ def parse_scenario(data: dict, where: str, truth_m: float | None = None) -> Scen
             _bad(where, f"missing key '{req}'")
     for k, v in data.items():
         _check_value(f"{where}: {k}", SCHEMA[k], v)
+    if any(f["motors"] == "all" for f in data.get("motor_fault", [])):     # every motor of the airframe
+        every = list(range(1, n_motors() + 1))
+        data = dict(data, motor_fault=[dict(f, motors=every if f["motors"] == "all" else f["motors"])
+                                       for f in data["motor_fault"]])
     truth_space = ParamSpace.of(vehicle_params(), (), ())
     overrides = {f"{TRUTH}.{k}": truth_space.parse(f"{TRUTH}.{k}", v, f"{where}: plant_overrides")
                  for k, v in data.get("plant_overrides", {}).items()}     # checked: known key, unit range
