@@ -129,7 +129,7 @@ def test_off_nominal_tuning_vehicles_come_from_the_service_ranges_with_a_seed_of
         for k, v in truth.items():
             d = c.dists.get(k)
             if d is not None and d.kind == "uniform":
-                lo, hi = (d.low * nominal[k], d.high * nominal[k]) if d.relative else (d.low, d.high)
+                lo, hi = sorted((d.low * nominal[k], d.high * nominal[k])) if d.relative else (d.low, d.high)
                 assert lo <= v <= hi, (name, k, v)
         assert scenario_feasibility(load_scenario(name), {k[6:]: v for k, v in truth.items()}).feasible
     # they are off nominal, and differ from each other
