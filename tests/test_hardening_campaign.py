@@ -25,7 +25,7 @@ from mbd.app.campaign import engine, read_rows, run_campaign, store
 from mbd.app.cli import main
 from mbd.core import fsutil
 from mbd.core.errors import ModelError
-from mbd.core.paths import BUILD, cache_dir
+from mbd.core.paths import build_dir, cache_dir
 from mbd.sim.campaign import design, fly_draw, load_campaign
 
 TINY = """
@@ -153,6 +153,7 @@ def test_other_content_moves_only_the_tools_own_outputs_aside_and_says_so(tmp_pa
 # --- item 2: --out build (or build/cache) never replaces the build tree -----------------------------------------
 @pytest.mark.parametrize("kind", ["sil", "hil", "codegen", "campaign"])
 def test_the_build_tree_and_the_folders_the_tool_works_in_are_refused(kind):
+    BUILD = build_dir()
     for folder, what in ((BUILD, "the build tree"), (BUILD / "cache", "the compile cache"),
                          (cache_dir(), "the compile cache"), (BUILD / "pil", "the PIL's work folder"),
                          (BUILD / "hil", "the HIL's work folder")):
