@@ -6,7 +6,7 @@ The Python API (mbd.api), for notebooks and scripts::
     f = mbd.fly("crash_recovery", "tde", overrides={"fpid_tde.m_bar": 0.5}, seed=3)
     f["p_z"], f.unit("p_z"), f.metrics, f.plot(), f.to_dataframe(), f.to_ulog("f.ulg")
 
-``fly``, ``compare``, ``load``, ``scenarios``, ``controllers``, ``Flight`` and ``ModelError`` are
+``fly``, ``compare``, ``load``, ``scenarios``, ``controllers``, ``use_airframe``, ``Flight`` and ``ModelError`` are
 imported on first use, so that ``import mbd.core...`` and the command line stay light.
 """
 from __future__ import annotations
@@ -19,7 +19,7 @@ import os
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-__all__ = ["Flight", "ModelError", "compare", "controllers", "fly", "load", "scenarios"]
+__all__ = ["Flight", "ModelError", "compare", "controllers", "fly", "load", "scenarios", "use_airframe"]
 
 
 def __getattr__(name: str):

@@ -8,6 +8,7 @@
     f.plot()                      # matplotlib figure: position vs reference, attitude vs set-point
     f.to_ulog("f.ulg"); f.save("f.npz"); mbd.load("f.npz")
     f.to_rerun("f.rrd", other)    # Rerun recording (3D scene, plots), both flights side by side: mbd view f.rrd
+    mbd.use_airframe("hexa_x")    # the airframe of every flight from then on, as --airframe (docs/airframes.md)
 
 Everything is the command line's own path (mbd.sim.flights.FlightRun, mbd.sim.metrics, mbd.app.writers.plots,
 mbd.app.writers.ulog): a flight here equals the same flight of `mbd sil` bit for bit. Keys of ``overrides``
@@ -40,9 +41,16 @@ from mbd.sim.result import SimResult
 from mbd.sim.scenario import Scenario, list_scenarios, load_scenario, reference
 from mbd.sim.values import controller_values
 
-__all__ = ["Flight", "ModelError", "compare", "controllers", "fly", "load", "scenarios"]
+__all__ = ["Flight", "ModelError", "compare", "controllers", "fly", "load", "scenarios", "use_airframe"]
 SEED_MAX = 2**32 - 1        # as the command line's --seed and a scenario's seed
 NPZ_MEMBERS = ("t", "log", "names", "units", "meta")
+
+
+def use_airframe(airframe: str | Path):
+    """Fly ``airframe`` (a preset name, mbd.models.airframe.presets(), or an airframe .toml file) in this process
+    and the processes it starts from now on, as ``--airframe`` does; returns it (its ``n`` motors, rotors)."""
+    from mbd.models import airframe as frames
+    return frames.select(str(airframe))
 
 
 def scenarios() -> dict[str, str]:

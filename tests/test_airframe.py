@@ -319,3 +319,19 @@ def test_all_motors_of_a_fault_are_the_airframes(monkeypatch):
     finally:
         monkeypatch.delenv(airframe.ENV)
         paths.forget()
+
+
+def test_the_python_api_flies_the_airframe_chosen(monkeypatch):
+    import mbd
+    from mbd.core import paths
+    monkeypatch.delenv(airframe.ENV, raising=False)
+    try:
+        assert mbd.use_airframe("hexa_x").n == 6
+        f = mbd.fly("hover_gusts_motor_loss", "pid")
+        assert f["cmd_F_6"].shape == f["p_z"].shape and np.all(f["F_1"][f.t > 11.0] < 1e-3)    # motor 1 lost
+        assert f["p_z"].min() > 4.0 and np.hypot(f["p_x"], f["p_y"]).max() < 1.0
+        with pytest.raises(ModelError, match="hexa_y"):
+            mbd.use_airframe("hexa_y")
+    finally:
+        monkeypatch.delenv(airframe.ENV, raising=False)
+        paths.forget()
