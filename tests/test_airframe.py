@@ -321,10 +321,10 @@ def test_all_motors_of_a_fault_are_the_airframes(monkeypatch):
         paths.forget()
 
 
-def test_the_python_api_flies_the_airframe_chosen(monkeypatch):
+def test_the_python_api_flies_the_airframe_chosen():
     import mbd
     from mbd.core import paths
-    monkeypatch.delenv(airframe.ENV, raising=False)
+    before = os.environ.pop(airframe.ENV, None)
     try:
         assert mbd.use_airframe("hexa_x").n == 6
         f = mbd.fly("hover_gusts_motor_loss", "pid")
@@ -332,6 +332,8 @@ def test_the_python_api_flies_the_airframe_chosen(monkeypatch):
         assert f["p_z"].min() > 4.0 and np.hypot(f["p_x"], f["p_y"]).max() < 1.0
         with pytest.raises(ModelError, match="hexa_y"):
             mbd.use_airframe("hexa_y")
-    finally:
-        monkeypatch.delenv(airframe.ENV, raising=False)
+    finally:        # use_airframe sets the process's choice, as --airframe: put the old one back
+        os.environ.pop(airframe.ENV, None)
+        if before is not None:
+            os.environ[airframe.ENV] = before
         paths.forget()
