@@ -45,21 +45,39 @@ from mbd.sim.views import Columns, motor_commands, setpoint_euler, true_euler
 __all__ = ["FlightMetrics", "flight_metrics", "thrust_axis_error", "true_euler"]
 
 
+def _z_axis(w, x, y, z):
+    """The body z axis in earth axes of unit quaternions (w first), as three columns."""
+    return 2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)
+
+
+def _norm(*cols) -> np.ndarray:
+    """np.linalg.norm of the row vectors (cols side by side), bit for bit: its sum runs left to right. Column
+    by column: numpy's reduction over a short row costs ten times the arithmetic (measured)."""
+    s = cols[0] * cols[0]
+    for col in cols[1:]:
+        s = s + col * col
+    return np.sqrt(s)
+
+
 def thrust_axis_error(c) -> np.ndarray:
-    """Angle [rad] between the true body z axis and the attitude set-point's, per sample."""
-    w, x, y, z = (c[f"q_{k}"] for k in "wxyz")
-    zb = np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
-    w, x, y, z = (c[f"sp_q_{k}"] for k in "wxyz")
-    zd = np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
-    return np.arctan2(np.linalg.norm(np.cross(zb, zd), axis=1), np.sum(zb * zd, axis=1))
+    """Angle [rad] between the true body z axis and the attitude set-point's, per sample (the arithmetic of
+    np.cross, and of np.sum over a row, column by column)."""
+    b0, b1, b2 = _z_axis(*(c[f"q_{k}"] for k in "wxyz"))
+    d0, d1, d2 = _z_axis(*(c[f"sp_q_{k}"] for k in "wxyz"))
+    cross = _norm(b1 * d2 - b2 * d1, b2 * d0 - b0 * d2, b0 * d1 - b1 * d0)
+    return np.arctan2(cross, (b0 * d0 + b1 * d1) + b2 * d2)
 
 
 _PENDING = object()
 
 
 def _max(prev: float, values: np.ndarray) -> float:
-    """The running maximum; NaN, once seen, stays (as np.max of the whole flight would have it)."""
-    return float(np.max((prev, np.max(values)))) if values.size else prev
+    """The running maximum; NaN, once seen, stays (as np.max of the whole flight would have it). The
+    comparison of np.max((prev, m)), signed zeros included, without making an array of the two."""
+    if not values.size:
+        return prev
+    m = float(np.max(values))
+    return m if (m >= prev or m != m) else prev
 
 
 class FlightMetrics:
@@ -108,7 +126,8 @@ class FlightMetrics:
         vel = np.column_stack([c[f"v_{a}"] for a in "xyz"])
         eul = true_euler(c)
         err = pos - ref["pos"]
-        win = (t >= self.lo) & (t <= self.hi)
+        # t rises: a chunk wholly inside the window needs no mask (the same sums of the same rows)
+        win = slice(None) if self.lo <= t[0] and t[-1] <= self.hi else (t >= self.lo) & (t <= self.hi)
         sp = setpoint_euler(c)
         att_err = eul - np.column_stack([sp[:, 0], sp[:, 1], ref["psi"]])
         att_err[:, 2] = np.arctan2(np.sin(att_err[:, 2]), np.cos(att_err[:, 2]))
@@ -116,21 +135,21 @@ class FlightMetrics:
         self.sq[3:6] += np.sum(att_err[win] ** 2, axis=0)
         if c.has("q_w"):
             self.sq[6] += float(np.sum(thrust_axis_error(c)[win] ** 2))
-        self.n_win += int(np.count_nonzero(win))
+        self.n_win += len(t) if isinstance(win, slice) else int(np.count_nonzero(win))
         if self.dt_log is None:                                # t[1] - t[0] of the flight
             if self.n == 0:
                 self.t_first = t[0]
             if self.n + len(t) > 1:
                 self.dt_log = t[1 - self.n] - self.t_first
         self._acc(vel)
-        self._peak("speed", np.linalg.norm(vel, axis=1))
+        self._peak("speed", _norm(vel[:, 0], vel[:, 1], vel[:, 2]))
         for i, a in enumerate("xyz"):
             self._peak(f"speed_{a}", np.abs(vel[:, i]))
         self._peak("roll", np.abs(eul[:, 0]))
         self._peak("tilt", np.arccos(np.clip(np.cos(eul[:, 0]) * np.cos(eul[:, 1]), -1, 1)))
-        self._peak("error", np.linalg.norm(err, axis=1))
+        self._peak("error", _norm(err[:, 0], err[:, 1], err[:, 2]))
         if self.track_loss_s is None:
-            lost = np.nonzero(np.linalg.norm(err[:, :2], axis=1) > self.loss)[0]
+            lost = np.nonzero(_norm(err[:, 0], err[:, 1]) > self.loss)[0]
             if lost.size:
                 self.track_loss_s = float(t[lost[0]])
         cmds = motor_commands(c)
@@ -160,22 +179,24 @@ class FlightMetrics:
     def _acc_peaks(self, acc):
         for i, a in enumerate("xyz"):
             self._peak(f"acc_{a}", np.abs(acc[:, i]))
-        self._peak("acc_h", np.linalg.norm(acc[:, :2], axis=1))
+        self._peak("acc_h", _norm(acc[:, 0], acc[:, 1]))
 
     def _outcome(self, t, log, z):
         if self.first_bad is not None:
             return
-        bad = ~np.all(np.isfinite(log), axis=1)
-        n_ok = int(np.argmax(bad)) if bad.any() else len(t)
-        if n_ok < len(t):
+        n_ok = len(t)
+        if not np.isfinite(log).all():                       # the row test only when there is a bad value
+            bad = ~np.all(np.isfinite(log), axis=1)
+            n_ok = int(np.argmax(bad))
             self.first_bad, self.bad_s = self.n + n_ok, float(t[n_ok])
         zz = z[:n_ok]
-        if self.contact_s is None and zz.size:
-            before = np.concatenate([[self.airborne], self.airborne | np.maximum.accumulate(zz > 0.0)[:-1]])
+        up = zz > 0.0
+        if self.contact_s is None and zz.size and not up.all():
+            before = np.concatenate([[self.airborne], self.airborne | np.maximum.accumulate(up)[:-1]])
             hit = np.nonzero((zz <= 0.0) & before)[0]
             if hit.size:
                 self.contact_s = float(t[hit[0]])
-        self.airborne = self.airborne or bool(np.any(zz > 0.0))
+        self.airborne = self.airborne or bool(up.any())
 
     def _fault(self, t, pos, vel, err, ref_z):
         f = self.fault
@@ -196,7 +217,8 @@ class FlightMetrics:
         post = t >= f["t_on"]
         if post.any():
             tp = t[post]
-            ok = (np.linalg.norm(err[post], axis=1) < f["p"]) & (np.linalg.norm(vel[post], axis=1) < f["v"])
+            e, v = err[post], vel[post]
+            ok = (_norm(e[:, 0], e[:, 1], e[:, 2]) < f["p"]) & (_norm(v[:, 0], v[:, 1], v[:, 2]) < f["v"])
             bad = np.nonzero(~ok)[0]
             if bad.size:       # settled from the sample after the last bad one (perhaps in the next chunk)
                 f["rec"] = float(tp[bad[-1] + 1]) if bad[-1] + 1 < len(tp) else _PENDING
