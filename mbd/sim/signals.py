@@ -32,12 +32,16 @@ class _Held:
         if n_new <= 0:
             return
         w = self.draw(self.rng, (n_new, self.width))
-        if self.a:
-            for k in range(n_new):
-                if self.last is not None:
-                    w[k] = self.a * self.last + self.b * w[k]
-                self.last = w[k]
-        self.buf = np.vstack([self.buf, w])
+        if self.a:                                 # in Python floats: the same IEEE arithmetic as numpy's on
+            a, b, rows = self.a, self.b, w.tolist()   # a row, without two array operations per draw
+            last = self.last
+            for k, row in enumerate(rows):
+                if last is not None:
+                    row = rows[k] = [a * x + b * y for x, y in zip(last, row)]
+                last = row
+            self.last = last
+            w = np.array(rows)
+        self.buf = np.vstack([self.buf, w]) if len(self.buf) else w
 
     def rows(self, k0: int, k1: int, scale=None) -> np.ndarray:
         """Ticks k0 .. k1 - 1; ``scale`` = (std, offset): each draw times std plus offset (done before the
@@ -45,7 +49,9 @@ class _Held:
         i0, i1 = k0 // self.every, (k1 - 1) // self.every + 1
         if i0 < self.start:
             raise ModelError("signals are made forward only: ask for tick ranges in order")
-        self._extend(i1)
+        drop = min(i0 - self.start, len(self.buf))                # what is behind, before drawing: less
+        self.buf, self.start = self.buf[drop:], self.start + drop  # to stack the new draws to
+        self._extend(i1)                                            # (a skipped range is drawn all the same)
         self.buf, self.start = self.buf[i0 - self.start:], i0
         held = self.buf[:i1 - i0]
         if scale is not None:
@@ -56,6 +62,11 @@ class _Held:
         keep = i1 - 1 - i0                                         # the last draw may hold into the next range
         self.buf, self.start = self.buf[keep:], i1 - 1             # forget what is behind
         return held[off:off + (k1 - k0)]
+
+
+_KNOWN = frozenset({f"ref_{k}_{a}" for k in ("pos", "vel", "acc") for a in "xyz"} | {"ref_psi", "payload_dm"}
+                   | {f"gust_{a}" for a in "xyz"} | {n for names in NOISE_GROUPS.values() for n in names})
+_MOTOR = ("motor_on_", "motor_ok_", "motor_stuck_")
 
 
 def _uniform(lo, hi):
@@ -99,14 +110,12 @@ class Signals:
             a = math.exp(-every * dt / tau) if tau > 0 else 0.0
             self.noise[g] = (names, np.asarray(spec["std"], dtype=float), np.asarray(spec["offset"], dtype=float),
                              _Held(np.random.Generator(np.random.PCG64(ss)), every, 3, _normal, a))
-        known = ({f"ref_{k}_{a}" for k in ("pos", "vel", "acc") for a in "xyz"} | {"ref_psi", "payload_dm"}
-                 | {f"gust_{a}" for a in "xyz"}
-                 | {nm for nm in self.names if nm.startswith(("motor_on_", "motor_ok_", "motor_stuck_"))}
-                 | {n for names in NOISE_GROUPS.values() for n in names})
-        missing = [nm for nm in self.names if nm not in known]
+        missing = [nm for nm in self.names if nm not in _KNOWN and not nm.startswith(_MOTOR)]
         if missing:
             raise ModelError(f"scenario '{sc.name}': no signal for exogenous input(s) {missing}")
         self._col = {nm: j for j, nm in enumerate(self.names)}
+        # every motor of the airframe runs (and is known to) unless a fault stops it
+        self._ones = [j for j, nm in enumerate(self.names) if nm.startswith(("motor_on_", "motor_ok_"))]
 
     def rows(self, k0: int, k1: int) -> np.ndarray:
         if k0 < self.next_k:
@@ -125,9 +134,8 @@ class Signals:
             mean, amp, w, held = self.gust
             d = held.rows(k0, k1)
             self._put(out, ("gust_x", "gust_y", "gust_z"), mean + amp * np.sin(w * t)[:, None] + d)
-        for nm in self.names:                      # every motor of the airframe runs (and is known to) unless
-            if nm.startswith(("motor_on_", "motor_ok_")):   # a fault stops it
-                out[:, self._col[nm]] = 1.0
+        for j in self._ones:
+            out[:, j] = 1.0
         for f in sc.faults:
             end = f["start_s"] + f["duration_s"]
             m = (t >= f["start_s"]) & (t < end)
@@ -152,11 +160,10 @@ class Signals:
 
     def _put(self, out: np.ndarray, names: tuple[str, ...], block) -> None:
         """``block`` (n, len(names)), or a number, into the columns of ``names`` that the loop takes."""
-        cols = [self._col.get(nm) for nm in names]
-        if None not in cols and cols == list(range(cols[0], cols[0] + len(cols))):
-            out[:, cols[0]:cols[0] + len(cols)] = block
-            return
-        for i, j in enumerate(cols):
+        # column by column also where they sit side by side: numpy copies a long column faster than
+        # a block of short rows (measured: 29 against 50 us for 10 000 x 3)
+        for i, nm in enumerate(names):
+            j = self._col.get(nm)
             if j is not None:
                 out[:, j] = block if np.isscalar(block) else block[:, i]
 
