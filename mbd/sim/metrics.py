@@ -40,6 +40,7 @@ import numpy as np
 
 from mbd.sim.result import SimResult
 from mbd.sim.scenario import Scenario, reference
+from mbd.models.controllers import motor_commands as motor_command_names
 from mbd.sim.views import Columns, motor_commands, setpoint_euler, true_euler
 
 __all__ = ["FlightMetrics", "flight_metrics", "thrust_axis_error", "true_euler"]
@@ -98,6 +99,7 @@ class FlightMetrics:
         self.v_tail = np.zeros((0, 3))     # the last two velocity rows, for the central difference
         self.fwd_done = False
         self.cmd_last, self.cmd_sum, self.cmd_n = None, 0.0, 0
+        self.cmd_names = motor_command_names()
         self.sat_n = 0
         # outcome
         self.first_bad = None              # sample index of the first non-finite row
@@ -152,7 +154,7 @@ class FlightMetrics:
             lost = np.nonzero(_norm(err[:, 0], err[:, 1]) > self.loss)[0]
             if lost.size:
                 self.track_loss_s = float(t[lost[0]])
-        cmds = motor_commands(c)
+        cmds = motor_commands(c, self.cmd_names)
         d = np.diff(cmds if self.cmd_last is None else np.vstack([self.cmd_last, cmds]), axis=0)
         self.cmd_sum += float(np.sum(np.abs(d)))
         self.cmd_n += d.size

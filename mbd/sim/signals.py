@@ -32,15 +32,15 @@ class _Held:
         if n_new <= 0:
             return
         w = self.draw(self.rng, (n_new, self.width))
-        if self.a:                                 # in Python floats: the same IEEE arithmetic as numpy's on
-            a, b, rows = self.a, self.b, w.tolist()   # a row, without two array operations per draw
-            last = self.last
-            for k, row in enumerate(rows):
-                if last is not None:
-                    row = rows[k] = [a * x + b * y for x, y in zip(last, row)]
-                last = row
-            self.last = last
-            w = np.array(rows)
+        if self.a:                                 # in Python floats, a column at a time: the same IEEE
+            a, b, cols = self.a, self.b, w.T.tolist()   # arithmetic as numpy's on a row, without two array
+            for j, col in enumerate(cols):              # operations per draw
+                prev = col[0] if self.last is None else a * self.last[j] + b * col[0]
+                col[0] = prev
+                for k in range(1, len(col)):
+                    prev = col[k] = a * prev + b * col[k]
+            self.last = [col[-1] for col in cols]
+            w = np.array(cols).T
         self.buf = np.vstack([self.buf, w]) if len(self.buf) else w
 
     def rows(self, k0: int, k1: int, scale=None) -> np.ndarray:

@@ -44,9 +44,10 @@ def setpoint_euler(log) -> np.ndarray:
     return quat_euler(*setpoint_quaternion(log).T)
 
 
-def motor_commands(log) -> np.ndarray:
-    """(n, N) the motor commands ``cmd_F_1 .. cmd_F_N`` [N] (N from the vehicle)."""
-    return np.column_stack([log[n] for n in motor_command_names()])
+def motor_commands(log, names: tuple[str, ...] | None = None) -> np.ndarray:
+    """(n, N) the motor commands ``cmd_F_1 .. cmd_F_N`` [N] (N from the vehicle; ``names``: those names, looked
+    up once by a reader of many chunks)."""
+    return np.column_stack([log[n] for n in (names or motor_command_names())])
 
 
 class Columns:
