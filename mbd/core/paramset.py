@@ -95,8 +95,9 @@ def vector(values: Mapping[str, float], names: Iterable[str], space: ParamSpace)
 
 def section(values: Mapping[str, float], prefix: str) -> dict[str, float]:
     """The values under ``prefix.`` with the prefix removed."""
-    n = len(prefix) + 1
-    return {k[n:]: v for k, v in values.items() if k.startswith(prefix + ".")}
+    head = prefix + "."
+    n = len(head)
+    return {k[n:]: v for k, v in values.items() if k.startswith(head)}
 
 
 def mismatch(values: Mapping[str, float]) -> dict[str, float]:

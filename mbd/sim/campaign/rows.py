@@ -94,18 +94,27 @@ class _Flight:
         return res
 
 
-def _setup(c: Campaign, sc0: Scenario, ctrl: str, dr: Mapping[str, Any], row: dict):
+def _setup(c: Campaign, sc0: Scenario, ctrl: str, dr: Mapping[str, Any], row: dict, memo: dict | None = None):
     """The flight's values and its scenario as drawn, their columns put in ``row``; a ModelError when the
-    simulator refuses the drawn set-up (a refused draw: not flown)."""
+    simulator refuses the drawn set-up (a refused draw: not flown). ``memo``: one per draw; the controllers
+    of a draw fly the same vehicle, so its scenario and feasibility (from the truth alone) are made once."""
     vals = draw_values(c, sc0, ctrl, dr)
     for k in c.keys_for(sc0.name):     # what was drawn, also when the scenario cannot be flown
         row[k] = vals[k] if k in vals else dr[k]
-    sc = draw_scenario(c, sc0, dr, vals[f"{TRUTH}.m"])
+    truth = section(vals, TRUTH)
+    key = (sc0.name, tuple(truth.items()))
+    made = memo.get(key) if memo is not None else None
+    if made is None:
+        sc = draw_scenario(c, sc0, dr, vals[f"{TRUTH}.m"])
+        made = (sc, feasibility.scenario_feasibility(sc, truth).row())
+        if memo is not None:
+            memo[key] = made
+    sc, feasible = made
     if c.applies("payload", sc0.name):
         row["payload.mass_kg"] = sc.data["payload"][-1]["mass_kg"]
     for k, v in mismatch(vals).items():
         row[f"mismatch.{k}"] = v
-    row.update(feasibility.scenario_feasibility(sc, section(vals, TRUTH)).row())   # from the truth alone
+    row.update(feasible)
     return vals, sc
 
 
@@ -126,7 +135,7 @@ def fly_draw(c: Campaign, d: int, u: np.ndarray, scenarios=None, controllers=Non
     """
     dr = drawn(c, u)
     seed = draw_seed(c, d)
-    rows, results = [], {}
+    rows, results, memo = [], {}, {}
     for sc0 in c.scenarios:
         if scenarios is not None and sc0.name not in scenarios:
             continue
@@ -137,7 +146,7 @@ def fly_draw(c: Campaign, d: int, u: np.ndarray, scenarios=None, controllers=Non
             row: dict[str, Any] = {"draw": d, "scenario": sc0.name, "controller": ctrl, "seed": seed}
             rows.append(row)
             try:
-                vals, sc = _setup(c, sc0, ctrl, dr, row)
+                vals, sc = _setup(c, sc0, ctrl, dr, row, memo)
             except ModelError as exc:         # the drawn vehicle or environment cannot be flown
                 row.update(NOT_FLOWN, error=_error(exc), failed=False, refused=True)
                 continue
