@@ -38,9 +38,9 @@ import math
 
 import numpy as np
 
+from mbd.models.controllers import motor_commands as motor_command_names
 from mbd.sim.result import SimResult
 from mbd.sim.scenario import Scenario, reference
-from mbd.models.controllers import motor_commands as motor_command_names
 from mbd.sim.views import Columns, motor_commands, setpoint_euler, true_euler
 
 __all__ = ["FlightMetrics", "flight_metrics", "thrust_axis_error", "true_euler"]
