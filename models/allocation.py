@@ -19,8 +19,9 @@ and wherever the pseudo-inverse's thrusts are all inside [0, F_max] they are the
 
 Each move is PX4's ``desaturateActuators``: the gain that brings the worst motor to its limit, then
 half the gain that remains; a motor whose entry in the column is weaker than 0.2 of the column's
-largest is not used to desaturate (PX4: 0.2 of the normalised matrix). ``clip`` clips the
-pseudo-inverse's thrusts. ``saturated`` is 1 whenever the motors differ from the plain pseudo-inverse.
+largest is not used to desaturate (PX4: 0.2 of the normalised matrix). A move when every motor is inside
+its range has a zero gain and is skipped. ``clip`` clips the pseudo-inverse's thrusts. ``saturated`` is 1
+whenever the motors differ from the plain pseudo-inverse, which is where its thrusts do not fit.
 
 A lost motor (``ok``: each motor's health as the failure detector reports it, 1 running, 0 lost) is taken
 out as PX4's allocator takes it out: its column of B is zeroed and the pseudo-inverse of what remains
@@ -28,6 +29,10 @@ steers the others, the lost one commanded 0. Where the remaining rotors cannot h
 the yaw row goes: thrust, roll and pitch from the remaining motors, no yaw. With a motor lost the order of
 the desaturation changes too: yaw gives way first, then thrust (down only), then roll and pitch. Every such inverse is of
 parameters only (one per motor, computed once); the first lost motor chooses which is used.
+
+Cost on the target: the sequences are written as selections (``if_else``) so that the generated C
+(codegen/cemit.py) computes a branch only where it is the answer: a tick whose pseudo-inverse fits runs
+neither desaturation, a tick with every motor running never the lost-motor inverse.
 """
 from __future__ import annotations
 
@@ -79,13 +84,18 @@ def _without(B, k: int, yaw: bool):
 
 
 def inverse(B, ok=None, yaw_kept=None):
-    """The pseudo-inverse for the motors that run: all of them, or (``ok``) without the first lost one."""
+    """The pseudo-inverse for the motors that run: all of them, or (``ok``) without the first lost one
+    (a sum over the motors of the inverse without it, weighted 1 for the first lost one, 0 for the others)."""
     M = pseudo_inverse(B)
     if ok is None:
         return M
-    for k in reversed(range(B.shape[1])):
-        M = ca.if_else(ok[k] < 0.5, _without(B, k, yaw_kept[k]), M)
-    return M
+    running = 1
+    M_lost = 0
+    for k in range(B.shape[1]):
+        first = ca.logic_and(running, ok[k] < 0.5)
+        M_lost = M_lost + ca.if_else(first, _without(B, k, yaw_kept[k]), ca.DM.zeros(M.shape))
+        running = ca.logic_and(running, ok[k] >= 0.5)
+    return ca.if_else(running, M, M_lost)
 
 
 def _gain(u, d, lo, hi):
@@ -102,14 +112,45 @@ def _gain(u, d, lo, hi):
     return k_min + k_max
 
 
-def _desaturate(u, d, lo, hi, lower_only=False, weight=1):
-    """PX4's desaturateActuators along ``d``; ``lower_only``: only moves against ``d`` (thrust: down only);
-    ``weight`` 0 skips the step (the motors' values unchanged, bit for bit)."""
+def _desaturate(u, d, lo, hi, lower_only=False):
+    """PX4's desaturateActuators along ``d``; ``lower_only``: only moves against ``d`` (thrust: down only).
+    Where every motor is inside [lo, hi] PX4's gains are zero: the step is skipped (and its operations
+    with it in the generated C, codegen/cemit.py), the motors' values kept as they are."""
     g = _gain(u, d, lo, hi)
-    go = ca.logic_and(g <= 0, weight) if lower_only else weight
-    u = u + ca.if_else(go, g, 0) * d
-    g2 = 0.5 * _gain(u, d, lo, hi)
-    return u + ca.if_else(go, g2, 0) * d
+    go = g <= 0 if lower_only else 1
+    u1 = u + ca.if_else(go, g, 0) * d
+    moved = u1 + ca.if_else(go, 0.5 * _gain(u1, d, lo, hi), 0) * d
+    outside = ca.sum1(ca.logic_or(u < lo, u > hi)) > 0
+    return ca.if_else(outside, moved, u)
+
+
+def _mix(M, T, tau, lo, hi, mode, lost: bool):
+    """PX4's sequence on the inverse ``M`` (N x 4): the pseudo-inverse's thrusts and the desaturated ones.
+    All motors running: thrust (down only), roll, pitch, then yaw with its margin, thrust again. A motor lost
+    (``lost``): yaw gives way first (the others may hold yaw only with no room, a hexa X), then thrust (down
+    only), then roll and pitch. Returns the motors' thrusts in ``mode`` and whether they differ from the
+    pseudo-inverse's."""
+    dT, dR, dP, dY = M[:, 0], M[:, 1], M[:, 2], M[:, 3]
+    u0 = dT * T + dR * tau[0] + dP * tau[1]
+    u_plain = u0 + dY * tau[2]                       # the pseudo-inverse
+    if lost:
+        u = _desaturate(u_plain, dY, lo, hi)
+        u = _desaturate(u, dT, lo, hi, lower_only=True)
+        u = _desaturate(u, dR, lo, hi)
+        u = _desaturate(u, dP, lo, hi)
+    else:
+        u = _desaturate(u0, dT, lo, hi, lower_only=True)
+        u = _desaturate(u, dR, lo, hi)
+        u = _desaturate(u, dP, lo, hi)
+        u = u + dY * tau[2]
+        u = _desaturate(u, dY, lo, hi + YAW_MARGIN * (hi - lo))
+        u = _desaturate(u, dT, lo, hi, lower_only=True)
+    # where the pseudo-inverse fits, it is the answer (PX4's sequence mixes yaw last, and could cut roll or
+    # pitch where yaw would have made room)
+    fits = ca.logic_and(ca.mmin(u_plain - lo) >= 0, ca.mmin(hi - u_plain) >= 0)
+    F_prio = ca.if_else(fits, u_plain, clamp(u, lo, hi))
+    F = ca.if_else(mode == MIXER_CLIP, clamp(u_plain, lo, hi), F_prio)
+    return F, ca.logic_not(fits)       # in either mode the motors differ from u_plain exactly where it does not fit
 
 
 def allocate(T, tau, B, F_max, mode=MIXER_PRIORITIES, ok=None, yaw_kept=None):
@@ -120,41 +161,19 @@ def allocate(T, tau, B, F_max, mode=MIXER_PRIORITIES, ok=None, yaw_kept=None):
     mode: MIXER_PRIORITIES (PX4's sequential desaturation, default) or MIXER_CLIP (plain clipping);
     ok: each motor's reported health (None: all run); yaw_kept: per motor, whether the others hold yaw
     without it (:func:`keeps_yaw` of the nominal airframe's numbers).
+
+    All motors running, the inverse is of parameters only (computed once, as are the reciprocals of the
+    desaturation); a motor lost, the other sequence runs on the inverse without it. Each is computed only
+    where it is the answer (the generated C tests which, codegen/cemit.py).
     """
     n = B.shape[1]
-    M = inverse(B, ok, yaw_kept)
     hi = F_max * ca.DM.ones(n) if ca.SX(F_max).numel() == 1 else ca.vertcat(F_max)
-    if ok is not None:
-        hi = hi * (ok >= 0.5)                        # a lost motor: commanded 0
     lo = ca.DM.zeros(n)
-    dT, dR, dP, dY = M[:, 0], M[:, 1], M[:, 2], M[:, 3]
-    u0 = dT * T + dR * tau[0] + dP * tau[1]
-    u_plain = u0 + dY * tau[2]                       # the pseudo-inverse
-    if ok is None:
-        u = _desaturate(u0, dT, lo, hi, lower_only=True)
-        u = _desaturate(u, dR, lo, hi)
-        u = _desaturate(u, dP, lo, hi)
-        u = u + dY * tau[2]
-        u = _desaturate(u, dY, lo, hi + YAW_MARGIN * (hi - lo))
-        u = _desaturate(u, dT, lo, hi, lower_only=True)
-    else:
-        # one sequence for both cases (each step weighted by whether it belongs): all running, PX4's order
-        # above; a motor lost, yaw gives way first (the others may hold yaw only with no room, a hexa X),
-        # then thrust (down only), then roll and pitch. A weight of 0 leaves the motors' bits as they are.
+    F, saturated = _mix(pseudo_inverse(B), T, tau, lo, hi, mode, lost=False)
+    if ok is not None:
         lost = ca.sum1(ok < 0.5) > 0
-        u = u0 + lost * (dY * tau[2])
-        u = _desaturate(u, dY, lo, hi, weight=lost)
-        u = _desaturate(u, dT, lo, hi, lower_only=True)
-        u = _desaturate(u, dR, lo, hi)
-        u = _desaturate(u, dP, lo, hi)
-        u = u + (1 - lost) * (dY * tau[2])
-        u = _desaturate(u, dY, lo, hi + YAW_MARGIN * (hi - lo), weight=1 - lost)
-        u = _desaturate(u, dT, lo, hi, lower_only=True, weight=1 - lost)
-    # where the pseudo-inverse fits, it is the answer (PX4's sequence mixes yaw last, and could cut roll or
-    # pitch where yaw would have made room)
-    fits = ca.logic_and(ca.mmin(u_plain - lo) >= 0, ca.mmin(hi - u_plain) >= 0)
-    F_prio = ca.if_else(fits, u_plain, clamp(u, lo, hi))
-    F_clip = clamp(u_plain, lo, hi)
-    F = ca.if_else(mode == MIXER_CLIP, F_clip, F_prio)
-    saturated = ca.sum1(F != u_plain) > 0
+        # a lost motor: commanded 0
+        F_lost, sat_lost = _mix(inverse(B, ok, yaw_kept), T, tau, lo, hi * (ok >= 0.5), mode, lost=True)
+        F = ca.if_else(lost, F_lost, F)
+        saturated = ca.if_else(lost, sat_lost, saturated)
     return F, B[1:4, :] @ F, saturated

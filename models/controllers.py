@@ -55,6 +55,7 @@ MOTOR_LIMIT = "F_max"
 # names a law cannot take: the generated tree's own folders and the plants' prefixes
 RESERVED = {"plant", "host", *PLANTS}
 _NAME = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
+TICK_KINDS = ("idle", "attitude", "position", "both")     # the PIL's kinds of tick (mbd.app.pil.compare)
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,9 @@ class Law:
     setpoint_color: str | None = None                   # its set-point's line (default: its colour)
     sections: tuple[tuple[str, str], ...] = ()          # (block, the design-page sections it implements)
     design_map: tuple[tuple[str, str, str], ...] = ()   # rows of generated/REPORT.md: section, source, generated
+    # (airframe, tick kind, most instructions): what a tick of that kind (TICK_KINDS) may take on the Cortex-M4F,
+    # worst over the PIL records; `make pil` fails where a tick takes more
+    tick_budget: tuple[tuple[str, str, int], ...] = ()
     source: str = ""                                    # where it was registered (set by the registry)
     built: tuple[DiscreteBlock, ...] = field(default=(), compare=False, repr=False)
 
@@ -106,6 +110,11 @@ def check(law: Law) -> Law:
                          f"letter; not {', '.join(sorted(RESERVED))})")
     if not law.blocks_of:
         raise ModelError(f"{where}: has no block (a law states one or more blocks)")
+    for entry in law.tick_budget:
+        if not (isinstance(entry, tuple) and len(entry) == 3 and isinstance(entry[0], str)
+                and entry[1] in TICK_KINDS and isinstance(entry[2], int) and entry[2] > 0):
+            raise ModelError(f"{where}: tick_budget entry {entry!r} is not (airframe, one of {', '.join(TICK_KINDS)}, "
+                             "a positive whole number of instructions)")
     blocks = tuple(f() for f in law.blocks_of)
     for b in blocks:
         if not isinstance(b, DiscreteBlock):

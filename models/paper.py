@@ -32,9 +32,11 @@ TDE = Law(
         ("4a refinements (switches: memory, lag model, accelerometer, filters, clamps, body-rate form)",
          "`models/fpid_tde.py`, `models/fntsm_tde.py`, `models/variants.py`",
          "switches folded at generation (listed per model below and in each header)"),
-        ("4a mixer priorities", "`models/mixer.py`", "inside `*_fntsm_tde_step`, `*_pid_att_step`"),
+        ("4a mixer priorities", "`models/allocation.py`", "inside `*_fntsm_tde_step`, `*_pid_att_step`"),
         ("5 rates: 400 Hz / 250 Hz on a 0.5 ms tick", "`models/controllers.py` (tick), `mbd/core/schedule.py`",
-         "`*_tick()` in `tde/tde*.c`, `pid/pid*.c`")))
+         "`*_tick()` in `tde/tde*.c`, `pid/pid*.c`")),
+    # the paper's quad costs no more on the target than before the allocation became general (issue 12's counts)
+    tick_budget=(("quad_x", "attitude", 2400), ("quad_x", "both", 3927)))
 
 PID = Law(
     "pid", "cascaded PID", (pid_position, pid_attitude), PARAMS / "gains_pid.toml",

@@ -98,6 +98,12 @@ def _categories(rep: dict, c: dict) -> list[str]:
           f"Per tick kind ({next(iter(c['records']))}): " + "; ".join(
         f"{kind} {v['ticks']} ticks, {v['min']}..{v['max']} instructions (median {v['median']:g})"
         for kind, v in k.items()), ""]
+    if c.get("tick_budget"):
+        worst = {kind: max(r["counts"]["per_kind"][kind]["max"] for r in c["records"].values() if not r.get("corrupted"))
+                 for kind in c["tick_budget"]}
+        L += [f"Tick budget of this law on {c['airframe']} (its registration; the flown records): " + "; ".join(
+            f"{kind} at most {most}, worst {worst[kind]} ({'met' if worst[kind] <= most else 'EXCEEDED'})"
+            for kind, most in c["tick_budget"].items()), ""]
     return L
 
 
@@ -160,6 +166,10 @@ def failures(rep: dict) -> list[str]:
             if "safe" in r and not all(v for k, v in r["safe"].items() if isinstance(v, bool)):
                 bad.append(f"{tag}: unsafe handling of corrupted inputs {r['safe']}")
             k = r["counts"]
+            for kind, most in ({} if r.get("corrupted") else c.get("tick_budget", {})).items():
+                if k["per_kind"][kind]["max"] > most:
+                    bad.append(f"{tag}: a {kind} tick takes {k['per_kind'][kind]['max']} instructions on "
+                               f"{c['airframe']}, more than the law's tick_budget of {most}")
             if k["attitude_step"]["share_of_400Hz_budget"] >= SHARE_LIMIT:
                 bad.append(f"{tag}: attitude step {_pct(k['attitude_step']['share_of_400Hz_budget'])} of its budget")
             if k["position_step"]["share_of_250Hz_budget"] >= SHARE_LIMIT:

@@ -50,6 +50,7 @@ from mbd.codegen.firmware.toolchain import QEMU, QEMU_ARGS, ToolMissing, compile
 from mbd.codegen.generate import committed
 from mbd.core import paths
 from mbd.core.fsutil import atomic_write_text
+from mbd.models import airframe
 from mbd.models.controllers import CONTROLLERS
 from mbd.sim.views import Columns, setpoint_euler
 
@@ -94,7 +95,7 @@ def session(out: Path | str | None = None, controllers=None, records=RECORDS, re
         log(f"pil: {ctrl.prefix}: built target and host programs in {time.perf_counter() - t0:.1f} s")
         crep = {"prefix": ctrl.prefix, "elf": paths.shown(elf),
                 "symbols": elf_symbols(elf), "attitude_loop": ctrl.attitude, "position_loop": ctrl.position,
-                "records": {}}
+                "airframe": airframe.current().name, "tick_budget": tick_budget(name), "records": {}}
         for rec in _records(ctrl, records):
             wd = out / name / rec.name
             tgt = run_target(elf, rec.inputs, wd, len(ctrl.outputs))
@@ -107,6 +108,12 @@ def session(out: Path | str | None = None, controllers=None, records=RECORDS, re
             log(f"pil: {ctrl.prefix} {rec.name}: {len(rec.inputs)} ticks in {tgt.wall_s:.2f} s of QEMU")
         rep["controllers"][name] = crep
     return {"report": rep, "data": data}
+
+
+def tick_budget(name: str) -> dict[str, int]:
+    """The law's most instructions per tick kind on the current airframe (its registration's tick_budget)."""
+    af = airframe.current().name
+    return {kind: n for a, kind, n in CONTROLLERS[name].tick_budget if a == af}
 
 
 def _header(b: dict, newlib, newlib_error) -> dict:
