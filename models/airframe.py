@@ -39,6 +39,7 @@ from mbd.core.inputfile import read_toml
 from mbd.core.params import Param, physical
 
 ENV = "MBD_AIRFRAME"
+SET_KEY = "airframe"              # --set airframe=NAME|FILE, --set airframe.rotor_<i>_<p>=VALUE (mbd.sim.values)
 DEFAULT = "quad_x"
 MAX_ROTORS = 12                   # PX4's actuator_motors has 12 outputs
 PRESETS_DIR = paths.package_dir("mbd.models") / "airframes"
@@ -187,6 +188,16 @@ def select(spec: str) -> Airframe:
     af = load(spec)
     os.environ[ENV] = spec if spec in presets() else af.source
     return af
+
+
+def check_choice(spec: str, where: str = "--set") -> None:
+    """``airframe=spec`` among a run's assignments: it must be the run's airframe, which is chosen before any
+    model is built (the command line applies ``--set airframe=...`` as ``--airframe``)."""
+    chosen, run = load(spec, f"{where} {SET_KEY}"), current()
+    if chosen.rotors != run.rotors or chosen.name != run.name:
+        raise ModelError(f"{where} {SET_KEY}={shown(spec)}: this run flies the airframe {run.name}; the airframe is "
+                         f"chosen before any model is built: --airframe {shown(spec)} (or --set {SET_KEY}=... on the "
+                         f"command line), mbd.use_airframe({shown(repr(spec))}) in Python")
 
 
 def n_motors() -> int:

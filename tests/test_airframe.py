@@ -179,6 +179,45 @@ def test_airframe_option_refuses_an_unknown_name_with_exit_2_and_one_line(tmp_pa
     assert not (tmp_path / "o").exists()
 
 
+def test_set_airframe_chooses_it_as_the_airframe_option_and_two_choices_are_refused(monkeypatch):
+    from mbd.app import cli
+    from mbd.core import paths
+    monkeypatch.setenv(airframe.ENV, "quad_x")          # restored when the test ends
+    try:
+        cli._airframe(["sil", "--set", "airframe=hexa_x", "--no-plots"])
+        assert airframe.n_motors() == 6
+        cli._airframe(["sil", "--set=airframe=octo_x"])
+        assert airframe.n_motors() == 8
+        cli._airframe(["sil", "--airframe", "hexa_x", "--set", "airframe=hexa_x"])     # the same twice: fine
+        assert airframe.n_motors() == 6
+        with pytest.raises(ModelError, match=r"--set airframe=hexa_x: the airframe is also chosen by --airframe quad_x"):
+            cli._airframe(["sil", "--airframe", "quad_x", "--set", "airframe=hexa_x"])
+    finally:
+        os.environ[airframe.ENV] = "quad_x"
+        paths.forget()
+
+
+def test_set_airframe_rotor_keys_set_truth_and_nominal_alike_and_a_side_of_its_own_wins():
+    from mbd.sim.values import controller_values
+    law = next(iter(airframe_laws()))
+    v = controller_values((law,), overrides={"airframe.rotor_2_km": "0.02", "airframe.rotor_3_px": "-0.1",
+                                            "truth.rotor_3_px": "-0.11"})[law]
+    assert v["truth.rotor_2_km"] == v["nominal.rotor_2_km"] == 0.02
+    assert (v["truth.rotor_3_px"], v["nominal.rotor_3_px"]) == (-0.11, -0.1)
+    with pytest.raises(ModelError, match=r"unknown key 'airframe.rotor_5_km'.*airframe.rotor_4_km"):
+        controller_values((law,), overrides={"airframe.rotor_5_km": "0.02"})       # the quad has four
+    with pytest.raises(ModelError, match=r"--set airframe.rotor_1_km: .* outside the allowed range -0.2"):
+        controller_values((law,), overrides={"airframe.rotor_1_km": "0.5"})
+    with pytest.raises(ModelError, match=r"airframe=hexa_x: this run flies the airframe quad_x.*--airframe hexa_x"):
+        controller_values((law,), overrides={"airframe": "hexa_x"})
+    assert controller_values((law,), overrides={"airframe": "quad_x"})[law] == controller_values((law,))[law]
+
+
+def airframe_laws():
+    from mbd.models.controllers import CONTROLLERS
+    return CONTROLLERS
+
+
 def test_the_airframe_sets_the_motor_count_of_the_laws_and_plant(monkeypatch):
     from mbd.core import paths
     from mbd.models.controllers import registry

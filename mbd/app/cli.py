@@ -62,10 +62,23 @@ def _project(argv) -> None:
 
 
 def _airframe(argv) -> None:
-    """``--airframe NAME|FILE``: the airframe of every model the command builds (after the project: a file
-    is read relative to it)."""
+    """``--airframe NAME|FILE`` (or ``--set airframe=NAME|FILE``): the airframe of every model the command
+    builds (after the project: a file is read relative to it); two different choices are refused."""
     from mbd.models import airframe
-    _early(argv, "--airframe", airframe.select)
+    specs: list[tuple[str, str]] = []
+    _early(argv, "--airframe", lambda v: specs.append(("--airframe", v)))
+    key = airframe.SET_KEY + "="
+    for i, a in enumerate(argv):
+        value = argv[i + 1] if a == "--set" and i + 1 < len(argv) else a[len("--set="):] if a.startswith("--set=") else ""
+        if value.strip().startswith(key):
+            specs.append((f"--set {key}", value.strip()[len(key):].strip()))
+    chosen = [(how, v, airframe.load(v, how)) for how, v in specs]
+    for how, v, af in chosen[1:]:
+        if (af.name, af.rotors) != (chosen[0][2].name, chosen[0][2].rotors):
+            raise ModelError(f"{how}{'' if how.endswith('=') else ' '}{shown(v)}: the airframe is also chosen by "
+                             f"{chosen[0][0]}{'' if chosen[0][0].endswith('=') else ' '}{shown(chosen[0][1])}; give one")
+    if chosen:
+        airframe.select(chosen[0][1])
 
 
 def main(argv=None) -> int:

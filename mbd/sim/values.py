@@ -6,6 +6,9 @@
   file; ``<block>.*`` from the controller's gains file, its switches at their defaults;
 - variant: the named variant's values (``refined`` / ``literal``: the section 4a switches);
 - ``--set``: the run's assignments by qualified key (a campaign's ``[set]`` is its ``--set``);
+  ``airframe.<p>`` (a rotor's geometry, ``rotor_<i>_px/py/pz/km``) sets the airframe itself, ``truth.<p>``
+  and ``nominal.<p>`` alike (a ``truth.`` or ``nominal.`` key of its own wins); ``airframe`` names the
+  airframe of the run, chosen before any model is built (the command line reads it with ``--airframe``);
 - scenario: its ``plant_overrides`` (``truth.*`` only: what the controllers believe is not a scenario's);
 - campaign draw: the drawn ``truth.*`` / ``nominal.*`` values; a relative one is a factor on the
   value the layers below give.
@@ -20,6 +23,7 @@ from typing import Collection, Iterable, Mapping
 
 from mbd.core.errors import ModelError, unknown_key
 from mbd.core.paramset import NOMINAL, TRUTH, ParamSpace
+from mbd.models import airframe
 from mbd.models.controllers import CONTROLLERS
 from mbd.models.parameters import default_values, load_nominal, load_vehicle, space
 from mbd.models.vehicle import nominal_params, vehicle_params
@@ -37,7 +41,7 @@ def apply_overrides(values: dict[str, dict[str, float]], assignments: Mapping[st
     """Apply ``key=value`` text to the values of each controller that has the key (truth.* and
     nominal.* go to all); a key no controller has is an error naming the nearest known keys."""
     spaces = {c: space(c) for c in values}
-    for key, text in assignments.items():
+    for key, text in _airframe_expanded(assignments, where).items():
         takers = [c for c, sp in spaces.items() if key in sp.table]
         if not takers:
             for sp in spaces.values():
@@ -46,6 +50,25 @@ def apply_overrides(values: dict[str, dict[str, float]], assignments: Mapping[st
             raise unknown_key(where, key, {k for sp in spaces.values() for k in sp.table})
         for c in takers:
             values[c][key] = spaces[c].parse(key, text, where)
+
+
+def _airframe_expanded(assignments: Mapping[str, str], where: str) -> dict[str, str]:
+    """``assignments`` with ``airframe.<p>`` as ``truth.<p>`` and ``nominal.<p>`` (under the keys given
+    for either of them) and ``airframe`` checked against the run's airframe."""
+    out: dict[str, str] = {}
+    prefix = airframe.SET_KEY + "."
+    allowed = {prefix + p.name: p for p in airframe.rotor_params(airframe.n_motors())}
+    for key, text in assignments.items():
+        if key == airframe.SET_KEY:
+            airframe.check_choice(str(text), where)
+        elif key.startswith(prefix):
+            if key not in allowed:
+                raise unknown_key(where, key, allowed)
+            allowed[key].parse(text, f"{where} {key}")        # named as given
+            for side in (TRUTH, NOMINAL):
+                out[f"{side}.{key[len(prefix):]}"] = text
+    out.update((k, v) for k, v in assignments.items() if k != airframe.SET_KEY and not k.startswith(prefix))
+    return out
 
 
 def controller_values(controllers: Iterable[str], variant: str = "refined", nominal_file=None,

@@ -41,7 +41,8 @@ def add(sub):
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="set one parameter by its qualified key: a controller's gain, limit or switch "
                         "(fpid_tde.m_bar=0.4, fntsm_tde.att_form=euler_vector), the truth plant's value "
-                        "(truth.tau_motor=0.05) or the controllers' nominal model (nominal.m=0.8); "
+                        "(truth.tau_motor=0.05), the controllers' nominal model (nominal.m=0.8) or the airframe "
+                        "(airframe=hexa_x as --airframe; airframe.rotor_2_km=0.02: truth and nominal alike); "
                         "a switch changes the compiled model (compiled once, cached)")
     p.add_argument("--nominal", default=None, metavar="FILE",
                    help="nominal-model parameter file (keys g, m, l, Jxx, Jyy, Jzz, F_max, tau_motor, rotor_<i>_px/py/pz/km; "
