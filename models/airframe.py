@@ -13,6 +13,8 @@ PX4 vehicle's parameters copy over unchanged::
     pz = 0.0
     km = -0.016                        # moment ratio [m]: yaw torque per newton; > 0 spins CCW seen from above
     axis = [0.0, 0.0, -1.0]            # optional: thrust axis, FRD (only the vertical one is modelled)
+    f_max_scale = 1.0                  # optional: its thrust limit, a share of the vehicle's F_max (the largest motor's)
+    tau_scale = 1.0                    # optional: its time constant, a multiple of the vehicle's tau_motor
 
 The motor count is structure (signals, states, generated C); the geometry is parameters: the truth
 plant reads ``truth.rotor_<i>_px ...`` and the laws ``nominal.rotor_<i>_px ...`` (both from the
@@ -47,8 +49,10 @@ VEHICLE_FILE = paths.package_dir("mbd.models") / "params" / "vehicle.toml"     #
 VERTICAL = (0.0, 0.0, -1.0)       # FRD: thrust up
 KEYS = {"name": "a name (letters, digits, _)", "doc": "a one-line description",
         "px4_order": "a list of every motor number once, in PX4's output order", "rotor": "[[rotor]] tables"}
-ROTOR_KEYS = {"px": "m", "py": "m", "pz": "m", "km": "m", "axis": "[x, y, z]"}
+ROTOR_KEYS = {"px": "m", "py": "m", "pz": "m", "km": "m", "axis": "[x, y, z]", "f_max_scale": "1", "tau_scale": "1"}
 POS_MAX_M, KM_MAX_M = 5.0, 0.2
+F_MAX_SCALE = (0.1, 1.0)          # a motor's limit: at most the vehicle's F_max, which every [0, F_max] check reads
+TAU_SCALE = (0.2, 5.0)
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,31}$")
 
 
@@ -58,6 +62,8 @@ class Rotor:
     py: float
     pz: float
     km: float            # moment ratio [m], PX4's sign (> 0: CCW seen from above)
+    f_max_scale: float = 1.0     # its thrust limit / the vehicle's F_max
+    tau_scale: float = 1.0       # its time constant / the vehicle's tau_motor
 
 
 @dataclass(frozen=True)
@@ -73,10 +79,11 @@ class Airframe:
         return len(self.rotors)
 
     def values(self) -> dict[str, float]:
-        """The geometry as parameter values by plain name (``rotor_1_px`` ...)."""
+        """The rotors as parameter values by plain name (``rotor_1_px`` ...)."""
         out = {}
         for i, r in enumerate(self.rotors, 1):
-            out.update({f"rotor_{i}_px": r.px, f"rotor_{i}_py": r.py, f"rotor_{i}_pz": r.pz, f"rotor_{i}_km": r.km})
+            out.update({f"rotor_{i}_px": r.px, f"rotor_{i}_py": r.py, f"rotor_{i}_pz": r.pz, f"rotor_{i}_km": r.km,
+                        f"rotor_{i}_f_max_scale": r.f_max_scale, f"rotor_{i}_tau_scale": r.tau_scale})
         return out
 
 
@@ -109,7 +116,8 @@ def parse(data: dict, source: str) -> Airframe:
                 raise ModelError(f"{where}: unknown key '{shown(k)}' (allowed: {', '.join(ROTOR_KEYS)})")
         for k in ("px", "py", "km"):
             if k not in r:
-                raise ModelError(f"{where}: {k} missing (allowed keys: {', '.join(ROTOR_KEYS)}; pz and axis optional)")
+                raise ModelError(f"{where}: {k} missing (allowed keys: {', '.join(ROTOR_KEYS)}; pz, axis, f_max_scale "
+                                 f"and tau_scale optional)")
         axis = r.get("axis", list(VERTICAL))
         if not isinstance(axis, list) or [float(a) if isinstance(a, (int, float)) and not isinstance(a, bool)
                                           else None for a in axis] != list(VERTICAL):
@@ -118,7 +126,9 @@ def parse(data: dict, source: str) -> Airframe:
         rotors.append(Rotor(_num(r["px"], f"{where}: px", -POS_MAX_M, POS_MAX_M),
                             _num(r["py"], f"{where}: py", -POS_MAX_M, POS_MAX_M),
                             _num(r.get("pz", 0.0), f"{where}: pz", -POS_MAX_M, POS_MAX_M),
-                            _num(r["km"], f"{where}: km", -KM_MAX_M, KM_MAX_M)))
+                            _num(r["km"], f"{where}: km", -KM_MAX_M, KM_MAX_M),
+                            _num(r.get("f_max_scale", 1.0), f"{where}: f_max_scale", *F_MAX_SCALE),
+                            _num(r.get("tau_scale", 1.0), f"{where}: tau_scale", *TAU_SCALE)))
     n = len(rotors)
     order = data.get("px4_order", list(range(1, n + 1)))
     if not isinstance(order, list) or sorted(o for o in order if isinstance(o, int) and not isinstance(o, bool)) \
@@ -212,8 +222,22 @@ def rotor_params(n: int) -> tuple[Param, ...]:
                 physical(f"rotor_{i}_py", "m", -POS_MAX_M, POS_MAX_M, f"rotor {i}: position right (PX4 CA_ROTOR_PY)"),
                 physical(f"rotor_{i}_pz", "m", -POS_MAX_M, POS_MAX_M, f"rotor {i}: position down (PX4 CA_ROTOR_PZ)"),
                 physical(f"rotor_{i}_km", "m", -KM_MAX_M, KM_MAX_M,
-                         f"rotor {i}: moment ratio, yaw torque per newton (PX4 CA_ROTOR_KM; > 0: spins CCW)")]
+                         f"rotor {i}: moment ratio, yaw torque per newton (PX4 CA_ROTOR_KM; > 0: spins CCW)"),
+                physical(f"rotor_{i}_f_max_scale", "1", *F_MAX_SCALE,
+                         f"rotor {i}: its thrust limit as a share of F_max (the largest motor's)"),
+                physical(f"rotor_{i}_tau_scale", "1", *TAU_SCALE,
+                         f"rotor {i}: its time constant as a multiple of tau_motor")]
     return tuple(out)
+
+
+def motor_limits(P, n: int):
+    """Each motor's thrust limit [N]: ``F_max`` times its ``rotor_<i>_f_max_scale`` (``P``: a Symbols with both)."""
+    return ca.vertcat(*[P["F_max"] * P[f"rotor_{i}_f_max_scale"] for i in range(1, n + 1)])
+
+
+def motor_time_constants(P, n: int):
+    """Each motor's time constant [s]: ``tau_motor`` times its ``rotor_<i>_tau_scale``."""
+    return ca.vertcat(*[P["tau_motor"] * P[f"rotor_{i}_tau_scale"] for i in range(1, n + 1)])
 
 
 def effectiveness(P, n: int):

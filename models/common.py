@@ -106,10 +106,10 @@ def motor_health():
 def allocate_nominal(T, tau, P, U, mode):
     """The allocation of a law's motor block on its nominal geometry, told which motors are lost (``U`` has
     :func:`motor_health`); returns motor thrusts, achievable torques, saturation flag."""
-    from mbd.models.airframe import current, effectiveness_of
+    from mbd.models.airframe import current, effectiveness_of, motor_limits
     from mbd.models.allocation import allocate, keeps_yaw
     ok = U.v(*[s.name for s in motor_health()])
-    return allocate(T, tau, nominal_effectiveness(P), P["F_max"], mode, ok=ok,
+    return allocate(T, tau, nominal_effectiveness(P), motor_limits(P, n_motors()), mode, ok=ok,
                     yaw_kept=keeps_yaw(effectiveness_of(current())))
 
 

@@ -57,7 +57,7 @@ from mbd.models.math3d import (
     sig_pow,
     wrap_angle,
 )
-from mbd.models.airframe import n_motors
+from mbd.models.airframe import motor_time_constants, n_motors
 from mbd.models.allocation import MIXERS
 from mbd.models.vehicle import motor_torques
 
@@ -131,7 +131,7 @@ def motor_memory_next(X, P, L, first, F_now):
     n = F_now.shape[0]
     Fc = X.v(*[f"Fc_prev_{i}" for i in range(1, n + 1)])
     Fl = X.v(*[f"F_lag_{i}" for i in range(1, n + 1)])
-    lag_end, _ = lag_response(Fc, Fl, L, P["tau_motor"])
+    lag_end, _ = lag_response(Fc, Fl, L, motor_time_constants(P, n))
     F_lag_next = ca.if_else(first, F_now, lag_end)
     vals = {f"Fc_prev_{i + 1}": F_now[i] for i in range(n)}
     vals.update({f"F_lag_{i + 1}": F_lag_next[i] for i in range(n)})
@@ -184,7 +184,7 @@ def fntsm_tde_attitude() -> DiscreteBlock:
     # so the estimate uses the stored states (not the output of this step)
     Fc = X.v(*[f"Fc_prev_{i}" for i in range(1, n + 1)])
     Fl = X.v(*[f"F_lag_{i}" for i in range(1, n + 1)])
-    _, lag_mean = lag_response(Fc, Fl, L, P["tau_motor"])
+    _, lag_mean = lag_response(Fc, Fl, L, motor_time_constants(P, n))
     F_seen = ca.if_else(P["lag_model"] == 1, lag_mean, Fc)
     B = nominal_effectiveness(P)
     tau_mem = motor_torques(F_seen, B)

@@ -16,7 +16,7 @@ import casadi as ca
 
 from mbd.core.blocks import ContinuousBlock, Signal, Symbols, pack, vec3
 from mbd.core.params import physical
-from mbd.models.airframe import effectiveness, n_motors, rotor_params
+from mbd.models.airframe import effectiveness, motor_limits, motor_time_constants, n_motors, rotor_params
 from mbd.models.math3d import (
     clamp,
     euler_rate_matrix,
@@ -153,11 +153,13 @@ def _actuators(P, U, F_state):
     """Motor lag toward the saturated command of a running motor (a stopped one: its stuck share of F_max)
     times the motor's thrust scale; returns dF/dt."""
     Fdot = []
-    for i in range(F_state.shape[0]):
+    n = F_state.shape[0]
+    F_lim, tau = motor_limits(P, n), motor_time_constants(P, n)      # each motor's own (the airframe's scales)
+    for i in range(n):
         on = U[f"motor_on_{i + 1}"]
-        held = (1 - on) * U[f"motor_stuck_{i + 1}"] * P["F_max"]       # exactly 0 while the motor runs
-        target = (clamp(U[f"cmd_F_{i + 1}"], 0, P["F_max"]) * on + held) * P[f"thrust_scale_{i + 1}"]
-        Fdot.append((target - F_state[i]) / P["tau_motor"])
+        held = (1 - on) * U[f"motor_stuck_{i + 1}"] * F_lim[i]         # exactly 0 while the motor runs
+        target = (clamp(U[f"cmd_F_{i + 1}"], 0, F_lim[i]) * on + held) * P[f"thrust_scale_{i + 1}"]
+        Fdot.append((target - F_state[i]) / tau[i])
     return ca.vertcat(*Fdot)
 
 

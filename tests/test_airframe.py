@@ -159,6 +159,8 @@ def test_roll_and_pitch_come_before_thrust_and_yaw(d):
     ('name = "x"\npx4_order = [1, 1, 2, 3]\n' + "".join(
         f"[[rotor]]\npx = {x}\npy = {y}\nkm = {k}\n" for x, y, k in ((1, 1, .01), (-1, -1, .01), (1, -1, -.01), (-1, 1, -.01))),
      "px4_order"),
+    ('name = "x"\n[[rotor]]\npx = 0.1\npy = 0.1\nkm = 0.01\nf_max_scale = 1.2\n', "rotor 1: f_max_scale = 1.2; allowed: a number in [0.1, 1]"),
+    ('name = "x"\n[[rotor]]\npx = 0.1\npy = 0.1\nkm = 0.01\ntau_scale = 0\n', "rotor 1: tau_scale = 0"),
 ])
 def test_a_bad_airframe_file_is_one_line_naming_it(tmp_path, text, says):
     f = tmp_path / "frame.toml"
@@ -167,6 +169,56 @@ def test_a_bad_airframe_file_is_one_line_naming_it(tmp_path, text, says):
         airframe.load(str(f))
     msg = str(err.value)
     assert "\n" not in msg and str(f) in msg and says in msg
+
+
+QUAD_X_FILE = airframe.PRESETS_DIR / "quad_x.toml"
+
+
+def _quad_with(tmp_path, motor: int, **scales) -> str:
+    """The quad X preset with ``scales`` (f_max_scale, tau_scale) added to one motor's [[rotor]] table."""
+    text = QUAD_X_FILE.read_text().replace('name = "quad_x"', 'name = "quad_x_mixed"')
+    parts = text.split("[[rotor]]")
+    parts[motor] = parts[motor].rstrip("\n") + "\n" + "".join(f"{k} = {v}\n" for k, v in scales.items()) + "\n"
+    f = tmp_path / "mixed.toml"
+    f.write_text("[[rotor]]".join(parts))
+    return str(f)
+
+
+def test_per_rotor_limit_and_time_constant_come_from_the_airframe_file(tmp_path):
+    af = airframe.load(_quad_with(tmp_path, 2, f_max_scale=0.6, tau_scale=2.0))
+    assert [(r.f_max_scale, r.tau_scale) for r in af.rotors] == [(1.0, 1.0), (0.6, 2.0), (1.0, 1.0), (1.0, 1.0)]
+    v = af.values()
+    assert (v["rotor_2_f_max_scale"], v["rotor_2_tau_scale"], v["rotor_1_tau_scale"]) == (0.6, 2.0, 1.0)
+
+
+def test_the_truth_plant_saturates_and_lags_each_motor_at_its_own_limit_and_time_constant():
+    from mbd.models.vehicle import _actuators
+    n = 4
+    P = {"F_max": 6.0, "tau_motor": 0.05, **{f"thrust_scale_{i}": 1.0 for i in range(1, n + 1)},
+         **{f"rotor_{i}_f_max_scale": s for i, s in zip(range(1, n + 1), (1.0, 0.5, 1.0, 1.0))},
+         **{f"rotor_{i}_tau_scale": s for i, s in zip(range(1, n + 1), (1.0, 1.0, 3.0, 1.0))}}
+    U = {**{f"motor_on_{i}": 1.0 for i in range(1, n + 1)}, **{f"motor_stuck_{i}": 0.0 for i in range(1, n + 1)},
+         **{f"cmd_F_{i}": 10.0 for i in range(1, n + 1)}}                 # every command above every limit
+    Fdot = np.array(ca.evalf(_actuators(P, U, ca.DM.zeros(n)))).ravel()
+    # from rest: dF/dt = limit / time constant
+    np.testing.assert_array_equal(Fdot, [6.0 / 0.05, 3.0 / 0.05, 6.0 / (0.05 * 3.0), 6.0 / 0.05])
+
+
+def test_the_allocation_keeps_each_motor_within_its_own_limit_in_flight(monkeypatch, tmp_path):
+    import mbd
+    from mbd.core import paths
+    monkeypatch.setenv(airframe.ENV, _quad_with(tmp_path, 2, f_max_scale=0.6))
+    try:
+        law = next(iter(airframe_laws()))
+        f = mbd.fly("crash_recovery", law)
+        F_max = f.values["nominal.F_max"]
+        assert f.values["nominal.rotor_2_f_max_scale"] == f.values["truth.rotor_2_f_max_scale"] == 0.6
+        cmd = {i: f[f"cmd_F_{i}"] for i in range(1, 5)}
+        assert cmd[2].max() <= 0.6 * F_max                       # its own limit holds ...
+        assert max(cmd[i].max() for i in (1, 3, 4)) > 0.6 * F_max  # ... where the others go beyond it
+    finally:
+        monkeypatch.delenv(airframe.ENV)
+        paths.forget()
 
 
 def test_airframe_option_refuses_an_unknown_name_with_exit_2_and_one_line(tmp_path):

@@ -43,7 +43,8 @@ def test_every_block_parameter_is_typed_and_model_values_come_from_the_nominal_m
     assert kinds["nominal.F_max"] == "physical"
     assert set(sp.model_refs) == {"fpid_tde.g", "fpid_tde.m", "fpid_tde.F_max", "fpid_tde.tau_motor",
                                   "fntsm_tde.l", "fntsm_tde.F_max", "fntsm_tde.tau_motor"} | {
-        f"fntsm_tde.rotor_{i}_{c}" for i in range(1, 5) for c in ("px", "py", "pz", "km")}   # the nominal geometry
+        f"fntsm_tde.rotor_{i}_{c}" for i in range(1, 5)
+        for c in ("px", "py", "pz", "km", "f_max_scale", "tau_scale")}   # the nominal rotors
     assert sp.nominal_key("fntsm_tde.rotor_1_km") == "nominal.rotor_1_km"
     with pytest.raises(ModelError, match="set nominal.F_max instead"):
         sp.param("fntsm_tde.F_max", "--set")

@@ -1118,154 +1118,171 @@ void indi_f32_indi_derive(const indi_f32_indi_params_t* p, indi_f32_real* d)
     const float t725 = (p->rotor_4_km*t473);
     const float t726 = (t724-t725);
     d[59] = t726;
-    const float t727 = fabsf(t227);
-    const float t728 = fabsf(t500);
-    const float t729 = (t727>t728 ? t727 : t728);
-    const float t730 = fabsf(t612);
-    const float t731 = (t729>t730 ? t729 : t730);
-    const float t732 = fabsf(t672);
+    const float t727 = (p->F_max*p->rotor_1_f_max_scale);
+    d[60] = t727;
+    const float t728 = (p->F_max*p->rotor_2_f_max_scale);
+    d[61] = t728;
+    const float t729 = (p->F_max*p->rotor_3_f_max_scale);
+    d[62] = t729;
+    const float t730 = (p->F_max*p->rotor_4_f_max_scale);
+    d[63] = t730;
+    const float t731 = fabsf(t227);
+    const float t732 = fabsf(t500);
     const float t733 = (t731>t732 ? t731 : t732);
-    const float t734 = (0.2f*t733);
-    const float t735 = (t734<=t727);
-    const float t736 = (0.0f<t727);
-    const float t737 = (t735&&t736);
-    const float t741 = (t737 ? t227+0.0f : 1.0f);
-    const float t742 = (1.0f/t741);
-    d[60] = t742;
-    d[61] = t737;
-    const float t743 = (t734<=t728);
-    const float t744 = (0.0f<t728);
-    const float t745 = (t743&&t744);
-    const float t749 = (t745 ? t500+0.0f : 1.0f);
-    const float t750 = (1.0f/t749);
-    d[62] = t750;
-    d[63] = t745;
-    const float t751 = (t734<=t730);
-    const float t752 = (0.0f<t730);
-    const float t753 = (t751&&t752);
-    const float t757 = (t753 ? t612+0.0f : 1.0f);
-    const float t758 = (1.0f/t757);
-    d[64] = t758;
-    d[65] = t753;
-    const float t759 = (t734<=t732);
-    const float t760 = (0.0f<t732);
-    const float t761 = (t759&&t760);
-    const float t765 = (t761 ? t672+0.0f : 1.0f);
-    const float t766 = (1.0f/t765);
-    d[66] = t766;
-    d[67] = t761;
-    const float t767 = fabsf(t331);
-    const float t768 = fabsf(t547);
-    const float t769 = (t767>t768 ? t767 : t768);
-    const float t770 = fabsf(t630);
-    const float t771 = (t769>t770 ? t769 : t770);
-    const float t772 = fabsf(t690);
+    const float t734 = fabsf(t612);
+    const float t735 = (t733>t734 ? t733 : t734);
+    const float t736 = fabsf(t672);
+    const float t737 = (t735>t736 ? t735 : t736);
+    const float t738 = (0.2f*t737);
+    const float t739 = (t738<=t731);
+    const float t740 = (0.0f<t731);
+    const float t741 = (t739&&t740);
+    const float t745 = (t741 ? t227+0.0f : 1.0f);
+    const float t746 = (1.0f/t745);
+    d[64] = t746;
+    d[65] = t741;
+    const float t747 = (t738<=t732);
+    const float t748 = (0.0f<t732);
+    const float t749 = (t747&&t748);
+    const float t753 = (t749 ? t500+0.0f : 1.0f);
+    const float t754 = (1.0f/t753);
+    d[66] = t754;
+    d[67] = t749;
+    const float t755 = (t738<=t734);
+    const float t756 = (0.0f<t734);
+    const float t757 = (t755&&t756);
+    const float t761 = (t757 ? t612+0.0f : 1.0f);
+    const float t762 = (1.0f/t761);
+    d[68] = t762;
+    d[69] = t757;
+    const float t763 = (t738<=t736);
+    const float t764 = (0.0f<t736);
+    const float t765 = (t763&&t764);
+    const float t769 = (t765 ? t672+0.0f : 1.0f);
+    const float t770 = (1.0f/t769);
+    d[70] = t770;
+    d[71] = t765;
+    const float t771 = fabsf(t331);
+    const float t772 = fabsf(t547);
     const float t773 = (t771>t772 ? t771 : t772);
-    const float t774 = (0.2f*t773);
-    const float t775 = (t774<=t767);
-    const float t776 = (0.0f<t767);
-    const float t777 = (t775&&t776);
-    const float t781 = (t777 ? t331+0.0f : 1.0f);
-    const float t782 = (1.0f/t781);
-    d[68] = t782;
-    d[69] = t777;
-    const float t783 = (t774<=t768);
-    const float t784 = (0.0f<t768);
-    const float t785 = (t783&&t784);
-    const float t789 = (t785 ? t547+0.0f : 1.0f);
-    const float t790 = (1.0f/t789);
-    d[70] = t790;
-    d[71] = t785;
-    const float t791 = (t774<=t770);
-    const float t792 = (0.0f<t770);
-    const float t793 = (t791&&t792);
-    const float t797 = (t793 ? t630+0.0f : 1.0f);
-    const float t798 = (1.0f/t797);
-    d[72] = t798;
-    d[73] = t793;
-    const float t799 = (t774<=t772);
-    const float t800 = (0.0f<t772);
-    const float t801 = (t799&&t800);
-    const float t805 = (t801 ? t690+0.0f : 1.0f);
-    const float t806 = (1.0f/t805);
-    d[74] = t806;
-    d[75] = t801;
-    const float t807 = fabsf(t422);
-    const float t808 = fabsf(t576);
-    const float t809 = (t807>t808 ? t807 : t808);
-    const float t810 = fabsf(t648);
-    const float t811 = (t809>t810 ? t809 : t810);
-    const float t812 = fabsf(t708);
+    const float t774 = fabsf(t630);
+    const float t775 = (t773>t774 ? t773 : t774);
+    const float t776 = fabsf(t690);
+    const float t777 = (t775>t776 ? t775 : t776);
+    const float t778 = (0.2f*t777);
+    const float t779 = (t778<=t771);
+    const float t780 = (0.0f<t771);
+    const float t781 = (t779&&t780);
+    const float t785 = (t781 ? t331+0.0f : 1.0f);
+    const float t786 = (1.0f/t785);
+    d[72] = t786;
+    d[73] = t781;
+    const float t787 = (t778<=t772);
+    const float t788 = (0.0f<t772);
+    const float t789 = (t787&&t788);
+    const float t793 = (t789 ? t547+0.0f : 1.0f);
+    const float t794 = (1.0f/t793);
+    d[74] = t794;
+    d[75] = t789;
+    const float t795 = (t778<=t774);
+    const float t796 = (0.0f<t774);
+    const float t797 = (t795&&t796);
+    const float t801 = (t797 ? t630+0.0f : 1.0f);
+    const float t802 = (1.0f/t801);
+    d[76] = t802;
+    d[77] = t797;
+    const float t803 = (t778<=t776);
+    const float t804 = (0.0f<t776);
+    const float t805 = (t803&&t804);
+    const float t809 = (t805 ? t690+0.0f : 1.0f);
+    const float t810 = (1.0f/t809);
+    d[78] = t810;
+    d[79] = t805;
+    const float t811 = fabsf(t422);
+    const float t812 = fabsf(t576);
     const float t813 = (t811>t812 ? t811 : t812);
-    const float t814 = (0.2f*t813);
-    const float t815 = (t814<=t807);
-    const float t816 = (0.0f<t807);
-    const float t817 = (t815&&t816);
-    const float t821 = (t817 ? t422+0.0f : 1.0f);
-    const float t822 = (1.0f/t821);
-    d[76] = t822;
-    d[77] = t817;
-    const float t823 = (t814<=t808);
-    const float t824 = (0.0f<t808);
-    const float t825 = (t823&&t824);
-    const float t829 = (t825 ? t576+0.0f : 1.0f);
-    const float t830 = (1.0f/t829);
-    d[78] = t830;
-    d[79] = t825;
-    const float t831 = (t814<=t810);
-    const float t832 = (0.0f<t810);
-    const float t833 = (t831&&t832);
-    const float t837 = (t833 ? t648+0.0f : 1.0f);
-    const float t838 = (1.0f/t837);
-    d[80] = t838;
-    d[81] = t833;
-    const float t839 = (t814<=t812);
-    const float t840 = (0.0f<t812);
-    const float t841 = (t839&&t840);
-    const float t845 = (t841 ? t708+0.0f : 1.0f);
-    const float t846 = (1.0f/t845);
-    d[82] = t846;
-    d[83] = t841;
-    const float t847 = (0.15f*p->F_max);
-    const float t848 = (p->F_max+t847);
-    d[84] = t848;
-    const float t849 = fabsf(t494);
-    const float t850 = fabsf(t606);
-    const float t851 = (t849>t850 ? t849 : t850);
-    const float t852 = fabsf(t666);
-    const float t853 = (t851>t852 ? t851 : t852);
-    const float t854 = fabsf(t726);
-    const float t855 = (t853>t854 ? t853 : t854);
-    const float t856 = (0.2f*t855);
-    const float t857 = (t856<=t849);
-    const float t858 = (0.0f<t849);
-    const float t859 = (t857&&t858);
-    const float t863 = (t859 ? t494+0.0f : 1.0f);
-    const float t864 = (1.0f/t863);
-    d[85] = t864;
-    d[86] = t859;
-    const float t865 = (t856<=t850);
-    const float t866 = (0.0f<t850);
-    const float t867 = (t865&&t866);
-    const float t871 = (t867 ? t606+0.0f : 1.0f);
-    const float t872 = (1.0f/t871);
-    d[87] = t872;
-    d[88] = t867;
-    const float t873 = (t856<=t852);
-    const float t874 = (0.0f<t852);
-    const float t875 = (t873&&t874);
-    const float t879 = (t875 ? t666+0.0f : 1.0f);
-    const float t880 = (1.0f/t879);
-    d[89] = t880;
-    d[90] = t875;
-    const float t881 = (t856<=t854);
-    const float t882 = (0.0f<t854);
-    const float t883 = (t881&&t882);
-    const float t887 = (t883 ? t726+0.0f : 1.0f);
-    const float t888 = (1.0f/t887);
-    d[91] = t888;
-    d[92] = t883;
-    d[93] = t379;
+    const float t814 = fabsf(t648);
+    const float t815 = (t813>t814 ? t813 : t814);
+    const float t816 = fabsf(t708);
+    const float t817 = (t815>t816 ? t815 : t816);
+    const float t818 = (0.2f*t817);
+    const float t819 = (t818<=t811);
+    const float t820 = (0.0f<t811);
+    const float t821 = (t819&&t820);
+    const float t825 = (t821 ? t422+0.0f : 1.0f);
+    const float t826 = (1.0f/t825);
+    d[80] = t826;
+    d[81] = t821;
+    const float t827 = (t818<=t812);
+    const float t828 = (0.0f<t812);
+    const float t829 = (t827&&t828);
+    const float t833 = (t829 ? t576+0.0f : 1.0f);
+    const float t834 = (1.0f/t833);
+    d[82] = t834;
+    d[83] = t829;
+    const float t835 = (t818<=t814);
+    const float t836 = (0.0f<t814);
+    const float t837 = (t835&&t836);
+    const float t841 = (t837 ? t648+0.0f : 1.0f);
+    const float t842 = (1.0f/t841);
+    d[84] = t842;
+    d[85] = t837;
+    const float t843 = (t818<=t816);
+    const float t844 = (0.0f<t816);
+    const float t845 = (t843&&t844);
+    const float t849 = (t845 ? t708+0.0f : 1.0f);
+    const float t850 = (1.0f/t849);
+    d[86] = t850;
+    d[87] = t845;
+    const float t851 = (0.15f*t727);
+    const float t852 = (t727+t851);
+    d[88] = t852;
+    const float t853 = (0.15f*t728);
+    const float t854 = (t728+t853);
+    d[89] = t854;
+    const float t855 = (0.15f*t729);
+    const float t856 = (t729+t855);
+    d[90] = t856;
+    const float t857 = (0.15f*t730);
+    const float t858 = (t730+t857);
+    d[91] = t858;
+    const float t859 = fabsf(t494);
+    const float t860 = fabsf(t606);
+    const float t861 = (t859>t860 ? t859 : t860);
+    const float t862 = fabsf(t666);
+    const float t863 = (t861>t862 ? t861 : t862);
+    const float t864 = fabsf(t726);
+    const float t865 = (t863>t864 ? t863 : t864);
+    const float t866 = (0.2f*t865);
+    const float t867 = (t866<=t859);
+    const float t868 = (0.0f<t859);
+    const float t869 = (t867&&t868);
+    const float t873 = (t869 ? t494+0.0f : 1.0f);
+    const float t874 = (1.0f/t873);
+    d[92] = t874;
+    d[93] = t869;
+    const float t875 = (t866<=t860);
+    const float t876 = (0.0f<t860);
+    const float t877 = (t875&&t876);
+    const float t881 = (t877 ? t606+0.0f : 1.0f);
+    const float t882 = (1.0f/t881);
+    d[94] = t882;
+    d[95] = t877;
+    const float t883 = (t866<=t862);
+    const float t884 = (0.0f<t862);
+    const float t885 = (t883&&t884);
+    const float t889 = (t885 ? t666+0.0f : 1.0f);
+    const float t890 = (1.0f/t889);
+    d[96] = t890;
+    d[97] = t885;
+    const float t891 = (t866<=t864);
+    const float t892 = (0.0f<t864);
+    const float t893 = (t891&&t892);
+    const float t897 = (t893 ? t726+0.0f : 1.0f);
+    const float t898 = (1.0f/t897);
+    d[98] = t898;
+    d[99] = t893;
+    d[100] = t379;
 }
 
 void indi_f32_indi_compute(const indi_f32_indi_state_t* x, const indi_f32_inputs_t* in,
@@ -1774,15 +1791,15 @@ void indi_f32_indi_compute(const indi_f32_indi_state_t* x, const indi_f32_inputs
         const float t521 = (t518+t520);
         const float t522 = (t489<t521 ? t489 : t521);
         const float t523 = (0.0f<=t522);
-        const float t524 = (p->F_max*t9);
+        const float t524 = (d[60]*t9);
         const float t525 = (t524-t422);
-        const float t526 = (p->F_max*t11);
+        const float t526 = (d[61]*t11);
         const float t527 = (t526-t455);
         const float t528 = (t525<t527 ? t525 : t527);
-        const float t529 = (p->F_max*t13);
+        const float t529 = (d[62]*t13);
         const float t530 = (t529-t488);
         const float t531 = (t528<t530 ? t528 : t530);
-        const float t532 = (p->F_max*t15);
+        const float t532 = (d[63]*t15);
         const float t533 = (t532-t521);
         const float t534 = (t531<t533 ? t531 : t533);
         const float t535 = (0.0f<=t534);
@@ -2515,12 +2532,12 @@ void indi_f32_indi_compute(const indi_f32_indi_state_t* x, const indi_f32_inputs
         const float t1136 = (t1135+t519);
         const float t1137 = (t1130<t1136 ? t1130 : t1136);
         const float t1138 = (0.0f<=t1137);
-        const float t1139 = (p->F_max-t1116);
-        const float t1140 = (p->F_max-t1122);
+        const float t1139 = (d[60]-t1116);
+        const float t1140 = (d[61]-t1122);
         const float t1141 = (t1139<t1140 ? t1139 : t1140);
-        const float t1142 = (p->F_max-t1129);
+        const float t1142 = (d[62]-t1129);
         const float t1143 = (t1141<t1142 ? t1141 : t1142);
-        const float t1144 = (p->F_max-t1136);
+        const float t1144 = (d[63]-t1136);
         const float t1145 = (t1143<t1144 ? t1143 : t1144);
         const float t1146 = (0.0f<=t1145);
         const float t1147 = (t1138&&t1146);
@@ -2531,61 +2548,61 @@ void indi_f32_indi_compute(const indi_f32_indi_state_t* x, const indi_f32_inputs
         float t1752 = 0.0f;
         if ((!t1147)) {
             const float t1150 = (t1115<0.0f);
-            const float t1151 = (p->F_max<t1115);
+            const float t1151 = (d[60]<t1115);
             const float t1152 = (t1150||t1151);
             const float t1153 = (t1121<0.0f);
-            const float t1154 = (p->F_max<t1121);
+            const float t1154 = (d[61]<t1121);
             const float t1155 = (t1153||t1154);
             const float t1156 = (t1152+t1155);
             const float t1157 = (t1128<0.0f);
-            const float t1158 = (p->F_max<t1128);
+            const float t1158 = (d[62]<t1128);
             const float t1159 = (t1157||t1158);
             const float t1160 = (t1156+t1159);
             const float t1161 = (t1135<0.0f);
-            const float t1162 = (p->F_max<t1135);
+            const float t1162 = (d[63]<t1135);
             const float t1163 = (t1161||t1162);
             const float t1164 = (t1160+t1163);
             const float t1165 = (0.0f<t1164);
             float t1169 = 0.0f;
-            if (d[61] && t1165) {
+            if (d[65] && t1165) {
                 const float t1166 = (t1115>0.0f ? t1115 : 0.0f);
-                const float t1167 = (t1166<p->F_max ? t1166 : p->F_max);
+                const float t1167 = (t1166<d[60] ? t1166 : d[60]);
                 const float t1168 = (t1167-t1115);
-                t1169 = (t1168*d[60]);
+                t1169 = (t1168*d[64]);
             }
             float t1240 = 0.0f;
             float t1250 = 0.0f;
             float t1260 = 0.0f;
             float t1270 = 0.0f;
             if (t1165) {
-                const float t1170 = (d[61]?t1169:0.0f);
+                const float t1170 = (d[65]?t1169:0.0f);
                 const float t1171 = (0.0f<t1170 ? 0.0f : t1170);
                 float t1175 = 0.0f;
-                if (d[63]) {
+                if (d[67]) {
                     const float t1172 = (t1121>0.0f ? t1121 : 0.0f);
-                    const float t1173 = (t1172<p->F_max ? t1172 : p->F_max);
+                    const float t1173 = (t1172<d[61] ? t1172 : d[61]);
                     const float t1174 = (t1173-t1121);
-                    t1175 = (t1174*d[62]);
+                    t1175 = (t1174*d[66]);
                 }
-                const float t1176 = (d[63]?t1175:0.0f);
+                const float t1176 = (d[67]?t1175:0.0f);
                 const float t1177 = (t1171<t1176 ? t1171 : t1176);
                 float t1181 = 0.0f;
-                if (d[65]) {
+                if (d[69]) {
                     const float t1178 = (t1128>0.0f ? t1128 : 0.0f);
-                    const float t1179 = (t1178<p->F_max ? t1178 : p->F_max);
+                    const float t1179 = (t1178<d[62] ? t1178 : d[62]);
                     const float t1180 = (t1179-t1128);
-                    t1181 = (t1180*d[64]);
+                    t1181 = (t1180*d[68]);
                 }
-                const float t1182 = (d[65]?t1181:0.0f);
+                const float t1182 = (d[69]?t1181:0.0f);
                 const float t1183 = (t1177<t1182 ? t1177 : t1182);
                 float t1187 = 0.0f;
-                if (d[67]) {
+                if (d[71]) {
                     const float t1184 = (t1135>0.0f ? t1135 : 0.0f);
-                    const float t1185 = (t1184<p->F_max ? t1184 : p->F_max);
+                    const float t1185 = (t1184<d[63] ? t1184 : d[63]);
                     const float t1186 = (t1185-t1135);
-                    t1187 = (t1186*d[66]);
+                    t1187 = (t1186*d[70]);
                 }
-                const float t1188 = (d[67]?t1187:0.0f);
+                const float t1188 = (d[71]?t1187:0.0f);
                 const float t1189 = (t1183<t1188 ? t1183 : t1188);
                 const float t1190 = (0.0f>t1170 ? 0.0f : t1170);
                 const float t1191 = (t1190>t1176 ? t1190 : t1176);
@@ -2618,45 +2635,45 @@ void indi_f32_indi_compute(const indi_f32_indi_state_t* x, const indi_f32_inputs
                 const float t1224 = (t1195?t1223:0.0f);
                 const float t1225 = (t1135+t1224);
                 float t1202 = 0.0f;
-                if (d[61] && t1195) {
+                if (d[65] && t1195) {
                     const float t1199 = (t1198>0.0f ? t1198 : 0.0f);
-                    const float t1200 = (t1199<p->F_max ? t1199 : p->F_max);
+                    const float t1200 = (t1199<d[60] ? t1199 : d[60]);
                     const float t1201 = (t1200-t1198);
-                    t1202 = (t1201*d[60]);
+                    t1202 = (t1201*d[64]);
                 }
                 float t1238 = 0.0f;
                 float t1248 = 0.0f;
                 float t1258 = 0.0f;
                 float t1268 = 0.0f;
                 if (t1195) {
-                    const float t1203 = (d[61]?t1202:0.0f);
+                    const float t1203 = (d[65]?t1202:0.0f);
                     const float t1204 = (0.0f<t1203 ? 0.0f : t1203);
                     float t1211 = 0.0f;
-                    if (d[63]) {
+                    if (d[67]) {
                         const float t1208 = (t1207>0.0f ? t1207 : 0.0f);
-                        const float t1209 = (t1208<p->F_max ? t1208 : p->F_max);
+                        const float t1209 = (t1208<d[61] ? t1208 : d[61]);
                         const float t1210 = (t1209-t1207);
-                        t1211 = (t1210*d[62]);
+                        t1211 = (t1210*d[66]);
                     }
-                    const float t1212 = (d[63]?t1211:0.0f);
+                    const float t1212 = (d[67]?t1211:0.0f);
                     const float t1213 = (t1204<t1212 ? t1204 : t1212);
                     float t1220 = 0.0f;
-                    if (d[65]) {
+                    if (d[69]) {
                         const float t1217 = (t1216>0.0f ? t1216 : 0.0f);
-                        const float t1218 = (t1217<p->F_max ? t1217 : p->F_max);
+                        const float t1218 = (t1217<d[62] ? t1217 : d[62]);
                         const float t1219 = (t1218-t1216);
-                        t1220 = (t1219*d[64]);
+                        t1220 = (t1219*d[68]);
                     }
-                    const float t1221 = (d[65]?t1220:0.0f);
+                    const float t1221 = (d[69]?t1220:0.0f);
                     const float t1222 = (t1213<t1221 ? t1213 : t1221);
                     float t1229 = 0.0f;
-                    if (d[67]) {
+                    if (d[71]) {
                         const float t1226 = (t1225>0.0f ? t1225 : 0.0f);
-                        const float t1227 = (t1226<p->F_max ? t1226 : p->F_max);
+                        const float t1227 = (t1226<d[63] ? t1226 : d[63]);
                         const float t1228 = (t1227-t1225);
-                        t1229 = (t1228*d[66]);
+                        t1229 = (t1228*d[70]);
                     }
-                    const float t1230 = (d[67]?t1229:0.0f);
+                    const float t1230 = (d[71]?t1229:0.0f);
                     const float t1231 = (t1222<t1230 ? t1222 : t1230);
                     const float t1232 = (0.0f>t1203 ? 0.0f : t1203);
                     const float t1233 = (t1232>t1212 ? t1232 : t1212);
@@ -2680,64 +2697,64 @@ void indi_f32_indi_compute(const indi_f32_indi_state_t* x, const indi_f32_inputs
             }
             const float t1244 = (t1165 ? t1240+0.0f : t1115+0.0f);
             const float t1245 = (t1244<0.0f);
-            const float t1246 = (p->F_max<t1244);
+            const float t1246 = (d[60]<t1244);
             const float t1247 = (t1245||t1246);
             const float t1253 = (t1165 ? t1250+0.0f : t1121+0.0f);
             const float t1254 = (t1253<0.0f);
-            const float t1255 = (p->F_max<t1253);
+            const float t1255 = (d[61]<t1253);
             const float t1256 = (t1254||t1255);
             const float t1257 = (t1247+t1256);
             const float t1263 = (t1165 ? t1260+0.0f : t1128+0.0f);
             const float t1264 = (t1263<0.0f);
-            const float t1265 = (p->F_max<t1263);
+            const float t1265 = (d[62]<t1263);
             const float t1266 = (t1264||t1265);
             const float t1267 = (t1257+t1266);
             const float t1273 = (t1165 ? t1270+0.0f : t1135+0.0f);
             const float t1274 = (t1273<0.0f);
-            const float t1275 = (p->F_max<t1273);
+            const float t1275 = (d[63]<t1273);
             const float t1276 = (t1274||t1275);
             const float t1277 = (t1267+t1276);
             const float t1278 = (0.0f<t1277);
             float t1282 = 0.0f;
-            if (d[69] && t1278) {
+            if (d[73] && t1278) {
                 const float t1279 = (t1244>0.0f ? t1244 : 0.0f);
-                const float t1280 = (t1279<p->F_max ? t1279 : p->F_max);
+                const float t1280 = (t1279<d[60] ? t1279 : d[60]);
                 const float t1281 = (t1280-t1244);
-                t1282 = (t1281*d[68]);
+                t1282 = (t1281*d[72]);
             }
             float t1347 = 0.0f;
             float t1356 = 0.0f;
             float t1365 = 0.0f;
             float t1374 = 0.0f;
             if (t1278) {
-                const float t1283 = (d[69]?t1282:0.0f);
+                const float t1283 = (d[73]?t1282:0.0f);
                 const float t1284 = (0.0f<t1283 ? 0.0f : t1283);
                 float t1288 = 0.0f;
-                if (d[71]) {
+                if (d[75]) {
                     const float t1285 = (t1253>0.0f ? t1253 : 0.0f);
-                    const float t1286 = (t1285<p->F_max ? t1285 : p->F_max);
+                    const float t1286 = (t1285<d[61] ? t1285 : d[61]);
                     const float t1287 = (t1286-t1253);
-                    t1288 = (t1287*d[70]);
+                    t1288 = (t1287*d[74]);
                 }
-                const float t1289 = (d[71]?t1288:0.0f);
+                const float t1289 = (d[75]?t1288:0.0f);
                 const float t1290 = (t1284<t1289 ? t1284 : t1289);
                 float t1294 = 0.0f;
-                if (d[73]) {
+                if (d[77]) {
                     const float t1291 = (t1263>0.0f ? t1263 : 0.0f);
-                    const float t1292 = (t1291<p->F_max ? t1291 : p->F_max);
+                    const float t1292 = (t1291<d[62] ? t1291 : d[62]);
                     const float t1293 = (t1292-t1263);
-                    t1294 = (t1293*d[72]);
+                    t1294 = (t1293*d[76]);
                 }
-                const float t1295 = (d[73]?t1294:0.0f);
+                const float t1295 = (d[77]?t1294:0.0f);
                 const float t1296 = (t1290<t1295 ? t1290 : t1295);
                 float t1300 = 0.0f;
-                if (d[75]) {
+                if (d[79]) {
                     const float t1297 = (t1273>0.0f ? t1273 : 0.0f);
-                    const float t1298 = (t1297<p->F_max ? t1297 : p->F_max);
+                    const float t1298 = (t1297<d[63] ? t1297 : d[63]);
                     const float t1299 = (t1298-t1273);
-                    t1300 = (t1299*d[74]);
+                    t1300 = (t1299*d[78]);
                 }
-                const float t1301 = (d[75]?t1300:0.0f);
+                const float t1301 = (d[79]?t1300:0.0f);
                 const float t1302 = (t1296<t1301 ? t1296 : t1301);
                 const float t1303 = (0.0f>t1283 ? 0.0f : t1283);
                 const float t1304 = (t1303>t1289 ? t1303 : t1289);
@@ -2747,46 +2764,46 @@ void indi_f32_indi_compute(const indi_f32_indi_state_t* x, const indi_f32_inputs
                 const float t1332 = (t1307*d[51]);
                 const float t1333 = (t1273+t1332);
                 float t1337 = 0.0f;
-                if (d[75]) {
+                if (d[79]) {
                     const float t1334 = (t1333>0.0f ? t1333 : 0.0f);
-                    const float t1335 = (t1334<p->F_max ? t1334 : p->F_max);
+                    const float t1335 = (t1334<d[63] ? t1334 : d[63]);
                     const float t1336 = (t1335-t1333);
-                    t1337 = (t1336*d[74]);
+                    t1337 = (t1336*d[78]);
                 }
                 const float t1324 = (t1307*d[38]);
                 const float t1325 = (t1263+t1324);
                 float t1329 = 0.0f;
-                if (d[73]) {
+                if (d[77]) {
                     const float t1326 = (t1325>0.0f ? t1325 : 0.0f);
-                    const float t1327 = (t1326<p->F_max ? t1326 : p->F_max);
+                    const float t1327 = (t1326<d[62] ? t1326 : d[62]);
                     const float t1328 = (t1327-t1325);
-                    t1329 = (t1328*d[72]);
+                    t1329 = (t1328*d[76]);
                 }
                 const float t1316 = (t1307*d[25]);
                 const float t1317 = (t1253+t1316);
                 float t1321 = 0.0f;
-                if (d[71]) {
+                if (d[75]) {
                     const float t1318 = (t1317>0.0f ? t1317 : 0.0f);
-                    const float t1319 = (t1318<p->F_max ? t1318 : p->F_max);
+                    const float t1319 = (t1318<d[61] ? t1318 : d[61]);
                     const float t1320 = (t1319-t1317);
-                    t1321 = (t1320*d[70]);
+                    t1321 = (t1320*d[74]);
                 }
                 const float t1308 = (t1307*d[4]);
                 const float t1309 = (t1244+t1308);
                 float t1313 = 0.0f;
-                if (d[69]) {
+                if (d[73]) {
                     const float t1310 = (t1309>0.0f ? t1309 : 0.0f);
-                    const float t1311 = (t1310<p->F_max ? t1310 : p->F_max);
+                    const float t1311 = (t1310<d[60] ? t1310 : d[60]);
                     const float t1312 = (t1311-t1309);
-                    t1313 = (t1312*d[68]);
+                    t1313 = (t1312*d[72]);
                 }
-                const float t1314 = (d[69]?t1313:0.0f);
+                const float t1314 = (d[73]?t1313:0.0f);
                 const float t1315 = (0.0f<t1314 ? 0.0f : t1314);
-                const float t1322 = (d[71]?t1321:0.0f);
+                const float t1322 = (d[75]?t1321:0.0f);
                 const float t1323 = (t1315<t1322 ? t1315 : t1322);
-                const float t1330 = (d[73]?t1329:0.0f);
+                const float t1330 = (d[77]?t1329:0.0f);
                 const float t1331 = (t1323<t1330 ? t1323 : t1330);
-                const float t1338 = (d[75]?t1337:0.0f);
+                const float t1338 = (d[79]?t1337:0.0f);
                 const float t1339 = (t1331<t1338 ? t1331 : t1338);
                 const float t1340 = (0.0f>t1314 ? 0.0f : t1314);
                 const float t1341 = (t1340>t1322 ? t1340 : t1322);
@@ -2805,64 +2822,64 @@ void indi_f32_indi_compute(const indi_f32_indi_state_t* x, const indi_f32_inputs
             }
             const float t1351 = (t1278 ? t1347 : t1244);
             const float t1352 = (t1351<0.0f);
-            const float t1353 = (p->F_max<t1351);
+            const float t1353 = (d[60]<t1351);
             const float t1354 = (t1352||t1353);
             const float t1359 = (t1278 ? t1356 : t1253);
             const float t1360 = (t1359<0.0f);
-            const float t1361 = (p->F_max<t1359);
+            const float t1361 = (d[61]<t1359);
             const float t1362 = (t1360||t1361);
             const float t1363 = (t1354+t1362);
             const float t1368 = (t1278 ? t1365 : t1263);
             const float t1369 = (t1368<0.0f);
-            const float t1370 = (p->F_max<t1368);
+            const float t1370 = (d[62]<t1368);
             const float t1371 = (t1369||t1370);
             const float t1372 = (t1363+t1371);
             const float t1377 = (t1278 ? t1374 : t1273);
             const float t1378 = (t1377<0.0f);
-            const float t1379 = (p->F_max<t1377);
+            const float t1379 = (d[63]<t1377);
             const float t1380 = (t1378||t1379);
             const float t1381 = (t1372+t1380);
             const float t1382 = (0.0f<t1381);
             float t1386 = 0.0f;
-            if (d[77] && t1382) {
+            if (d[81] && t1382) {
                 const float t1383 = (t1351>0.0f ? t1351 : 0.0f);
-                const float t1384 = (t1383<p->F_max ? t1383 : p->F_max);
+                const float t1384 = (t1383<d[60] ? t1383 : d[60]);
                 const float t1385 = (t1384-t1351);
-                t1386 = (t1385*d[76]);
+                t1386 = (t1385*d[80]);
             }
             float t1451 = 0.0f;
             float t1461 = 0.0f;
             float t1471 = 0.0f;
             float t1481 = 0.0f;
             if (t1382) {
-                const float t1387 = (d[77]?t1386:0.0f);
+                const float t1387 = (d[81]?t1386:0.0f);
                 const float t1388 = (0.0f<t1387 ? 0.0f : t1387);
                 float t1392 = 0.0f;
-                if (d[79]) {
+                if (d[83]) {
                     const float t1389 = (t1359>0.0f ? t1359 : 0.0f);
-                    const float t1390 = (t1389<p->F_max ? t1389 : p->F_max);
+                    const float t1390 = (t1389<d[61] ? t1389 : d[61]);
                     const float t1391 = (t1390-t1359);
-                    t1392 = (t1391*d[78]);
+                    t1392 = (t1391*d[82]);
                 }
-                const float t1393 = (d[79]?t1392:0.0f);
+                const float t1393 = (d[83]?t1392:0.0f);
                 const float t1394 = (t1388<t1393 ? t1388 : t1393);
                 float t1398 = 0.0f;
-                if (d[81]) {
+                if (d[85]) {
                     const float t1395 = (t1368>0.0f ? t1368 : 0.0f);
-                    const float t1396 = (t1395<p->F_max ? t1395 : p->F_max);
+                    const float t1396 = (t1395<d[62] ? t1395 : d[62]);
                     const float t1397 = (t1396-t1368);
-                    t1398 = (t1397*d[80]);
+                    t1398 = (t1397*d[84]);
                 }
-                const float t1399 = (d[81]?t1398:0.0f);
+                const float t1399 = (d[85]?t1398:0.0f);
                 const float t1400 = (t1394<t1399 ? t1394 : t1399);
                 float t1404 = 0.0f;
-                if (d[83]) {
+                if (d[87]) {
                     const float t1401 = (t1377>0.0f ? t1377 : 0.0f);
-                    const float t1402 = (t1401<p->F_max ? t1401 : p->F_max);
+                    const float t1402 = (t1401<d[63] ? t1401 : d[63]);
                     const float t1403 = (t1402-t1377);
-                    t1404 = (t1403*d[82]);
+                    t1404 = (t1403*d[86]);
                 }
-                const float t1405 = (d[83]?t1404:0.0f);
+                const float t1405 = (d[87]?t1404:0.0f);
                 const float t1406 = (t1400<t1405 ? t1400 : t1405);
                 const float t1407 = (0.0f>t1387 ? 0.0f : t1387);
                 const float t1408 = (t1407>t1393 ? t1407 : t1393);
@@ -2872,46 +2889,46 @@ void indi_f32_indi_compute(const indi_f32_indi_state_t* x, const indi_f32_inputs
                 const float t1436 = (t1411*d[55]);
                 const float t1437 = (t1377+t1436);
                 float t1441 = 0.0f;
-                if (d[83]) {
+                if (d[87]) {
                     const float t1438 = (t1437>0.0f ? t1437 : 0.0f);
-                    const float t1439 = (t1438<p->F_max ? t1438 : p->F_max);
+                    const float t1439 = (t1438<d[63] ? t1438 : d[63]);
                     const float t1440 = (t1439-t1437);
-                    t1441 = (t1440*d[82]);
+                    t1441 = (t1440*d[86]);
                 }
                 const float t1428 = (t1411*d[42]);
                 const float t1429 = (t1368+t1428);
                 float t1433 = 0.0f;
-                if (d[81]) {
+                if (d[85]) {
                     const float t1430 = (t1429>0.0f ? t1429 : 0.0f);
-                    const float t1431 = (t1430<p->F_max ? t1430 : p->F_max);
+                    const float t1431 = (t1430<d[62] ? t1430 : d[62]);
                     const float t1432 = (t1431-t1429);
-                    t1433 = (t1432*d[80]);
+                    t1433 = (t1432*d[84]);
                 }
                 const float t1420 = (t1411*d[29]);
                 const float t1421 = (t1359+t1420);
                 float t1425 = 0.0f;
-                if (d[79]) {
+                if (d[83]) {
                     const float t1422 = (t1421>0.0f ? t1421 : 0.0f);
-                    const float t1423 = (t1422<p->F_max ? t1422 : p->F_max);
+                    const float t1423 = (t1422<d[61] ? t1422 : d[61]);
                     const float t1424 = (t1423-t1421);
-                    t1425 = (t1424*d[78]);
+                    t1425 = (t1424*d[82]);
                 }
                 const float t1412 = (t1411*d[15]);
                 const float t1413 = (t1351+t1412);
                 float t1417 = 0.0f;
-                if (d[77]) {
+                if (d[81]) {
                     const float t1414 = (t1413>0.0f ? t1413 : 0.0f);
-                    const float t1415 = (t1414<p->F_max ? t1414 : p->F_max);
+                    const float t1415 = (t1414<d[60] ? t1414 : d[60]);
                     const float t1416 = (t1415-t1413);
-                    t1417 = (t1416*d[76]);
+                    t1417 = (t1416*d[80]);
                 }
-                const float t1418 = (d[77]?t1417:0.0f);
+                const float t1418 = (d[81]?t1417:0.0f);
                 const float t1419 = (0.0f<t1418 ? 0.0f : t1418);
-                const float t1426 = (d[79]?t1425:0.0f);
+                const float t1426 = (d[83]?t1425:0.0f);
                 const float t1427 = (t1419<t1426 ? t1419 : t1426);
-                const float t1434 = (d[81]?t1433:0.0f);
+                const float t1434 = (d[85]?t1433:0.0f);
                 const float t1435 = (t1427<t1434 ? t1427 : t1434);
-                const float t1442 = (d[83]?t1441:0.0f);
+                const float t1442 = (d[87]?t1441:0.0f);
                 const float t1443 = (t1435<t1442 ? t1435 : t1442);
                 const float t1444 = (0.0f>t1418 ? 0.0f : t1418);
                 const float t1445 = (t1444>t1426 ? t1444 : t1426);
@@ -2931,67 +2948,67 @@ void indi_f32_indi_compute(const indi_f32_indi_state_t* x, const indi_f32_inputs
             const float t1455 = (t1382 ? t1451 : t1351);
             const float t1456 = (t1455+t420);
             const float t1457 = (t1456<0.0f);
-            const float t1458 = (d[84]<t1456);
+            const float t1458 = (d[88]<t1456);
             const float t1459 = (t1457||t1458);
             const float t1464 = (t1382 ? t1461 : t1359);
             const float t1465 = (t1464+t453);
             const float t1466 = (t1465<0.0f);
-            const float t1467 = (d[84]<t1465);
+            const float t1467 = (d[89]<t1465);
             const float t1468 = (t1466||t1467);
             const float t1469 = (t1459+t1468);
             const float t1474 = (t1382 ? t1471 : t1368);
             const float t1475 = (t1474+t486);
             const float t1476 = (t1475<0.0f);
-            const float t1477 = (d[84]<t1475);
+            const float t1477 = (d[90]<t1475);
             const float t1478 = (t1476||t1477);
             const float t1479 = (t1469+t1478);
             const float t1484 = (t1382 ? t1481 : t1377);
             const float t1485 = (t1484+t519);
             const float t1486 = (t1485<0.0f);
-            const float t1487 = (d[84]<t1485);
+            const float t1487 = (d[91]<t1485);
             const float t1488 = (t1486||t1487);
             const float t1489 = (t1479+t1488);
             const float t1490 = (0.0f<t1489);
             float t1494 = 0.0f;
-            if (d[86] && t1490) {
+            if (d[93] && t1490) {
                 const float t1491 = (t1456>0.0f ? t1456 : 0.0f);
-                const float t1492 = (t1491<d[84] ? t1491 : d[84]);
+                const float t1492 = (t1491<d[88] ? t1491 : d[88]);
                 const float t1493 = (t1492-t1456);
-                t1494 = (t1493*d[85]);
+                t1494 = (t1493*d[92]);
             }
             float t1559 = 0.0f;
             float t1568 = 0.0f;
             float t1577 = 0.0f;
             float t1586 = 0.0f;
             if (t1490) {
-                const float t1495 = (d[86]?t1494:0.0f);
+                const float t1495 = (d[93]?t1494:0.0f);
                 const float t1496 = (0.0f<t1495 ? 0.0f : t1495);
                 float t1500 = 0.0f;
-                if (d[88]) {
+                if (d[95]) {
                     const float t1497 = (t1465>0.0f ? t1465 : 0.0f);
-                    const float t1498 = (t1497<d[84] ? t1497 : d[84]);
+                    const float t1498 = (t1497<d[89] ? t1497 : d[89]);
                     const float t1499 = (t1498-t1465);
-                    t1500 = (t1499*d[87]);
+                    t1500 = (t1499*d[94]);
                 }
-                const float t1501 = (d[88]?t1500:0.0f);
+                const float t1501 = (d[95]?t1500:0.0f);
                 const float t1502 = (t1496<t1501 ? t1496 : t1501);
                 float t1506 = 0.0f;
-                if (d[90]) {
+                if (d[97]) {
                     const float t1503 = (t1475>0.0f ? t1475 : 0.0f);
-                    const float t1504 = (t1503<d[84] ? t1503 : d[84]);
+                    const float t1504 = (t1503<d[90] ? t1503 : d[90]);
                     const float t1505 = (t1504-t1475);
-                    t1506 = (t1505*d[89]);
+                    t1506 = (t1505*d[96]);
                 }
-                const float t1507 = (d[90]?t1506:0.0f);
+                const float t1507 = (d[97]?t1506:0.0f);
                 const float t1508 = (t1502<t1507 ? t1502 : t1507);
                 float t1512 = 0.0f;
-                if (d[92]) {
+                if (d[99]) {
                     const float t1509 = (t1485>0.0f ? t1485 : 0.0f);
-                    const float t1510 = (t1509<d[84] ? t1509 : d[84]);
+                    const float t1510 = (t1509<d[91] ? t1509 : d[91]);
                     const float t1511 = (t1510-t1485);
-                    t1512 = (t1511*d[91]);
+                    t1512 = (t1511*d[98]);
                 }
-                const float t1513 = (d[92]?t1512:0.0f);
+                const float t1513 = (d[99]?t1512:0.0f);
                 const float t1514 = (t1508<t1513 ? t1508 : t1513);
                 const float t1515 = (0.0f>t1495 ? 0.0f : t1495);
                 const float t1516 = (t1515>t1501 ? t1515 : t1501);
@@ -3001,46 +3018,46 @@ void indi_f32_indi_compute(const indi_f32_indi_state_t* x, const indi_f32_inputs
                 const float t1544 = (t1519*d[59]);
                 const float t1545 = (t1485+t1544);
                 float t1549 = 0.0f;
-                if (d[92]) {
+                if (d[99]) {
                     const float t1546 = (t1545>0.0f ? t1545 : 0.0f);
-                    const float t1547 = (t1546<d[84] ? t1546 : d[84]);
+                    const float t1547 = (t1546<d[91] ? t1546 : d[91]);
                     const float t1548 = (t1547-t1545);
-                    t1549 = (t1548*d[91]);
+                    t1549 = (t1548*d[98]);
                 }
                 const float t1536 = (t1519*d[46]);
                 const float t1537 = (t1475+t1536);
                 float t1541 = 0.0f;
-                if (d[90]) {
+                if (d[97]) {
                     const float t1538 = (t1537>0.0f ? t1537 : 0.0f);
-                    const float t1539 = (t1538<d[84] ? t1538 : d[84]);
+                    const float t1539 = (t1538<d[90] ? t1538 : d[90]);
                     const float t1540 = (t1539-t1537);
-                    t1541 = (t1540*d[89]);
+                    t1541 = (t1540*d[96]);
                 }
                 const float t1528 = (t1519*d[33]);
                 const float t1529 = (t1465+t1528);
                 float t1533 = 0.0f;
-                if (d[88]) {
+                if (d[95]) {
                     const float t1530 = (t1529>0.0f ? t1529 : 0.0f);
-                    const float t1531 = (t1530<d[84] ? t1530 : d[84]);
+                    const float t1531 = (t1530<d[89] ? t1530 : d[89]);
                     const float t1532 = (t1531-t1529);
-                    t1533 = (t1532*d[87]);
+                    t1533 = (t1532*d[94]);
                 }
                 const float t1520 = (t1519*d[20]);
                 const float t1521 = (t1456+t1520);
                 float t1525 = 0.0f;
-                if (d[86]) {
+                if (d[93]) {
                     const float t1522 = (t1521>0.0f ? t1521 : 0.0f);
-                    const float t1523 = (t1522<d[84] ? t1522 : d[84]);
+                    const float t1523 = (t1522<d[88] ? t1522 : d[88]);
                     const float t1524 = (t1523-t1521);
-                    t1525 = (t1524*d[85]);
+                    t1525 = (t1524*d[92]);
                 }
-                const float t1526 = (d[86]?t1525:0.0f);
+                const float t1526 = (d[93]?t1525:0.0f);
                 const float t1527 = (0.0f<t1526 ? 0.0f : t1526);
-                const float t1534 = (d[88]?t1533:0.0f);
+                const float t1534 = (d[95]?t1533:0.0f);
                 const float t1535 = (t1527<t1534 ? t1527 : t1534);
-                const float t1542 = (d[90]?t1541:0.0f);
+                const float t1542 = (d[97]?t1541:0.0f);
                 const float t1543 = (t1535<t1542 ? t1535 : t1542);
-                const float t1550 = (d[92]?t1549:0.0f);
+                const float t1550 = (d[99]?t1549:0.0f);
                 const float t1551 = (t1543<t1550 ? t1543 : t1550);
                 const float t1552 = (0.0f>t1526 ? 0.0f : t1526);
                 const float t1553 = (t1552>t1534 ? t1552 : t1534);
@@ -3059,64 +3076,64 @@ void indi_f32_indi_compute(const indi_f32_indi_state_t* x, const indi_f32_inputs
             }
             const float t1563 = (t1490 ? t1559 : t1456);
             const float t1564 = (t1563<0.0f);
-            const float t1565 = (p->F_max<t1563);
+            const float t1565 = (d[60]<t1563);
             const float t1566 = (t1564||t1565);
             const float t1571 = (t1490 ? t1568 : t1465);
             const float t1572 = (t1571<0.0f);
-            const float t1573 = (p->F_max<t1571);
+            const float t1573 = (d[61]<t1571);
             const float t1574 = (t1572||t1573);
             const float t1575 = (t1566+t1574);
             const float t1580 = (t1490 ? t1577 : t1475);
             const float t1581 = (t1580<0.0f);
-            const float t1582 = (p->F_max<t1580);
+            const float t1582 = (d[62]<t1580);
             const float t1583 = (t1581||t1582);
             const float t1584 = (t1575+t1583);
             const float t1589 = (t1490 ? t1586 : t1485);
             const float t1590 = (t1589<0.0f);
-            const float t1591 = (p->F_max<t1589);
+            const float t1591 = (d[63]<t1589);
             const float t1592 = (t1590||t1591);
             const float t1593 = (t1584+t1592);
             const float t1594 = (0.0f<t1593);
             float t1598 = 0.0f;
-            if (d[61] && t1594) {
+            if (d[65] && t1594) {
                 const float t1595 = (t1563>0.0f ? t1563 : 0.0f);
-                const float t1596 = (t1595<p->F_max ? t1595 : p->F_max);
+                const float t1596 = (t1595<d[60] ? t1595 : d[60]);
                 const float t1597 = (t1596-t1563);
-                t1598 = (t1597*d[60]);
+                t1598 = (t1597*d[64]);
             }
             float t1669 = 0.0f;
             float t1695 = 0.0f;
             float t1721 = 0.0f;
             float t1747 = 0.0f;
             if (t1594) {
-                const float t1599 = (d[61]?t1598:0.0f);
+                const float t1599 = (d[65]?t1598:0.0f);
                 const float t1600 = (0.0f<t1599 ? 0.0f : t1599);
                 float t1604 = 0.0f;
-                if (d[63]) {
+                if (d[67]) {
                     const float t1601 = (t1571>0.0f ? t1571 : 0.0f);
-                    const float t1602 = (t1601<p->F_max ? t1601 : p->F_max);
+                    const float t1602 = (t1601<d[61] ? t1601 : d[61]);
                     const float t1603 = (t1602-t1571);
-                    t1604 = (t1603*d[62]);
+                    t1604 = (t1603*d[66]);
                 }
-                const float t1605 = (d[63]?t1604:0.0f);
+                const float t1605 = (d[67]?t1604:0.0f);
                 const float t1606 = (t1600<t1605 ? t1600 : t1605);
                 float t1610 = 0.0f;
-                if (d[65]) {
+                if (d[69]) {
                     const float t1607 = (t1580>0.0f ? t1580 : 0.0f);
-                    const float t1608 = (t1607<p->F_max ? t1607 : p->F_max);
+                    const float t1608 = (t1607<d[62] ? t1607 : d[62]);
                     const float t1609 = (t1608-t1580);
-                    t1610 = (t1609*d[64]);
+                    t1610 = (t1609*d[68]);
                 }
-                const float t1611 = (d[65]?t1610:0.0f);
+                const float t1611 = (d[69]?t1610:0.0f);
                 const float t1612 = (t1606<t1611 ? t1606 : t1611);
                 float t1616 = 0.0f;
-                if (d[67]) {
+                if (d[71]) {
                     const float t1613 = (t1589>0.0f ? t1589 : 0.0f);
-                    const float t1614 = (t1613<p->F_max ? t1613 : p->F_max);
+                    const float t1614 = (t1613<d[63] ? t1613 : d[63]);
                     const float t1615 = (t1614-t1589);
-                    t1616 = (t1615*d[66]);
+                    t1616 = (t1615*d[70]);
                 }
-                const float t1617 = (d[67]?t1616:0.0f);
+                const float t1617 = (d[71]?t1616:0.0f);
                 const float t1618 = (t1612<t1617 ? t1612 : t1617);
                 const float t1619 = (0.0f>t1599 ? 0.0f : t1599);
                 const float t1620 = (t1619>t1605 ? t1619 : t1605);
@@ -3149,45 +3166,45 @@ void indi_f32_indi_compute(const indi_f32_indi_state_t* x, const indi_f32_inputs
                 const float t1653 = (t1624?t1652:0.0f);
                 const float t1654 = (t1589+t1653);
                 float t1631 = 0.0f;
-                if (d[61] && t1624) {
+                if (d[65] && t1624) {
                     const float t1628 = (t1627>0.0f ? t1627 : 0.0f);
-                    const float t1629 = (t1628<p->F_max ? t1628 : p->F_max);
+                    const float t1629 = (t1628<d[60] ? t1628 : d[60]);
                     const float t1630 = (t1629-t1627);
-                    t1631 = (t1630*d[60]);
+                    t1631 = (t1630*d[64]);
                 }
                 float t1667 = 0.0f;
                 float t1693 = 0.0f;
                 float t1719 = 0.0f;
                 float t1745 = 0.0f;
                 if (t1624) {
-                    const float t1632 = (d[61]?t1631:0.0f);
+                    const float t1632 = (d[65]?t1631:0.0f);
                     const float t1633 = (0.0f<t1632 ? 0.0f : t1632);
                     float t1640 = 0.0f;
-                    if (d[63]) {
+                    if (d[67]) {
                         const float t1637 = (t1636>0.0f ? t1636 : 0.0f);
-                        const float t1638 = (t1637<p->F_max ? t1637 : p->F_max);
+                        const float t1638 = (t1637<d[61] ? t1637 : d[61]);
                         const float t1639 = (t1638-t1636);
-                        t1640 = (t1639*d[62]);
+                        t1640 = (t1639*d[66]);
                     }
-                    const float t1641 = (d[63]?t1640:0.0f);
+                    const float t1641 = (d[67]?t1640:0.0f);
                     const float t1642 = (t1633<t1641 ? t1633 : t1641);
                     float t1649 = 0.0f;
-                    if (d[65]) {
+                    if (d[69]) {
                         const float t1646 = (t1645>0.0f ? t1645 : 0.0f);
-                        const float t1647 = (t1646<p->F_max ? t1646 : p->F_max);
+                        const float t1647 = (t1646<d[62] ? t1646 : d[62]);
                         const float t1648 = (t1647-t1645);
-                        t1649 = (t1648*d[64]);
+                        t1649 = (t1648*d[68]);
                     }
-                    const float t1650 = (d[65]?t1649:0.0f);
+                    const float t1650 = (d[69]?t1649:0.0f);
                     const float t1651 = (t1642<t1650 ? t1642 : t1650);
                     float t1658 = 0.0f;
-                    if (d[67]) {
+                    if (d[71]) {
                         const float t1655 = (t1654>0.0f ? t1654 : 0.0f);
-                        const float t1656 = (t1655<p->F_max ? t1655 : p->F_max);
+                        const float t1656 = (t1655<d[63] ? t1655 : d[63]);
                         const float t1657 = (t1656-t1654);
-                        t1658 = (t1657*d[66]);
+                        t1658 = (t1657*d[70]);
                     }
-                    const float t1659 = (d[67]?t1658:0.0f);
+                    const float t1659 = (d[71]?t1658:0.0f);
                     const float t1660 = (t1651<t1659 ? t1651 : t1659);
                     const float t1661 = (0.0f>t1632 ? 0.0f : t1632);
                     const float t1662 = (t1661>t1641 ? t1661 : t1641);
@@ -3211,16 +3228,16 @@ void indi_f32_indi_compute(const indi_f32_indi_state_t* x, const indi_f32_inputs
             }
             const float t1673 = (t1594 ? t1669 : t1563);
             const float t1674 = (t1673>0.0f ? t1673 : 0.0f);
-            t1675 = (t1674<p->F_max ? t1674 : p->F_max);
+            t1675 = (t1674<d[60] ? t1674 : d[60]);
             const float t1698 = (t1594 ? t1695 : t1571);
             const float t1699 = (t1698>0.0f ? t1698 : 0.0f);
-            t1700 = (t1699<p->F_max ? t1699 : p->F_max);
+            t1700 = (t1699<d[61] ? t1699 : d[61]);
             const float t1724 = (t1594 ? t1721 : t1580);
             const float t1725 = (t1724>0.0f ? t1724 : 0.0f);
-            t1726 = (t1725<p->F_max ? t1725 : p->F_max);
+            t1726 = (t1725<d[62] ? t1725 : d[62]);
             const float t1750 = (t1594 ? t1747 : t1589);
             const float t1751 = (t1750>0.0f ? t1750 : 0.0f);
-            t1752 = (t1751<p->F_max ? t1751 : p->F_max);
+            t1752 = (t1751<d[63] ? t1751 : d[63]);
         }
         t1677 = (t1147 ? t1116+0.0f : t1675+0.0f);
         t1702 = (t1147 ? t1122+0.0f : t1700+0.0f);
@@ -3258,13 +3275,13 @@ void indi_f32_indi_compute(const indi_f32_indi_state_t* x, const indi_f32_inputs
     const float t1774 = (t1772+t1773);
     const float t1775 = (-t1774);
     x_next->tau_c_z = t1775;
-    const float t1776 = (t38*d[93]);
+    const float t1776 = (t38*d[100]);
     const float t1777 = (x->tau_c_x+t1776);
     x_next->tau_a_x = t1777;
-    const float t1778 = (t308*d[93]);
+    const float t1778 = (t308*d[100]);
     const float t1779 = (x->tau_c_y+t1778);
     x_next->tau_a_y = t1779;
-    const float t1780 = (t372*d[93]);
+    const float t1780 = (t372*d[100]);
     const float t1781 = (x->tau_c_z+t1780);
     x_next->tau_a_z = t1781;
     x_next->wf_in1_x = in->meas_gyro_x;

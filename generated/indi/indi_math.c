@@ -1118,154 +1118,171 @@ void indi_indi_derive(const indi_indi_params_t* p, indi_real* d)
     const double t725 = (p->rotor_4_km*t473);
     const double t726 = (t724-t725);
     d[59] = t726;
-    const double t727 = fabs(t227);
-    const double t728 = fabs(t500);
-    const double t729 = (t727>t728 ? t727 : t728);
-    const double t730 = fabs(t612);
-    const double t731 = (t729>t730 ? t729 : t730);
-    const double t732 = fabs(t672);
+    const double t727 = (p->F_max*p->rotor_1_f_max_scale);
+    d[60] = t727;
+    const double t728 = (p->F_max*p->rotor_2_f_max_scale);
+    d[61] = t728;
+    const double t729 = (p->F_max*p->rotor_3_f_max_scale);
+    d[62] = t729;
+    const double t730 = (p->F_max*p->rotor_4_f_max_scale);
+    d[63] = t730;
+    const double t731 = fabs(t227);
+    const double t732 = fabs(t500);
     const double t733 = (t731>t732 ? t731 : t732);
-    const double t734 = (0.2*t733);
-    const double t735 = (t734<=t727);
-    const double t736 = (0.0<t727);
-    const double t737 = (t735&&t736);
-    const double t741 = (t737 ? t227+0.0 : 1.0);
-    const double t742 = (1.0/t741);
-    d[60] = t742;
-    d[61] = t737;
-    const double t743 = (t734<=t728);
-    const double t744 = (0.0<t728);
-    const double t745 = (t743&&t744);
-    const double t749 = (t745 ? t500+0.0 : 1.0);
-    const double t750 = (1.0/t749);
-    d[62] = t750;
-    d[63] = t745;
-    const double t751 = (t734<=t730);
-    const double t752 = (0.0<t730);
-    const double t753 = (t751&&t752);
-    const double t757 = (t753 ? t612+0.0 : 1.0);
-    const double t758 = (1.0/t757);
-    d[64] = t758;
-    d[65] = t753;
-    const double t759 = (t734<=t732);
-    const double t760 = (0.0<t732);
-    const double t761 = (t759&&t760);
-    const double t765 = (t761 ? t672+0.0 : 1.0);
-    const double t766 = (1.0/t765);
-    d[66] = t766;
-    d[67] = t761;
-    const double t767 = fabs(t331);
-    const double t768 = fabs(t547);
-    const double t769 = (t767>t768 ? t767 : t768);
-    const double t770 = fabs(t630);
-    const double t771 = (t769>t770 ? t769 : t770);
-    const double t772 = fabs(t690);
+    const double t734 = fabs(t612);
+    const double t735 = (t733>t734 ? t733 : t734);
+    const double t736 = fabs(t672);
+    const double t737 = (t735>t736 ? t735 : t736);
+    const double t738 = (0.2*t737);
+    const double t739 = (t738<=t731);
+    const double t740 = (0.0<t731);
+    const double t741 = (t739&&t740);
+    const double t745 = (t741 ? t227+0.0 : 1.0);
+    const double t746 = (1.0/t745);
+    d[64] = t746;
+    d[65] = t741;
+    const double t747 = (t738<=t732);
+    const double t748 = (0.0<t732);
+    const double t749 = (t747&&t748);
+    const double t753 = (t749 ? t500+0.0 : 1.0);
+    const double t754 = (1.0/t753);
+    d[66] = t754;
+    d[67] = t749;
+    const double t755 = (t738<=t734);
+    const double t756 = (0.0<t734);
+    const double t757 = (t755&&t756);
+    const double t761 = (t757 ? t612+0.0 : 1.0);
+    const double t762 = (1.0/t761);
+    d[68] = t762;
+    d[69] = t757;
+    const double t763 = (t738<=t736);
+    const double t764 = (0.0<t736);
+    const double t765 = (t763&&t764);
+    const double t769 = (t765 ? t672+0.0 : 1.0);
+    const double t770 = (1.0/t769);
+    d[70] = t770;
+    d[71] = t765;
+    const double t771 = fabs(t331);
+    const double t772 = fabs(t547);
     const double t773 = (t771>t772 ? t771 : t772);
-    const double t774 = (0.2*t773);
-    const double t775 = (t774<=t767);
-    const double t776 = (0.0<t767);
-    const double t777 = (t775&&t776);
-    const double t781 = (t777 ? t331+0.0 : 1.0);
-    const double t782 = (1.0/t781);
-    d[68] = t782;
-    d[69] = t777;
-    const double t783 = (t774<=t768);
-    const double t784 = (0.0<t768);
-    const double t785 = (t783&&t784);
-    const double t789 = (t785 ? t547+0.0 : 1.0);
-    const double t790 = (1.0/t789);
-    d[70] = t790;
-    d[71] = t785;
-    const double t791 = (t774<=t770);
-    const double t792 = (0.0<t770);
-    const double t793 = (t791&&t792);
-    const double t797 = (t793 ? t630+0.0 : 1.0);
-    const double t798 = (1.0/t797);
-    d[72] = t798;
-    d[73] = t793;
-    const double t799 = (t774<=t772);
-    const double t800 = (0.0<t772);
-    const double t801 = (t799&&t800);
-    const double t805 = (t801 ? t690+0.0 : 1.0);
-    const double t806 = (1.0/t805);
-    d[74] = t806;
-    d[75] = t801;
-    const double t807 = fabs(t422);
-    const double t808 = fabs(t576);
-    const double t809 = (t807>t808 ? t807 : t808);
-    const double t810 = fabs(t648);
-    const double t811 = (t809>t810 ? t809 : t810);
-    const double t812 = fabs(t708);
+    const double t774 = fabs(t630);
+    const double t775 = (t773>t774 ? t773 : t774);
+    const double t776 = fabs(t690);
+    const double t777 = (t775>t776 ? t775 : t776);
+    const double t778 = (0.2*t777);
+    const double t779 = (t778<=t771);
+    const double t780 = (0.0<t771);
+    const double t781 = (t779&&t780);
+    const double t785 = (t781 ? t331+0.0 : 1.0);
+    const double t786 = (1.0/t785);
+    d[72] = t786;
+    d[73] = t781;
+    const double t787 = (t778<=t772);
+    const double t788 = (0.0<t772);
+    const double t789 = (t787&&t788);
+    const double t793 = (t789 ? t547+0.0 : 1.0);
+    const double t794 = (1.0/t793);
+    d[74] = t794;
+    d[75] = t789;
+    const double t795 = (t778<=t774);
+    const double t796 = (0.0<t774);
+    const double t797 = (t795&&t796);
+    const double t801 = (t797 ? t630+0.0 : 1.0);
+    const double t802 = (1.0/t801);
+    d[76] = t802;
+    d[77] = t797;
+    const double t803 = (t778<=t776);
+    const double t804 = (0.0<t776);
+    const double t805 = (t803&&t804);
+    const double t809 = (t805 ? t690+0.0 : 1.0);
+    const double t810 = (1.0/t809);
+    d[78] = t810;
+    d[79] = t805;
+    const double t811 = fabs(t422);
+    const double t812 = fabs(t576);
     const double t813 = (t811>t812 ? t811 : t812);
-    const double t814 = (0.2*t813);
-    const double t815 = (t814<=t807);
-    const double t816 = (0.0<t807);
-    const double t817 = (t815&&t816);
-    const double t821 = (t817 ? t422+0.0 : 1.0);
-    const double t822 = (1.0/t821);
-    d[76] = t822;
-    d[77] = t817;
-    const double t823 = (t814<=t808);
-    const double t824 = (0.0<t808);
-    const double t825 = (t823&&t824);
-    const double t829 = (t825 ? t576+0.0 : 1.0);
-    const double t830 = (1.0/t829);
-    d[78] = t830;
-    d[79] = t825;
-    const double t831 = (t814<=t810);
-    const double t832 = (0.0<t810);
-    const double t833 = (t831&&t832);
-    const double t837 = (t833 ? t648+0.0 : 1.0);
-    const double t838 = (1.0/t837);
-    d[80] = t838;
-    d[81] = t833;
-    const double t839 = (t814<=t812);
-    const double t840 = (0.0<t812);
-    const double t841 = (t839&&t840);
-    const double t845 = (t841 ? t708+0.0 : 1.0);
-    const double t846 = (1.0/t845);
-    d[82] = t846;
-    d[83] = t841;
-    const double t847 = (0.15*p->F_max);
-    const double t848 = (p->F_max+t847);
-    d[84] = t848;
-    const double t849 = fabs(t494);
-    const double t850 = fabs(t606);
-    const double t851 = (t849>t850 ? t849 : t850);
-    const double t852 = fabs(t666);
-    const double t853 = (t851>t852 ? t851 : t852);
-    const double t854 = fabs(t726);
-    const double t855 = (t853>t854 ? t853 : t854);
-    const double t856 = (0.2*t855);
-    const double t857 = (t856<=t849);
-    const double t858 = (0.0<t849);
-    const double t859 = (t857&&t858);
-    const double t863 = (t859 ? t494+0.0 : 1.0);
-    const double t864 = (1.0/t863);
-    d[85] = t864;
-    d[86] = t859;
-    const double t865 = (t856<=t850);
-    const double t866 = (0.0<t850);
-    const double t867 = (t865&&t866);
-    const double t871 = (t867 ? t606+0.0 : 1.0);
-    const double t872 = (1.0/t871);
-    d[87] = t872;
-    d[88] = t867;
-    const double t873 = (t856<=t852);
-    const double t874 = (0.0<t852);
-    const double t875 = (t873&&t874);
-    const double t879 = (t875 ? t666+0.0 : 1.0);
-    const double t880 = (1.0/t879);
-    d[89] = t880;
-    d[90] = t875;
-    const double t881 = (t856<=t854);
-    const double t882 = (0.0<t854);
-    const double t883 = (t881&&t882);
-    const double t887 = (t883 ? t726+0.0 : 1.0);
-    const double t888 = (1.0/t887);
-    d[91] = t888;
-    d[92] = t883;
-    d[93] = t379;
+    const double t814 = fabs(t648);
+    const double t815 = (t813>t814 ? t813 : t814);
+    const double t816 = fabs(t708);
+    const double t817 = (t815>t816 ? t815 : t816);
+    const double t818 = (0.2*t817);
+    const double t819 = (t818<=t811);
+    const double t820 = (0.0<t811);
+    const double t821 = (t819&&t820);
+    const double t825 = (t821 ? t422+0.0 : 1.0);
+    const double t826 = (1.0/t825);
+    d[80] = t826;
+    d[81] = t821;
+    const double t827 = (t818<=t812);
+    const double t828 = (0.0<t812);
+    const double t829 = (t827&&t828);
+    const double t833 = (t829 ? t576+0.0 : 1.0);
+    const double t834 = (1.0/t833);
+    d[82] = t834;
+    d[83] = t829;
+    const double t835 = (t818<=t814);
+    const double t836 = (0.0<t814);
+    const double t837 = (t835&&t836);
+    const double t841 = (t837 ? t648+0.0 : 1.0);
+    const double t842 = (1.0/t841);
+    d[84] = t842;
+    d[85] = t837;
+    const double t843 = (t818<=t816);
+    const double t844 = (0.0<t816);
+    const double t845 = (t843&&t844);
+    const double t849 = (t845 ? t708+0.0 : 1.0);
+    const double t850 = (1.0/t849);
+    d[86] = t850;
+    d[87] = t845;
+    const double t851 = (0.15*t727);
+    const double t852 = (t727+t851);
+    d[88] = t852;
+    const double t853 = (0.15*t728);
+    const double t854 = (t728+t853);
+    d[89] = t854;
+    const double t855 = (0.15*t729);
+    const double t856 = (t729+t855);
+    d[90] = t856;
+    const double t857 = (0.15*t730);
+    const double t858 = (t730+t857);
+    d[91] = t858;
+    const double t859 = fabs(t494);
+    const double t860 = fabs(t606);
+    const double t861 = (t859>t860 ? t859 : t860);
+    const double t862 = fabs(t666);
+    const double t863 = (t861>t862 ? t861 : t862);
+    const double t864 = fabs(t726);
+    const double t865 = (t863>t864 ? t863 : t864);
+    const double t866 = (0.2*t865);
+    const double t867 = (t866<=t859);
+    const double t868 = (0.0<t859);
+    const double t869 = (t867&&t868);
+    const double t873 = (t869 ? t494+0.0 : 1.0);
+    const double t874 = (1.0/t873);
+    d[92] = t874;
+    d[93] = t869;
+    const double t875 = (t866<=t860);
+    const double t876 = (0.0<t860);
+    const double t877 = (t875&&t876);
+    const double t881 = (t877 ? t606+0.0 : 1.0);
+    const double t882 = (1.0/t881);
+    d[94] = t882;
+    d[95] = t877;
+    const double t883 = (t866<=t862);
+    const double t884 = (0.0<t862);
+    const double t885 = (t883&&t884);
+    const double t889 = (t885 ? t666+0.0 : 1.0);
+    const double t890 = (1.0/t889);
+    d[96] = t890;
+    d[97] = t885;
+    const double t891 = (t866<=t864);
+    const double t892 = (0.0<t864);
+    const double t893 = (t891&&t892);
+    const double t897 = (t893 ? t726+0.0 : 1.0);
+    const double t898 = (1.0/t897);
+    d[98] = t898;
+    d[99] = t893;
+    d[100] = t379;
 }
 
 void indi_indi_compute(const indi_indi_state_t* x, const indi_inputs_t* in,
@@ -1774,15 +1791,15 @@ void indi_indi_compute(const indi_indi_state_t* x, const indi_inputs_t* in,
         const double t521 = (t518+t520);
         const double t522 = (t489<t521 ? t489 : t521);
         const double t523 = (0.0<=t522);
-        const double t524 = (p->F_max*t9);
+        const double t524 = (d[60]*t9);
         const double t525 = (t524-t422);
-        const double t526 = (p->F_max*t11);
+        const double t526 = (d[61]*t11);
         const double t527 = (t526-t455);
         const double t528 = (t525<t527 ? t525 : t527);
-        const double t529 = (p->F_max*t13);
+        const double t529 = (d[62]*t13);
         const double t530 = (t529-t488);
         const double t531 = (t528<t530 ? t528 : t530);
-        const double t532 = (p->F_max*t15);
+        const double t532 = (d[63]*t15);
         const double t533 = (t532-t521);
         const double t534 = (t531<t533 ? t531 : t533);
         const double t535 = (0.0<=t534);
@@ -2515,12 +2532,12 @@ void indi_indi_compute(const indi_indi_state_t* x, const indi_inputs_t* in,
         const double t1136 = (t1135+t519);
         const double t1137 = (t1130<t1136 ? t1130 : t1136);
         const double t1138 = (0.0<=t1137);
-        const double t1139 = (p->F_max-t1116);
-        const double t1140 = (p->F_max-t1122);
+        const double t1139 = (d[60]-t1116);
+        const double t1140 = (d[61]-t1122);
         const double t1141 = (t1139<t1140 ? t1139 : t1140);
-        const double t1142 = (p->F_max-t1129);
+        const double t1142 = (d[62]-t1129);
         const double t1143 = (t1141<t1142 ? t1141 : t1142);
-        const double t1144 = (p->F_max-t1136);
+        const double t1144 = (d[63]-t1136);
         const double t1145 = (t1143<t1144 ? t1143 : t1144);
         const double t1146 = (0.0<=t1145);
         const double t1147 = (t1138&&t1146);
@@ -2531,61 +2548,61 @@ void indi_indi_compute(const indi_indi_state_t* x, const indi_inputs_t* in,
         double t1752 = 0.0;
         if ((!t1147)) {
             const double t1150 = (t1115<0.0);
-            const double t1151 = (p->F_max<t1115);
+            const double t1151 = (d[60]<t1115);
             const double t1152 = (t1150||t1151);
             const double t1153 = (t1121<0.0);
-            const double t1154 = (p->F_max<t1121);
+            const double t1154 = (d[61]<t1121);
             const double t1155 = (t1153||t1154);
             const double t1156 = (t1152+t1155);
             const double t1157 = (t1128<0.0);
-            const double t1158 = (p->F_max<t1128);
+            const double t1158 = (d[62]<t1128);
             const double t1159 = (t1157||t1158);
             const double t1160 = (t1156+t1159);
             const double t1161 = (t1135<0.0);
-            const double t1162 = (p->F_max<t1135);
+            const double t1162 = (d[63]<t1135);
             const double t1163 = (t1161||t1162);
             const double t1164 = (t1160+t1163);
             const double t1165 = (0.0<t1164);
             double t1169 = 0.0;
-            if (d[61] && t1165) {
+            if (d[65] && t1165) {
                 const double t1166 = (t1115>0.0 ? t1115 : 0.0);
-                const double t1167 = (t1166<p->F_max ? t1166 : p->F_max);
+                const double t1167 = (t1166<d[60] ? t1166 : d[60]);
                 const double t1168 = (t1167-t1115);
-                t1169 = (t1168*d[60]);
+                t1169 = (t1168*d[64]);
             }
             double t1240 = 0.0;
             double t1250 = 0.0;
             double t1260 = 0.0;
             double t1270 = 0.0;
             if (t1165) {
-                const double t1170 = (d[61]?t1169:0.0);
+                const double t1170 = (d[65]?t1169:0.0);
                 const double t1171 = (0.0<t1170 ? 0.0 : t1170);
                 double t1175 = 0.0;
-                if (d[63]) {
+                if (d[67]) {
                     const double t1172 = (t1121>0.0 ? t1121 : 0.0);
-                    const double t1173 = (t1172<p->F_max ? t1172 : p->F_max);
+                    const double t1173 = (t1172<d[61] ? t1172 : d[61]);
                     const double t1174 = (t1173-t1121);
-                    t1175 = (t1174*d[62]);
+                    t1175 = (t1174*d[66]);
                 }
-                const double t1176 = (d[63]?t1175:0.0);
+                const double t1176 = (d[67]?t1175:0.0);
                 const double t1177 = (t1171<t1176 ? t1171 : t1176);
                 double t1181 = 0.0;
-                if (d[65]) {
+                if (d[69]) {
                     const double t1178 = (t1128>0.0 ? t1128 : 0.0);
-                    const double t1179 = (t1178<p->F_max ? t1178 : p->F_max);
+                    const double t1179 = (t1178<d[62] ? t1178 : d[62]);
                     const double t1180 = (t1179-t1128);
-                    t1181 = (t1180*d[64]);
+                    t1181 = (t1180*d[68]);
                 }
-                const double t1182 = (d[65]?t1181:0.0);
+                const double t1182 = (d[69]?t1181:0.0);
                 const double t1183 = (t1177<t1182 ? t1177 : t1182);
                 double t1187 = 0.0;
-                if (d[67]) {
+                if (d[71]) {
                     const double t1184 = (t1135>0.0 ? t1135 : 0.0);
-                    const double t1185 = (t1184<p->F_max ? t1184 : p->F_max);
+                    const double t1185 = (t1184<d[63] ? t1184 : d[63]);
                     const double t1186 = (t1185-t1135);
-                    t1187 = (t1186*d[66]);
+                    t1187 = (t1186*d[70]);
                 }
-                const double t1188 = (d[67]?t1187:0.0);
+                const double t1188 = (d[71]?t1187:0.0);
                 const double t1189 = (t1183<t1188 ? t1183 : t1188);
                 const double t1190 = (0.0>t1170 ? 0.0 : t1170);
                 const double t1191 = (t1190>t1176 ? t1190 : t1176);
@@ -2618,45 +2635,45 @@ void indi_indi_compute(const indi_indi_state_t* x, const indi_inputs_t* in,
                 const double t1224 = (t1195?t1223:0.0);
                 const double t1225 = (t1135+t1224);
                 double t1202 = 0.0;
-                if (d[61] && t1195) {
+                if (d[65] && t1195) {
                     const double t1199 = (t1198>0.0 ? t1198 : 0.0);
-                    const double t1200 = (t1199<p->F_max ? t1199 : p->F_max);
+                    const double t1200 = (t1199<d[60] ? t1199 : d[60]);
                     const double t1201 = (t1200-t1198);
-                    t1202 = (t1201*d[60]);
+                    t1202 = (t1201*d[64]);
                 }
                 double t1238 = 0.0;
                 double t1248 = 0.0;
                 double t1258 = 0.0;
                 double t1268 = 0.0;
                 if (t1195) {
-                    const double t1203 = (d[61]?t1202:0.0);
+                    const double t1203 = (d[65]?t1202:0.0);
                     const double t1204 = (0.0<t1203 ? 0.0 : t1203);
                     double t1211 = 0.0;
-                    if (d[63]) {
+                    if (d[67]) {
                         const double t1208 = (t1207>0.0 ? t1207 : 0.0);
-                        const double t1209 = (t1208<p->F_max ? t1208 : p->F_max);
+                        const double t1209 = (t1208<d[61] ? t1208 : d[61]);
                         const double t1210 = (t1209-t1207);
-                        t1211 = (t1210*d[62]);
+                        t1211 = (t1210*d[66]);
                     }
-                    const double t1212 = (d[63]?t1211:0.0);
+                    const double t1212 = (d[67]?t1211:0.0);
                     const double t1213 = (t1204<t1212 ? t1204 : t1212);
                     double t1220 = 0.0;
-                    if (d[65]) {
+                    if (d[69]) {
                         const double t1217 = (t1216>0.0 ? t1216 : 0.0);
-                        const double t1218 = (t1217<p->F_max ? t1217 : p->F_max);
+                        const double t1218 = (t1217<d[62] ? t1217 : d[62]);
                         const double t1219 = (t1218-t1216);
-                        t1220 = (t1219*d[64]);
+                        t1220 = (t1219*d[68]);
                     }
-                    const double t1221 = (d[65]?t1220:0.0);
+                    const double t1221 = (d[69]?t1220:0.0);
                     const double t1222 = (t1213<t1221 ? t1213 : t1221);
                     double t1229 = 0.0;
-                    if (d[67]) {
+                    if (d[71]) {
                         const double t1226 = (t1225>0.0 ? t1225 : 0.0);
-                        const double t1227 = (t1226<p->F_max ? t1226 : p->F_max);
+                        const double t1227 = (t1226<d[63] ? t1226 : d[63]);
                         const double t1228 = (t1227-t1225);
-                        t1229 = (t1228*d[66]);
+                        t1229 = (t1228*d[70]);
                     }
-                    const double t1230 = (d[67]?t1229:0.0);
+                    const double t1230 = (d[71]?t1229:0.0);
                     const double t1231 = (t1222<t1230 ? t1222 : t1230);
                     const double t1232 = (0.0>t1203 ? 0.0 : t1203);
                     const double t1233 = (t1232>t1212 ? t1232 : t1212);
@@ -2680,64 +2697,64 @@ void indi_indi_compute(const indi_indi_state_t* x, const indi_inputs_t* in,
             }
             const double t1244 = (t1165 ? t1240+0.0 : t1115+0.0);
             const double t1245 = (t1244<0.0);
-            const double t1246 = (p->F_max<t1244);
+            const double t1246 = (d[60]<t1244);
             const double t1247 = (t1245||t1246);
             const double t1253 = (t1165 ? t1250+0.0 : t1121+0.0);
             const double t1254 = (t1253<0.0);
-            const double t1255 = (p->F_max<t1253);
+            const double t1255 = (d[61]<t1253);
             const double t1256 = (t1254||t1255);
             const double t1257 = (t1247+t1256);
             const double t1263 = (t1165 ? t1260+0.0 : t1128+0.0);
             const double t1264 = (t1263<0.0);
-            const double t1265 = (p->F_max<t1263);
+            const double t1265 = (d[62]<t1263);
             const double t1266 = (t1264||t1265);
             const double t1267 = (t1257+t1266);
             const double t1273 = (t1165 ? t1270+0.0 : t1135+0.0);
             const double t1274 = (t1273<0.0);
-            const double t1275 = (p->F_max<t1273);
+            const double t1275 = (d[63]<t1273);
             const double t1276 = (t1274||t1275);
             const double t1277 = (t1267+t1276);
             const double t1278 = (0.0<t1277);
             double t1282 = 0.0;
-            if (d[69] && t1278) {
+            if (d[73] && t1278) {
                 const double t1279 = (t1244>0.0 ? t1244 : 0.0);
-                const double t1280 = (t1279<p->F_max ? t1279 : p->F_max);
+                const double t1280 = (t1279<d[60] ? t1279 : d[60]);
                 const double t1281 = (t1280-t1244);
-                t1282 = (t1281*d[68]);
+                t1282 = (t1281*d[72]);
             }
             double t1347 = 0.0;
             double t1356 = 0.0;
             double t1365 = 0.0;
             double t1374 = 0.0;
             if (t1278) {
-                const double t1283 = (d[69]?t1282:0.0);
+                const double t1283 = (d[73]?t1282:0.0);
                 const double t1284 = (0.0<t1283 ? 0.0 : t1283);
                 double t1288 = 0.0;
-                if (d[71]) {
+                if (d[75]) {
                     const double t1285 = (t1253>0.0 ? t1253 : 0.0);
-                    const double t1286 = (t1285<p->F_max ? t1285 : p->F_max);
+                    const double t1286 = (t1285<d[61] ? t1285 : d[61]);
                     const double t1287 = (t1286-t1253);
-                    t1288 = (t1287*d[70]);
+                    t1288 = (t1287*d[74]);
                 }
-                const double t1289 = (d[71]?t1288:0.0);
+                const double t1289 = (d[75]?t1288:0.0);
                 const double t1290 = (t1284<t1289 ? t1284 : t1289);
                 double t1294 = 0.0;
-                if (d[73]) {
+                if (d[77]) {
                     const double t1291 = (t1263>0.0 ? t1263 : 0.0);
-                    const double t1292 = (t1291<p->F_max ? t1291 : p->F_max);
+                    const double t1292 = (t1291<d[62] ? t1291 : d[62]);
                     const double t1293 = (t1292-t1263);
-                    t1294 = (t1293*d[72]);
+                    t1294 = (t1293*d[76]);
                 }
-                const double t1295 = (d[73]?t1294:0.0);
+                const double t1295 = (d[77]?t1294:0.0);
                 const double t1296 = (t1290<t1295 ? t1290 : t1295);
                 double t1300 = 0.0;
-                if (d[75]) {
+                if (d[79]) {
                     const double t1297 = (t1273>0.0 ? t1273 : 0.0);
-                    const double t1298 = (t1297<p->F_max ? t1297 : p->F_max);
+                    const double t1298 = (t1297<d[63] ? t1297 : d[63]);
                     const double t1299 = (t1298-t1273);
-                    t1300 = (t1299*d[74]);
+                    t1300 = (t1299*d[78]);
                 }
-                const double t1301 = (d[75]?t1300:0.0);
+                const double t1301 = (d[79]?t1300:0.0);
                 const double t1302 = (t1296<t1301 ? t1296 : t1301);
                 const double t1303 = (0.0>t1283 ? 0.0 : t1283);
                 const double t1304 = (t1303>t1289 ? t1303 : t1289);
@@ -2747,46 +2764,46 @@ void indi_indi_compute(const indi_indi_state_t* x, const indi_inputs_t* in,
                 const double t1332 = (t1307*d[51]);
                 const double t1333 = (t1273+t1332);
                 double t1337 = 0.0;
-                if (d[75]) {
+                if (d[79]) {
                     const double t1334 = (t1333>0.0 ? t1333 : 0.0);
-                    const double t1335 = (t1334<p->F_max ? t1334 : p->F_max);
+                    const double t1335 = (t1334<d[63] ? t1334 : d[63]);
                     const double t1336 = (t1335-t1333);
-                    t1337 = (t1336*d[74]);
+                    t1337 = (t1336*d[78]);
                 }
                 const double t1324 = (t1307*d[38]);
                 const double t1325 = (t1263+t1324);
                 double t1329 = 0.0;
-                if (d[73]) {
+                if (d[77]) {
                     const double t1326 = (t1325>0.0 ? t1325 : 0.0);
-                    const double t1327 = (t1326<p->F_max ? t1326 : p->F_max);
+                    const double t1327 = (t1326<d[62] ? t1326 : d[62]);
                     const double t1328 = (t1327-t1325);
-                    t1329 = (t1328*d[72]);
+                    t1329 = (t1328*d[76]);
                 }
                 const double t1316 = (t1307*d[25]);
                 const double t1317 = (t1253+t1316);
                 double t1321 = 0.0;
-                if (d[71]) {
+                if (d[75]) {
                     const double t1318 = (t1317>0.0 ? t1317 : 0.0);
-                    const double t1319 = (t1318<p->F_max ? t1318 : p->F_max);
+                    const double t1319 = (t1318<d[61] ? t1318 : d[61]);
                     const double t1320 = (t1319-t1317);
-                    t1321 = (t1320*d[70]);
+                    t1321 = (t1320*d[74]);
                 }
                 const double t1308 = (t1307*d[4]);
                 const double t1309 = (t1244+t1308);
                 double t1313 = 0.0;
-                if (d[69]) {
+                if (d[73]) {
                     const double t1310 = (t1309>0.0 ? t1309 : 0.0);
-                    const double t1311 = (t1310<p->F_max ? t1310 : p->F_max);
+                    const double t1311 = (t1310<d[60] ? t1310 : d[60]);
                     const double t1312 = (t1311-t1309);
-                    t1313 = (t1312*d[68]);
+                    t1313 = (t1312*d[72]);
                 }
-                const double t1314 = (d[69]?t1313:0.0);
+                const double t1314 = (d[73]?t1313:0.0);
                 const double t1315 = (0.0<t1314 ? 0.0 : t1314);
-                const double t1322 = (d[71]?t1321:0.0);
+                const double t1322 = (d[75]?t1321:0.0);
                 const double t1323 = (t1315<t1322 ? t1315 : t1322);
-                const double t1330 = (d[73]?t1329:0.0);
+                const double t1330 = (d[77]?t1329:0.0);
                 const double t1331 = (t1323<t1330 ? t1323 : t1330);
-                const double t1338 = (d[75]?t1337:0.0);
+                const double t1338 = (d[79]?t1337:0.0);
                 const double t1339 = (t1331<t1338 ? t1331 : t1338);
                 const double t1340 = (0.0>t1314 ? 0.0 : t1314);
                 const double t1341 = (t1340>t1322 ? t1340 : t1322);
@@ -2805,64 +2822,64 @@ void indi_indi_compute(const indi_indi_state_t* x, const indi_inputs_t* in,
             }
             const double t1351 = (t1278 ? t1347 : t1244);
             const double t1352 = (t1351<0.0);
-            const double t1353 = (p->F_max<t1351);
+            const double t1353 = (d[60]<t1351);
             const double t1354 = (t1352||t1353);
             const double t1359 = (t1278 ? t1356 : t1253);
             const double t1360 = (t1359<0.0);
-            const double t1361 = (p->F_max<t1359);
+            const double t1361 = (d[61]<t1359);
             const double t1362 = (t1360||t1361);
             const double t1363 = (t1354+t1362);
             const double t1368 = (t1278 ? t1365 : t1263);
             const double t1369 = (t1368<0.0);
-            const double t1370 = (p->F_max<t1368);
+            const double t1370 = (d[62]<t1368);
             const double t1371 = (t1369||t1370);
             const double t1372 = (t1363+t1371);
             const double t1377 = (t1278 ? t1374 : t1273);
             const double t1378 = (t1377<0.0);
-            const double t1379 = (p->F_max<t1377);
+            const double t1379 = (d[63]<t1377);
             const double t1380 = (t1378||t1379);
             const double t1381 = (t1372+t1380);
             const double t1382 = (0.0<t1381);
             double t1386 = 0.0;
-            if (d[77] && t1382) {
+            if (d[81] && t1382) {
                 const double t1383 = (t1351>0.0 ? t1351 : 0.0);
-                const double t1384 = (t1383<p->F_max ? t1383 : p->F_max);
+                const double t1384 = (t1383<d[60] ? t1383 : d[60]);
                 const double t1385 = (t1384-t1351);
-                t1386 = (t1385*d[76]);
+                t1386 = (t1385*d[80]);
             }
             double t1451 = 0.0;
             double t1461 = 0.0;
             double t1471 = 0.0;
             double t1481 = 0.0;
             if (t1382) {
-                const double t1387 = (d[77]?t1386:0.0);
+                const double t1387 = (d[81]?t1386:0.0);
                 const double t1388 = (0.0<t1387 ? 0.0 : t1387);
                 double t1392 = 0.0;
-                if (d[79]) {
+                if (d[83]) {
                     const double t1389 = (t1359>0.0 ? t1359 : 0.0);
-                    const double t1390 = (t1389<p->F_max ? t1389 : p->F_max);
+                    const double t1390 = (t1389<d[61] ? t1389 : d[61]);
                     const double t1391 = (t1390-t1359);
-                    t1392 = (t1391*d[78]);
+                    t1392 = (t1391*d[82]);
                 }
-                const double t1393 = (d[79]?t1392:0.0);
+                const double t1393 = (d[83]?t1392:0.0);
                 const double t1394 = (t1388<t1393 ? t1388 : t1393);
                 double t1398 = 0.0;
-                if (d[81]) {
+                if (d[85]) {
                     const double t1395 = (t1368>0.0 ? t1368 : 0.0);
-                    const double t1396 = (t1395<p->F_max ? t1395 : p->F_max);
+                    const double t1396 = (t1395<d[62] ? t1395 : d[62]);
                     const double t1397 = (t1396-t1368);
-                    t1398 = (t1397*d[80]);
+                    t1398 = (t1397*d[84]);
                 }
-                const double t1399 = (d[81]?t1398:0.0);
+                const double t1399 = (d[85]?t1398:0.0);
                 const double t1400 = (t1394<t1399 ? t1394 : t1399);
                 double t1404 = 0.0;
-                if (d[83]) {
+                if (d[87]) {
                     const double t1401 = (t1377>0.0 ? t1377 : 0.0);
-                    const double t1402 = (t1401<p->F_max ? t1401 : p->F_max);
+                    const double t1402 = (t1401<d[63] ? t1401 : d[63]);
                     const double t1403 = (t1402-t1377);
-                    t1404 = (t1403*d[82]);
+                    t1404 = (t1403*d[86]);
                 }
-                const double t1405 = (d[83]?t1404:0.0);
+                const double t1405 = (d[87]?t1404:0.0);
                 const double t1406 = (t1400<t1405 ? t1400 : t1405);
                 const double t1407 = (0.0>t1387 ? 0.0 : t1387);
                 const double t1408 = (t1407>t1393 ? t1407 : t1393);
@@ -2872,46 +2889,46 @@ void indi_indi_compute(const indi_indi_state_t* x, const indi_inputs_t* in,
                 const double t1436 = (t1411*d[55]);
                 const double t1437 = (t1377+t1436);
                 double t1441 = 0.0;
-                if (d[83]) {
+                if (d[87]) {
                     const double t1438 = (t1437>0.0 ? t1437 : 0.0);
-                    const double t1439 = (t1438<p->F_max ? t1438 : p->F_max);
+                    const double t1439 = (t1438<d[63] ? t1438 : d[63]);
                     const double t1440 = (t1439-t1437);
-                    t1441 = (t1440*d[82]);
+                    t1441 = (t1440*d[86]);
                 }
                 const double t1428 = (t1411*d[42]);
                 const double t1429 = (t1368+t1428);
                 double t1433 = 0.0;
-                if (d[81]) {
+                if (d[85]) {
                     const double t1430 = (t1429>0.0 ? t1429 : 0.0);
-                    const double t1431 = (t1430<p->F_max ? t1430 : p->F_max);
+                    const double t1431 = (t1430<d[62] ? t1430 : d[62]);
                     const double t1432 = (t1431-t1429);
-                    t1433 = (t1432*d[80]);
+                    t1433 = (t1432*d[84]);
                 }
                 const double t1420 = (t1411*d[29]);
                 const double t1421 = (t1359+t1420);
                 double t1425 = 0.0;
-                if (d[79]) {
+                if (d[83]) {
                     const double t1422 = (t1421>0.0 ? t1421 : 0.0);
-                    const double t1423 = (t1422<p->F_max ? t1422 : p->F_max);
+                    const double t1423 = (t1422<d[61] ? t1422 : d[61]);
                     const double t1424 = (t1423-t1421);
-                    t1425 = (t1424*d[78]);
+                    t1425 = (t1424*d[82]);
                 }
                 const double t1412 = (t1411*d[15]);
                 const double t1413 = (t1351+t1412);
                 double t1417 = 0.0;
-                if (d[77]) {
+                if (d[81]) {
                     const double t1414 = (t1413>0.0 ? t1413 : 0.0);
-                    const double t1415 = (t1414<p->F_max ? t1414 : p->F_max);
+                    const double t1415 = (t1414<d[60] ? t1414 : d[60]);
                     const double t1416 = (t1415-t1413);
-                    t1417 = (t1416*d[76]);
+                    t1417 = (t1416*d[80]);
                 }
-                const double t1418 = (d[77]?t1417:0.0);
+                const double t1418 = (d[81]?t1417:0.0);
                 const double t1419 = (0.0<t1418 ? 0.0 : t1418);
-                const double t1426 = (d[79]?t1425:0.0);
+                const double t1426 = (d[83]?t1425:0.0);
                 const double t1427 = (t1419<t1426 ? t1419 : t1426);
-                const double t1434 = (d[81]?t1433:0.0);
+                const double t1434 = (d[85]?t1433:0.0);
                 const double t1435 = (t1427<t1434 ? t1427 : t1434);
-                const double t1442 = (d[83]?t1441:0.0);
+                const double t1442 = (d[87]?t1441:0.0);
                 const double t1443 = (t1435<t1442 ? t1435 : t1442);
                 const double t1444 = (0.0>t1418 ? 0.0 : t1418);
                 const double t1445 = (t1444>t1426 ? t1444 : t1426);
@@ -2931,67 +2948,67 @@ void indi_indi_compute(const indi_indi_state_t* x, const indi_inputs_t* in,
             const double t1455 = (t1382 ? t1451 : t1351);
             const double t1456 = (t1455+t420);
             const double t1457 = (t1456<0.0);
-            const double t1458 = (d[84]<t1456);
+            const double t1458 = (d[88]<t1456);
             const double t1459 = (t1457||t1458);
             const double t1464 = (t1382 ? t1461 : t1359);
             const double t1465 = (t1464+t453);
             const double t1466 = (t1465<0.0);
-            const double t1467 = (d[84]<t1465);
+            const double t1467 = (d[89]<t1465);
             const double t1468 = (t1466||t1467);
             const double t1469 = (t1459+t1468);
             const double t1474 = (t1382 ? t1471 : t1368);
             const double t1475 = (t1474+t486);
             const double t1476 = (t1475<0.0);
-            const double t1477 = (d[84]<t1475);
+            const double t1477 = (d[90]<t1475);
             const double t1478 = (t1476||t1477);
             const double t1479 = (t1469+t1478);
             const double t1484 = (t1382 ? t1481 : t1377);
             const double t1485 = (t1484+t519);
             const double t1486 = (t1485<0.0);
-            const double t1487 = (d[84]<t1485);
+            const double t1487 = (d[91]<t1485);
             const double t1488 = (t1486||t1487);
             const double t1489 = (t1479+t1488);
             const double t1490 = (0.0<t1489);
             double t1494 = 0.0;
-            if (d[86] && t1490) {
+            if (d[93] && t1490) {
                 const double t1491 = (t1456>0.0 ? t1456 : 0.0);
-                const double t1492 = (t1491<d[84] ? t1491 : d[84]);
+                const double t1492 = (t1491<d[88] ? t1491 : d[88]);
                 const double t1493 = (t1492-t1456);
-                t1494 = (t1493*d[85]);
+                t1494 = (t1493*d[92]);
             }
             double t1559 = 0.0;
             double t1568 = 0.0;
             double t1577 = 0.0;
             double t1586 = 0.0;
             if (t1490) {
-                const double t1495 = (d[86]?t1494:0.0);
+                const double t1495 = (d[93]?t1494:0.0);
                 const double t1496 = (0.0<t1495 ? 0.0 : t1495);
                 double t1500 = 0.0;
-                if (d[88]) {
+                if (d[95]) {
                     const double t1497 = (t1465>0.0 ? t1465 : 0.0);
-                    const double t1498 = (t1497<d[84] ? t1497 : d[84]);
+                    const double t1498 = (t1497<d[89] ? t1497 : d[89]);
                     const double t1499 = (t1498-t1465);
-                    t1500 = (t1499*d[87]);
+                    t1500 = (t1499*d[94]);
                 }
-                const double t1501 = (d[88]?t1500:0.0);
+                const double t1501 = (d[95]?t1500:0.0);
                 const double t1502 = (t1496<t1501 ? t1496 : t1501);
                 double t1506 = 0.0;
-                if (d[90]) {
+                if (d[97]) {
                     const double t1503 = (t1475>0.0 ? t1475 : 0.0);
-                    const double t1504 = (t1503<d[84] ? t1503 : d[84]);
+                    const double t1504 = (t1503<d[90] ? t1503 : d[90]);
                     const double t1505 = (t1504-t1475);
-                    t1506 = (t1505*d[89]);
+                    t1506 = (t1505*d[96]);
                 }
-                const double t1507 = (d[90]?t1506:0.0);
+                const double t1507 = (d[97]?t1506:0.0);
                 const double t1508 = (t1502<t1507 ? t1502 : t1507);
                 double t1512 = 0.0;
-                if (d[92]) {
+                if (d[99]) {
                     const double t1509 = (t1485>0.0 ? t1485 : 0.0);
-                    const double t1510 = (t1509<d[84] ? t1509 : d[84]);
+                    const double t1510 = (t1509<d[91] ? t1509 : d[91]);
                     const double t1511 = (t1510-t1485);
-                    t1512 = (t1511*d[91]);
+                    t1512 = (t1511*d[98]);
                 }
-                const double t1513 = (d[92]?t1512:0.0);
+                const double t1513 = (d[99]?t1512:0.0);
                 const double t1514 = (t1508<t1513 ? t1508 : t1513);
                 const double t1515 = (0.0>t1495 ? 0.0 : t1495);
                 const double t1516 = (t1515>t1501 ? t1515 : t1501);
@@ -3001,46 +3018,46 @@ void indi_indi_compute(const indi_indi_state_t* x, const indi_inputs_t* in,
                 const double t1544 = (t1519*d[59]);
                 const double t1545 = (t1485+t1544);
                 double t1549 = 0.0;
-                if (d[92]) {
+                if (d[99]) {
                     const double t1546 = (t1545>0.0 ? t1545 : 0.0);
-                    const double t1547 = (t1546<d[84] ? t1546 : d[84]);
+                    const double t1547 = (t1546<d[91] ? t1546 : d[91]);
                     const double t1548 = (t1547-t1545);
-                    t1549 = (t1548*d[91]);
+                    t1549 = (t1548*d[98]);
                 }
                 const double t1536 = (t1519*d[46]);
                 const double t1537 = (t1475+t1536);
                 double t1541 = 0.0;
-                if (d[90]) {
+                if (d[97]) {
                     const double t1538 = (t1537>0.0 ? t1537 : 0.0);
-                    const double t1539 = (t1538<d[84] ? t1538 : d[84]);
+                    const double t1539 = (t1538<d[90] ? t1538 : d[90]);
                     const double t1540 = (t1539-t1537);
-                    t1541 = (t1540*d[89]);
+                    t1541 = (t1540*d[96]);
                 }
                 const double t1528 = (t1519*d[33]);
                 const double t1529 = (t1465+t1528);
                 double t1533 = 0.0;
-                if (d[88]) {
+                if (d[95]) {
                     const double t1530 = (t1529>0.0 ? t1529 : 0.0);
-                    const double t1531 = (t1530<d[84] ? t1530 : d[84]);
+                    const double t1531 = (t1530<d[89] ? t1530 : d[89]);
                     const double t1532 = (t1531-t1529);
-                    t1533 = (t1532*d[87]);
+                    t1533 = (t1532*d[94]);
                 }
                 const double t1520 = (t1519*d[20]);
                 const double t1521 = (t1456+t1520);
                 double t1525 = 0.0;
-                if (d[86]) {
+                if (d[93]) {
                     const double t1522 = (t1521>0.0 ? t1521 : 0.0);
-                    const double t1523 = (t1522<d[84] ? t1522 : d[84]);
+                    const double t1523 = (t1522<d[88] ? t1522 : d[88]);
                     const double t1524 = (t1523-t1521);
-                    t1525 = (t1524*d[85]);
+                    t1525 = (t1524*d[92]);
                 }
-                const double t1526 = (d[86]?t1525:0.0);
+                const double t1526 = (d[93]?t1525:0.0);
                 const double t1527 = (0.0<t1526 ? 0.0 : t1526);
-                const double t1534 = (d[88]?t1533:0.0);
+                const double t1534 = (d[95]?t1533:0.0);
                 const double t1535 = (t1527<t1534 ? t1527 : t1534);
-                const double t1542 = (d[90]?t1541:0.0);
+                const double t1542 = (d[97]?t1541:0.0);
                 const double t1543 = (t1535<t1542 ? t1535 : t1542);
-                const double t1550 = (d[92]?t1549:0.0);
+                const double t1550 = (d[99]?t1549:0.0);
                 const double t1551 = (t1543<t1550 ? t1543 : t1550);
                 const double t1552 = (0.0>t1526 ? 0.0 : t1526);
                 const double t1553 = (t1552>t1534 ? t1552 : t1534);
@@ -3059,64 +3076,64 @@ void indi_indi_compute(const indi_indi_state_t* x, const indi_inputs_t* in,
             }
             const double t1563 = (t1490 ? t1559 : t1456);
             const double t1564 = (t1563<0.0);
-            const double t1565 = (p->F_max<t1563);
+            const double t1565 = (d[60]<t1563);
             const double t1566 = (t1564||t1565);
             const double t1571 = (t1490 ? t1568 : t1465);
             const double t1572 = (t1571<0.0);
-            const double t1573 = (p->F_max<t1571);
+            const double t1573 = (d[61]<t1571);
             const double t1574 = (t1572||t1573);
             const double t1575 = (t1566+t1574);
             const double t1580 = (t1490 ? t1577 : t1475);
             const double t1581 = (t1580<0.0);
-            const double t1582 = (p->F_max<t1580);
+            const double t1582 = (d[62]<t1580);
             const double t1583 = (t1581||t1582);
             const double t1584 = (t1575+t1583);
             const double t1589 = (t1490 ? t1586 : t1485);
             const double t1590 = (t1589<0.0);
-            const double t1591 = (p->F_max<t1589);
+            const double t1591 = (d[63]<t1589);
             const double t1592 = (t1590||t1591);
             const double t1593 = (t1584+t1592);
             const double t1594 = (0.0<t1593);
             double t1598 = 0.0;
-            if (d[61] && t1594) {
+            if (d[65] && t1594) {
                 const double t1595 = (t1563>0.0 ? t1563 : 0.0);
-                const double t1596 = (t1595<p->F_max ? t1595 : p->F_max);
+                const double t1596 = (t1595<d[60] ? t1595 : d[60]);
                 const double t1597 = (t1596-t1563);
-                t1598 = (t1597*d[60]);
+                t1598 = (t1597*d[64]);
             }
             double t1669 = 0.0;
             double t1695 = 0.0;
             double t1721 = 0.0;
             double t1747 = 0.0;
             if (t1594) {
-                const double t1599 = (d[61]?t1598:0.0);
+                const double t1599 = (d[65]?t1598:0.0);
                 const double t1600 = (0.0<t1599 ? 0.0 : t1599);
                 double t1604 = 0.0;
-                if (d[63]) {
+                if (d[67]) {
                     const double t1601 = (t1571>0.0 ? t1571 : 0.0);
-                    const double t1602 = (t1601<p->F_max ? t1601 : p->F_max);
+                    const double t1602 = (t1601<d[61] ? t1601 : d[61]);
                     const double t1603 = (t1602-t1571);
-                    t1604 = (t1603*d[62]);
+                    t1604 = (t1603*d[66]);
                 }
-                const double t1605 = (d[63]?t1604:0.0);
+                const double t1605 = (d[67]?t1604:0.0);
                 const double t1606 = (t1600<t1605 ? t1600 : t1605);
                 double t1610 = 0.0;
-                if (d[65]) {
+                if (d[69]) {
                     const double t1607 = (t1580>0.0 ? t1580 : 0.0);
-                    const double t1608 = (t1607<p->F_max ? t1607 : p->F_max);
+                    const double t1608 = (t1607<d[62] ? t1607 : d[62]);
                     const double t1609 = (t1608-t1580);
-                    t1610 = (t1609*d[64]);
+                    t1610 = (t1609*d[68]);
                 }
-                const double t1611 = (d[65]?t1610:0.0);
+                const double t1611 = (d[69]?t1610:0.0);
                 const double t1612 = (t1606<t1611 ? t1606 : t1611);
                 double t1616 = 0.0;
-                if (d[67]) {
+                if (d[71]) {
                     const double t1613 = (t1589>0.0 ? t1589 : 0.0);
-                    const double t1614 = (t1613<p->F_max ? t1613 : p->F_max);
+                    const double t1614 = (t1613<d[63] ? t1613 : d[63]);
                     const double t1615 = (t1614-t1589);
-                    t1616 = (t1615*d[66]);
+                    t1616 = (t1615*d[70]);
                 }
-                const double t1617 = (d[67]?t1616:0.0);
+                const double t1617 = (d[71]?t1616:0.0);
                 const double t1618 = (t1612<t1617 ? t1612 : t1617);
                 const double t1619 = (0.0>t1599 ? 0.0 : t1599);
                 const double t1620 = (t1619>t1605 ? t1619 : t1605);
@@ -3149,45 +3166,45 @@ void indi_indi_compute(const indi_indi_state_t* x, const indi_inputs_t* in,
                 const double t1653 = (t1624?t1652:0.0);
                 const double t1654 = (t1589+t1653);
                 double t1631 = 0.0;
-                if (d[61] && t1624) {
+                if (d[65] && t1624) {
                     const double t1628 = (t1627>0.0 ? t1627 : 0.0);
-                    const double t1629 = (t1628<p->F_max ? t1628 : p->F_max);
+                    const double t1629 = (t1628<d[60] ? t1628 : d[60]);
                     const double t1630 = (t1629-t1627);
-                    t1631 = (t1630*d[60]);
+                    t1631 = (t1630*d[64]);
                 }
                 double t1667 = 0.0;
                 double t1693 = 0.0;
                 double t1719 = 0.0;
                 double t1745 = 0.0;
                 if (t1624) {
-                    const double t1632 = (d[61]?t1631:0.0);
+                    const double t1632 = (d[65]?t1631:0.0);
                     const double t1633 = (0.0<t1632 ? 0.0 : t1632);
                     double t1640 = 0.0;
-                    if (d[63]) {
+                    if (d[67]) {
                         const double t1637 = (t1636>0.0 ? t1636 : 0.0);
-                        const double t1638 = (t1637<p->F_max ? t1637 : p->F_max);
+                        const double t1638 = (t1637<d[61] ? t1637 : d[61]);
                         const double t1639 = (t1638-t1636);
-                        t1640 = (t1639*d[62]);
+                        t1640 = (t1639*d[66]);
                     }
-                    const double t1641 = (d[63]?t1640:0.0);
+                    const double t1641 = (d[67]?t1640:0.0);
                     const double t1642 = (t1633<t1641 ? t1633 : t1641);
                     double t1649 = 0.0;
-                    if (d[65]) {
+                    if (d[69]) {
                         const double t1646 = (t1645>0.0 ? t1645 : 0.0);
-                        const double t1647 = (t1646<p->F_max ? t1646 : p->F_max);
+                        const double t1647 = (t1646<d[62] ? t1646 : d[62]);
                         const double t1648 = (t1647-t1645);
-                        t1649 = (t1648*d[64]);
+                        t1649 = (t1648*d[68]);
                     }
-                    const double t1650 = (d[65]?t1649:0.0);
+                    const double t1650 = (d[69]?t1649:0.0);
                     const double t1651 = (t1642<t1650 ? t1642 : t1650);
                     double t1658 = 0.0;
-                    if (d[67]) {
+                    if (d[71]) {
                         const double t1655 = (t1654>0.0 ? t1654 : 0.0);
-                        const double t1656 = (t1655<p->F_max ? t1655 : p->F_max);
+                        const double t1656 = (t1655<d[63] ? t1655 : d[63]);
                         const double t1657 = (t1656-t1654);
-                        t1658 = (t1657*d[66]);
+                        t1658 = (t1657*d[70]);
                     }
-                    const double t1659 = (d[67]?t1658:0.0);
+                    const double t1659 = (d[71]?t1658:0.0);
                     const double t1660 = (t1651<t1659 ? t1651 : t1659);
                     const double t1661 = (0.0>t1632 ? 0.0 : t1632);
                     const double t1662 = (t1661>t1641 ? t1661 : t1641);
@@ -3211,16 +3228,16 @@ void indi_indi_compute(const indi_indi_state_t* x, const indi_inputs_t* in,
             }
             const double t1673 = (t1594 ? t1669 : t1563);
             const double t1674 = (t1673>0.0 ? t1673 : 0.0);
-            t1675 = (t1674<p->F_max ? t1674 : p->F_max);
+            t1675 = (t1674<d[60] ? t1674 : d[60]);
             const double t1698 = (t1594 ? t1695 : t1571);
             const double t1699 = (t1698>0.0 ? t1698 : 0.0);
-            t1700 = (t1699<p->F_max ? t1699 : p->F_max);
+            t1700 = (t1699<d[61] ? t1699 : d[61]);
             const double t1724 = (t1594 ? t1721 : t1580);
             const double t1725 = (t1724>0.0 ? t1724 : 0.0);
-            t1726 = (t1725<p->F_max ? t1725 : p->F_max);
+            t1726 = (t1725<d[62] ? t1725 : d[62]);
             const double t1750 = (t1594 ? t1747 : t1589);
             const double t1751 = (t1750>0.0 ? t1750 : 0.0);
-            t1752 = (t1751<p->F_max ? t1751 : p->F_max);
+            t1752 = (t1751<d[63] ? t1751 : d[63]);
         }
         t1677 = (t1147 ? t1116+0.0 : t1675+0.0);
         t1702 = (t1147 ? t1122+0.0 : t1700+0.0);
@@ -3258,13 +3275,13 @@ void indi_indi_compute(const indi_indi_state_t* x, const indi_inputs_t* in,
     const double t1774 = (t1772+t1773);
     const double t1775 = (-t1774);
     x_next->tau_c_z = t1775;
-    const double t1776 = (t38*d[93]);
+    const double t1776 = (t38*d[100]);
     const double t1777 = (x->tau_c_x+t1776);
     x_next->tau_a_x = t1777;
-    const double t1778 = (t308*d[93]);
+    const double t1778 = (t308*d[100]);
     const double t1779 = (x->tau_c_y+t1778);
     x_next->tau_a_y = t1779;
-    const double t1780 = (t372*d[93]);
+    const double t1780 = (t372*d[100]);
     const double t1781 = (x->tau_c_z+t1780);
     x_next->tau_a_z = t1781;
     x_next->wf_in1_x = in->meas_gyro_x;

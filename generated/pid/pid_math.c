@@ -1097,166 +1097,196 @@ void pid_pid_att_derive(const pid_pid_att_params_t* p, pid_real* d)
     const double t707 = (p->rotor_4_km*t455);
     const double t708 = (t706-t707);
     d[56] = t708;
-    const double t709 = fabs(t227);
-    const double t710 = fabs(t482);
-    const double t711 = (t709>t710 ? t709 : t710);
-    const double t712 = fabs(t594);
-    const double t713 = (t711>t712 ? t711 : t712);
-    const double t714 = fabs(t654);
+    const double t709 = (p->F_max*p->rotor_1_f_max_scale);
+    d[57] = t709;
+    const double t710 = (p->F_max*p->rotor_2_f_max_scale);
+    d[58] = t710;
+    const double t711 = (p->F_max*p->rotor_3_f_max_scale);
+    d[59] = t711;
+    const double t712 = (p->F_max*p->rotor_4_f_max_scale);
+    d[60] = t712;
+    const double t713 = fabs(t227);
+    const double t714 = fabs(t482);
     const double t715 = (t713>t714 ? t713 : t714);
-    const double t716 = (0.2*t715);
-    const double t717 = (t716<=t709);
-    const double t718 = (0.0<t709);
-    const double t719 = (t717&&t718);
-    const double t723 = (t719 ? t227+0.0 : 1.0);
-    const double t724 = (1.0/t723);
-    d[57] = t724;
-    d[58] = t719;
-    const double t725 = (t716<=t710);
-    const double t726 = (0.0<t710);
-    const double t727 = (t725&&t726);
-    const double t731 = (t727 ? t482+0.0 : 1.0);
-    const double t732 = (1.0/t731);
-    d[59] = t732;
-    d[60] = t727;
-    const double t733 = (t716<=t712);
-    const double t734 = (0.0<t712);
-    const double t735 = (t733&&t734);
-    const double t739 = (t735 ? t594+0.0 : 1.0);
-    const double t740 = (1.0/t739);
-    d[61] = t740;
-    d[62] = t735;
-    const double t741 = (t716<=t714);
-    const double t742 = (0.0<t714);
-    const double t743 = (t741&&t742);
-    const double t747 = (t743 ? t654+0.0 : 1.0);
-    const double t748 = (1.0/t747);
-    d[63] = t748;
-    d[64] = t743;
-    const double t749 = fabs(t331);
-    const double t750 = fabs(t529);
-    const double t751 = (t749>t750 ? t749 : t750);
-    const double t752 = fabs(t612);
-    const double t753 = (t751>t752 ? t751 : t752);
-    const double t754 = fabs(t672);
+    const double t716 = fabs(t594);
+    const double t717 = (t715>t716 ? t715 : t716);
+    const double t718 = fabs(t654);
+    const double t719 = (t717>t718 ? t717 : t718);
+    const double t720 = (0.2*t719);
+    const double t721 = (t720<=t713);
+    const double t722 = (0.0<t713);
+    const double t723 = (t721&&t722);
+    const double t727 = (t723 ? t227+0.0 : 1.0);
+    const double t728 = (1.0/t727);
+    d[61] = t728;
+    d[62] = t723;
+    const double t729 = (t720<=t714);
+    const double t730 = (0.0<t714);
+    const double t731 = (t729&&t730);
+    const double t735 = (t731 ? t482+0.0 : 1.0);
+    const double t736 = (1.0/t735);
+    d[63] = t736;
+    d[64] = t731;
+    const double t737 = (t720<=t716);
+    const double t738 = (0.0<t716);
+    const double t739 = (t737&&t738);
+    const double t743 = (t739 ? t594+0.0 : 1.0);
+    const double t744 = (1.0/t743);
+    d[65] = t744;
+    d[66] = t739;
+    const double t745 = (t720<=t718);
+    const double t746 = (0.0<t718);
+    const double t747 = (t745&&t746);
+    const double t751 = (t747 ? t654+0.0 : 1.0);
+    const double t752 = (1.0/t751);
+    d[67] = t752;
+    d[68] = t747;
+    const double t753 = fabs(t331);
+    const double t754 = fabs(t529);
     const double t755 = (t753>t754 ? t753 : t754);
-    const double t756 = (0.2*t755);
-    const double t757 = (t756<=t749);
-    const double t758 = (0.0<t749);
-    const double t759 = (t757&&t758);
-    const double t763 = (t759 ? t331+0.0 : 1.0);
-    const double t764 = (1.0/t763);
-    d[65] = t764;
-    d[66] = t759;
-    const double t765 = (t756<=t750);
-    const double t766 = (0.0<t750);
-    const double t767 = (t765&&t766);
-    const double t771 = (t767 ? t529+0.0 : 1.0);
-    const double t772 = (1.0/t771);
-    d[67] = t772;
-    d[68] = t767;
-    const double t773 = (t756<=t752);
-    const double t774 = (0.0<t752);
-    const double t775 = (t773&&t774);
-    const double t779 = (t775 ? t612+0.0 : 1.0);
-    const double t780 = (1.0/t779);
-    d[69] = t780;
-    d[70] = t775;
-    const double t781 = (t756<=t754);
-    const double t782 = (0.0<t754);
-    const double t783 = (t781&&t782);
-    const double t787 = (t783 ? t672+0.0 : 1.0);
-    const double t788 = (1.0/t787);
-    d[71] = t788;
-    d[72] = t783;
-    const double t789 = fabs(t403);
-    const double t790 = fabs(t558);
-    const double t791 = (t789>t790 ? t789 : t790);
-    const double t792 = fabs(t630);
-    const double t793 = (t791>t792 ? t791 : t792);
-    const double t794 = fabs(t690);
+    const double t756 = fabs(t612);
+    const double t757 = (t755>t756 ? t755 : t756);
+    const double t758 = fabs(t672);
+    const double t759 = (t757>t758 ? t757 : t758);
+    const double t760 = (0.2*t759);
+    const double t761 = (t760<=t753);
+    const double t762 = (0.0<t753);
+    const double t763 = (t761&&t762);
+    const double t767 = (t763 ? t331+0.0 : 1.0);
+    const double t768 = (1.0/t767);
+    d[69] = t768;
+    d[70] = t763;
+    const double t769 = (t760<=t754);
+    const double t770 = (0.0<t754);
+    const double t771 = (t769&&t770);
+    const double t775 = (t771 ? t529+0.0 : 1.0);
+    const double t776 = (1.0/t775);
+    d[71] = t776;
+    d[72] = t771;
+    const double t777 = (t760<=t756);
+    const double t778 = (0.0<t756);
+    const double t779 = (t777&&t778);
+    const double t783 = (t779 ? t612+0.0 : 1.0);
+    const double t784 = (1.0/t783);
+    d[73] = t784;
+    d[74] = t779;
+    const double t785 = (t760<=t758);
+    const double t786 = (0.0<t758);
+    const double t787 = (t785&&t786);
+    const double t791 = (t787 ? t672+0.0 : 1.0);
+    const double t792 = (1.0/t791);
+    d[75] = t792;
+    d[76] = t787;
+    const double t793 = fabs(t403);
+    const double t794 = fabs(t558);
     const double t795 = (t793>t794 ? t793 : t794);
-    const double t796 = (0.2*t795);
-    const double t797 = (t796<=t789);
-    const double t798 = (0.0<t789);
-    const double t799 = (t797&&t798);
-    const double t803 = (t799 ? t403+0.0 : 1.0);
-    const double t804 = (1.0/t803);
-    d[73] = t804;
-    d[74] = t799;
-    const double t805 = (t796<=t790);
-    const double t806 = (0.0<t790);
-    const double t807 = (t805&&t806);
-    const double t811 = (t807 ? t558+0.0 : 1.0);
-    const double t812 = (1.0/t811);
-    d[75] = t812;
-    d[76] = t807;
-    const double t813 = (t796<=t792);
-    const double t814 = (0.0<t792);
-    const double t815 = (t813&&t814);
-    const double t819 = (t815 ? t630+0.0 : 1.0);
-    const double t820 = (1.0/t819);
-    d[77] = t820;
-    d[78] = t815;
-    const double t821 = (t796<=t794);
-    const double t822 = (0.0<t794);
-    const double t823 = (t821&&t822);
-    const double t827 = (t823 ? t690+0.0 : 1.0);
-    const double t828 = (1.0/t827);
-    d[79] = t828;
-    d[80] = t823;
-    const double t829 = (0.15*p->F_max);
-    const double t830 = (p->F_max+t829);
-    d[81] = t830;
-    const double t831 = fabs(t476);
-    const double t832 = fabs(t588);
-    const double t833 = (t831>t832 ? t831 : t832);
-    const double t834 = fabs(t648);
-    const double t835 = (t833>t834 ? t833 : t834);
-    const double t836 = fabs(t708);
-    const double t837 = (t835>t836 ? t835 : t836);
-    const double t838 = (0.2*t837);
-    const double t839 = (t838<=t831);
-    const double t840 = (0.0<t831);
-    const double t841 = (t839&&t840);
-    const double t845 = (t841 ? t476+0.0 : 1.0);
-    const double t846 = (1.0/t845);
-    d[82] = t846;
-    d[83] = t841;
-    const double t847 = (t838<=t832);
-    const double t848 = (0.0<t832);
-    const double t849 = (t847&&t848);
-    const double t853 = (t849 ? t588+0.0 : 1.0);
-    const double t854 = (1.0/t853);
-    d[84] = t854;
-    d[85] = t849;
-    const double t855 = (t838<=t834);
-    const double t856 = (0.0<t834);
-    const double t857 = (t855&&t856);
-    const double t861 = (t857 ? t648+0.0 : 1.0);
-    const double t862 = (1.0/t861);
-    d[86] = t862;
-    d[87] = t857;
-    const double t863 = (t838<=t836);
-    const double t864 = (0.0<t836);
-    const double t865 = (t863&&t864);
-    const double t869 = (t865 ? t708+0.0 : 1.0);
-    const double t870 = (1.0/t869);
-    d[88] = t870;
-    d[89] = t865;
-    const double t871 = ((-0.0025)/p->tau_motor);
-    const double t872 = exp(t871);
-    d[90] = t872;
-    const double t873 = (p->Ki_rate_rp>1e-12 ? p->Ki_rate_rp : 1e-12);
-    const double t874 = (p->rate_int_max/t873);
-    const double t875 = (-t874);
-    d[91] = t875;
-    d[92] = t874;
-    const double t876 = (p->Ki_rate_y>1e-12 ? p->Ki_rate_y : 1e-12);
-    const double t877 = (p->rate_int_max/t876);
-    const double t878 = (-t877);
-    d[93] = t878;
-    d[94] = t877;
+    const double t796 = fabs(t630);
+    const double t797 = (t795>t796 ? t795 : t796);
+    const double t798 = fabs(t690);
+    const double t799 = (t797>t798 ? t797 : t798);
+    const double t800 = (0.2*t799);
+    const double t801 = (t800<=t793);
+    const double t802 = (0.0<t793);
+    const double t803 = (t801&&t802);
+    const double t807 = (t803 ? t403+0.0 : 1.0);
+    const double t808 = (1.0/t807);
+    d[77] = t808;
+    d[78] = t803;
+    const double t809 = (t800<=t794);
+    const double t810 = (0.0<t794);
+    const double t811 = (t809&&t810);
+    const double t815 = (t811 ? t558+0.0 : 1.0);
+    const double t816 = (1.0/t815);
+    d[79] = t816;
+    d[80] = t811;
+    const double t817 = (t800<=t796);
+    const double t818 = (0.0<t796);
+    const double t819 = (t817&&t818);
+    const double t823 = (t819 ? t630+0.0 : 1.0);
+    const double t824 = (1.0/t823);
+    d[81] = t824;
+    d[82] = t819;
+    const double t825 = (t800<=t798);
+    const double t826 = (0.0<t798);
+    const double t827 = (t825&&t826);
+    const double t831 = (t827 ? t690+0.0 : 1.0);
+    const double t832 = (1.0/t831);
+    d[83] = t832;
+    d[84] = t827;
+    const double t833 = (0.15*t709);
+    const double t834 = (t709+t833);
+    d[85] = t834;
+    const double t835 = (0.15*t710);
+    const double t836 = (t710+t835);
+    d[86] = t836;
+    const double t837 = (0.15*t711);
+    const double t838 = (t711+t837);
+    d[87] = t838;
+    const double t839 = (0.15*t712);
+    const double t840 = (t712+t839);
+    d[88] = t840;
+    const double t841 = fabs(t476);
+    const double t842 = fabs(t588);
+    const double t843 = (t841>t842 ? t841 : t842);
+    const double t844 = fabs(t648);
+    const double t845 = (t843>t844 ? t843 : t844);
+    const double t846 = fabs(t708);
+    const double t847 = (t845>t846 ? t845 : t846);
+    const double t848 = (0.2*t847);
+    const double t849 = (t848<=t841);
+    const double t850 = (0.0<t841);
+    const double t851 = (t849&&t850);
+    const double t855 = (t851 ? t476+0.0 : 1.0);
+    const double t856 = (1.0/t855);
+    d[89] = t856;
+    d[90] = t851;
+    const double t857 = (t848<=t842);
+    const double t858 = (0.0<t842);
+    const double t859 = (t857&&t858);
+    const double t863 = (t859 ? t588+0.0 : 1.0);
+    const double t864 = (1.0/t863);
+    d[91] = t864;
+    d[92] = t859;
+    const double t865 = (t848<=t844);
+    const double t866 = (0.0<t844);
+    const double t867 = (t865&&t866);
+    const double t871 = (t867 ? t648+0.0 : 1.0);
+    const double t872 = (1.0/t871);
+    d[93] = t872;
+    d[94] = t867;
+    const double t873 = (t848<=t846);
+    const double t874 = (0.0<t846);
+    const double t875 = (t873&&t874);
+    const double t879 = (t875 ? t708+0.0 : 1.0);
+    const double t880 = (1.0/t879);
+    d[95] = t880;
+    d[96] = t875;
+    const double t881 = (p->tau_motor*p->rotor_1_tau_scale);
+    const double t882 = ((-0.0025)/t881);
+    const double t883 = exp(t882);
+    d[97] = t883;
+    const double t884 = (p->tau_motor*p->rotor_2_tau_scale);
+    const double t885 = ((-0.0025)/t884);
+    const double t886 = exp(t885);
+    d[98] = t886;
+    const double t887 = (p->tau_motor*p->rotor_3_tau_scale);
+    const double t888 = ((-0.0025)/t887);
+    const double t889 = exp(t888);
+    d[99] = t889;
+    const double t890 = (p->tau_motor*p->rotor_4_tau_scale);
+    const double t891 = ((-0.0025)/t890);
+    const double t892 = exp(t891);
+    d[100] = t892;
+    const double t893 = (p->Ki_rate_rp>1e-12 ? p->Ki_rate_rp : 1e-12);
+    const double t894 = (p->rate_int_max/t893);
+    const double t895 = (-t894);
+    d[101] = t895;
+    d[102] = t894;
+    const double t896 = (p->Ki_rate_y>1e-12 ? p->Ki_rate_y : 1e-12);
+    const double t897 = (p->rate_int_max/t896);
+    const double t898 = (-t897);
+    d[103] = t898;
+    d[104] = t897;
 }
 
 void pid_pid_att_compute(const pid_pid_att_state_t* x, const pid_inputs_t* in,
@@ -1483,16 +1513,16 @@ void pid_pid_att_compute(const pid_pid_att_state_t* x, const pid_inputs_t* in,
         const double t318 = (in->meas_gyro_z-x->w_prev_z);
         t319 = (400.0*t318);
         const double t1660 = (x->F_lag_1-x->Fc_prev_1);
-        const double t1661 = (t1660*d[90]);
+        const double t1661 = (t1660*d[97]);
         t1662 = (x->Fc_prev_1+t1661);
         const double t1666 = (x->F_lag_2-x->Fc_prev_2);
-        const double t1667 = (t1666*d[90]);
+        const double t1667 = (t1666*d[98]);
         t1668 = (x->Fc_prev_2+t1667);
         const double t1672 = (x->F_lag_3-x->Fc_prev_3);
-        const double t1673 = (t1672*d[90]);
+        const double t1673 = (t1672*d[99]);
         t1674 = (x->Fc_prev_3+t1673);
         const double t1678 = (x->F_lag_4-x->Fc_prev_4);
-        const double t1679 = (t1678*d[90]);
+        const double t1679 = (t1678*d[100]);
         t1680 = (x->Fc_prev_4+t1679);
     }
     const double t237 = (t234?t236:0.0);
@@ -1709,15 +1739,15 @@ void pid_pid_att_compute(const pid_pid_att_state_t* x, const pid_inputs_t* in,
         const double t428 = (t425+t427);
         const double t429 = (t396<t428 ? t396 : t428);
         const double t430 = (0.0<=t429);
-        const double t431 = (p->F_max*t9);
+        const double t431 = (d[57]*t9);
         const double t432 = (t431-t329);
-        const double t433 = (p->F_max*t11);
+        const double t433 = (d[58]*t11);
         const double t434 = (t433-t362);
         const double t435 = (t432<t434 ? t432 : t434);
-        const double t436 = (p->F_max*t13);
+        const double t436 = (d[59]*t13);
         const double t437 = (t436-t395);
         const double t438 = (t435<t437 ? t435 : t437);
-        const double t439 = (p->F_max*t15);
+        const double t439 = (d[60]*t15);
         const double t440 = (t439-t428);
         const double t441 = (t438<t440 ? t438 : t440);
         const double t442 = (0.0<=t441);
@@ -2450,12 +2480,12 @@ void pid_pid_att_compute(const pid_pid_att_state_t* x, const pid_inputs_t* in,
         const double t1043 = (t1042+t426);
         const double t1044 = (t1037<t1043 ? t1037 : t1043);
         const double t1045 = (0.0<=t1044);
-        const double t1046 = (p->F_max-t1023);
-        const double t1047 = (p->F_max-t1029);
+        const double t1046 = (d[57]-t1023);
+        const double t1047 = (d[58]-t1029);
         const double t1048 = (t1046<t1047 ? t1046 : t1047);
-        const double t1049 = (p->F_max-t1036);
+        const double t1049 = (d[59]-t1036);
         const double t1050 = (t1048<t1049 ? t1048 : t1049);
-        const double t1051 = (p->F_max-t1043);
+        const double t1051 = (d[60]-t1043);
         const double t1052 = (t1050<t1051 ? t1050 : t1051);
         const double t1053 = (0.0<=t1052);
         const double t1054 = (t1045&&t1053);
@@ -2466,61 +2496,61 @@ void pid_pid_att_compute(const pid_pid_att_state_t* x, const pid_inputs_t* in,
         double t1654 = 0.0;
         if ((!t1054)) {
             const double t1057 = (t1022<0.0);
-            const double t1058 = (p->F_max<t1022);
+            const double t1058 = (d[57]<t1022);
             const double t1059 = (t1057||t1058);
             const double t1060 = (t1028<0.0);
-            const double t1061 = (p->F_max<t1028);
+            const double t1061 = (d[58]<t1028);
             const double t1062 = (t1060||t1061);
             const double t1063 = (t1059+t1062);
             const double t1064 = (t1035<0.0);
-            const double t1065 = (p->F_max<t1035);
+            const double t1065 = (d[59]<t1035);
             const double t1066 = (t1064||t1065);
             const double t1067 = (t1063+t1066);
             const double t1068 = (t1042<0.0);
-            const double t1069 = (p->F_max<t1042);
+            const double t1069 = (d[60]<t1042);
             const double t1070 = (t1068||t1069);
             const double t1071 = (t1067+t1070);
             const double t1072 = (0.0<t1071);
             double t1076 = 0.0;
-            if (d[58] && t1072) {
+            if (d[62] && t1072) {
                 const double t1073 = (t1022>0.0 ? t1022 : 0.0);
-                const double t1074 = (t1073<p->F_max ? t1073 : p->F_max);
+                const double t1074 = (t1073<d[57] ? t1073 : d[57]);
                 const double t1075 = (t1074-t1022);
-                t1076 = (t1075*d[57]);
+                t1076 = (t1075*d[61]);
             }
             double t1147 = 0.0;
             double t1157 = 0.0;
             double t1167 = 0.0;
             double t1177 = 0.0;
             if (t1072) {
-                const double t1077 = (d[58]?t1076:0.0);
+                const double t1077 = (d[62]?t1076:0.0);
                 const double t1078 = (0.0<t1077 ? 0.0 : t1077);
                 double t1082 = 0.0;
-                if (d[60]) {
+                if (d[64]) {
                     const double t1079 = (t1028>0.0 ? t1028 : 0.0);
-                    const double t1080 = (t1079<p->F_max ? t1079 : p->F_max);
+                    const double t1080 = (t1079<d[58] ? t1079 : d[58]);
                     const double t1081 = (t1080-t1028);
-                    t1082 = (t1081*d[59]);
+                    t1082 = (t1081*d[63]);
                 }
-                const double t1083 = (d[60]?t1082:0.0);
+                const double t1083 = (d[64]?t1082:0.0);
                 const double t1084 = (t1078<t1083 ? t1078 : t1083);
                 double t1088 = 0.0;
-                if (d[62]) {
+                if (d[66]) {
                     const double t1085 = (t1035>0.0 ? t1035 : 0.0);
-                    const double t1086 = (t1085<p->F_max ? t1085 : p->F_max);
+                    const double t1086 = (t1085<d[59] ? t1085 : d[59]);
                     const double t1087 = (t1086-t1035);
-                    t1088 = (t1087*d[61]);
+                    t1088 = (t1087*d[65]);
                 }
-                const double t1089 = (d[62]?t1088:0.0);
+                const double t1089 = (d[66]?t1088:0.0);
                 const double t1090 = (t1084<t1089 ? t1084 : t1089);
                 double t1094 = 0.0;
-                if (d[64]) {
+                if (d[68]) {
                     const double t1091 = (t1042>0.0 ? t1042 : 0.0);
-                    const double t1092 = (t1091<p->F_max ? t1091 : p->F_max);
+                    const double t1092 = (t1091<d[60] ? t1091 : d[60]);
                     const double t1093 = (t1092-t1042);
-                    t1094 = (t1093*d[63]);
+                    t1094 = (t1093*d[67]);
                 }
-                const double t1095 = (d[64]?t1094:0.0);
+                const double t1095 = (d[68]?t1094:0.0);
                 const double t1096 = (t1090<t1095 ? t1090 : t1095);
                 const double t1097 = (0.0>t1077 ? 0.0 : t1077);
                 const double t1098 = (t1097>t1083 ? t1097 : t1083);
@@ -2553,45 +2583,45 @@ void pid_pid_att_compute(const pid_pid_att_state_t* x, const pid_inputs_t* in,
                 const double t1131 = (t1102?t1130:0.0);
                 const double t1132 = (t1042+t1131);
                 double t1109 = 0.0;
-                if (d[58] && t1102) {
+                if (d[62] && t1102) {
                     const double t1106 = (t1105>0.0 ? t1105 : 0.0);
-                    const double t1107 = (t1106<p->F_max ? t1106 : p->F_max);
+                    const double t1107 = (t1106<d[57] ? t1106 : d[57]);
                     const double t1108 = (t1107-t1105);
-                    t1109 = (t1108*d[57]);
+                    t1109 = (t1108*d[61]);
                 }
                 double t1145 = 0.0;
                 double t1155 = 0.0;
                 double t1165 = 0.0;
                 double t1175 = 0.0;
                 if (t1102) {
-                    const double t1110 = (d[58]?t1109:0.0);
+                    const double t1110 = (d[62]?t1109:0.0);
                     const double t1111 = (0.0<t1110 ? 0.0 : t1110);
                     double t1118 = 0.0;
-                    if (d[60]) {
+                    if (d[64]) {
                         const double t1115 = (t1114>0.0 ? t1114 : 0.0);
-                        const double t1116 = (t1115<p->F_max ? t1115 : p->F_max);
+                        const double t1116 = (t1115<d[58] ? t1115 : d[58]);
                         const double t1117 = (t1116-t1114);
-                        t1118 = (t1117*d[59]);
+                        t1118 = (t1117*d[63]);
                     }
-                    const double t1119 = (d[60]?t1118:0.0);
+                    const double t1119 = (d[64]?t1118:0.0);
                     const double t1120 = (t1111<t1119 ? t1111 : t1119);
                     double t1127 = 0.0;
-                    if (d[62]) {
+                    if (d[66]) {
                         const double t1124 = (t1123>0.0 ? t1123 : 0.0);
-                        const double t1125 = (t1124<p->F_max ? t1124 : p->F_max);
+                        const double t1125 = (t1124<d[59] ? t1124 : d[59]);
                         const double t1126 = (t1125-t1123);
-                        t1127 = (t1126*d[61]);
+                        t1127 = (t1126*d[65]);
                     }
-                    const double t1128 = (d[62]?t1127:0.0);
+                    const double t1128 = (d[66]?t1127:0.0);
                     const double t1129 = (t1120<t1128 ? t1120 : t1128);
                     double t1136 = 0.0;
-                    if (d[64]) {
+                    if (d[68]) {
                         const double t1133 = (t1132>0.0 ? t1132 : 0.0);
-                        const double t1134 = (t1133<p->F_max ? t1133 : p->F_max);
+                        const double t1134 = (t1133<d[60] ? t1133 : d[60]);
                         const double t1135 = (t1134-t1132);
-                        t1136 = (t1135*d[63]);
+                        t1136 = (t1135*d[67]);
                     }
-                    const double t1137 = (d[64]?t1136:0.0);
+                    const double t1137 = (d[68]?t1136:0.0);
                     const double t1138 = (t1129<t1137 ? t1129 : t1137);
                     const double t1139 = (0.0>t1110 ? 0.0 : t1110);
                     const double t1140 = (t1139>t1119 ? t1139 : t1119);
@@ -2615,64 +2645,64 @@ void pid_pid_att_compute(const pid_pid_att_state_t* x, const pid_inputs_t* in,
             }
             const double t1151 = (t1072 ? t1147+0.0 : t1022+0.0);
             const double t1152 = (t1151<0.0);
-            const double t1153 = (p->F_max<t1151);
+            const double t1153 = (d[57]<t1151);
             const double t1154 = (t1152||t1153);
             const double t1160 = (t1072 ? t1157+0.0 : t1028+0.0);
             const double t1161 = (t1160<0.0);
-            const double t1162 = (p->F_max<t1160);
+            const double t1162 = (d[58]<t1160);
             const double t1163 = (t1161||t1162);
             const double t1164 = (t1154+t1163);
             const double t1170 = (t1072 ? t1167+0.0 : t1035+0.0);
             const double t1171 = (t1170<0.0);
-            const double t1172 = (p->F_max<t1170);
+            const double t1172 = (d[59]<t1170);
             const double t1173 = (t1171||t1172);
             const double t1174 = (t1164+t1173);
             const double t1180 = (t1072 ? t1177+0.0 : t1042+0.0);
             const double t1181 = (t1180<0.0);
-            const double t1182 = (p->F_max<t1180);
+            const double t1182 = (d[60]<t1180);
             const double t1183 = (t1181||t1182);
             const double t1184 = (t1174+t1183);
             const double t1185 = (0.0<t1184);
             double t1189 = 0.0;
-            if (d[66] && t1185) {
+            if (d[70] && t1185) {
                 const double t1186 = (t1151>0.0 ? t1151 : 0.0);
-                const double t1187 = (t1186<p->F_max ? t1186 : p->F_max);
+                const double t1187 = (t1186<d[57] ? t1186 : d[57]);
                 const double t1188 = (t1187-t1151);
-                t1189 = (t1188*d[65]);
+                t1189 = (t1188*d[69]);
             }
             double t1254 = 0.0;
             double t1263 = 0.0;
             double t1272 = 0.0;
             double t1281 = 0.0;
             if (t1185) {
-                const double t1190 = (d[66]?t1189:0.0);
+                const double t1190 = (d[70]?t1189:0.0);
                 const double t1191 = (0.0<t1190 ? 0.0 : t1190);
                 double t1195 = 0.0;
-                if (d[68]) {
+                if (d[72]) {
                     const double t1192 = (t1160>0.0 ? t1160 : 0.0);
-                    const double t1193 = (t1192<p->F_max ? t1192 : p->F_max);
+                    const double t1193 = (t1192<d[58] ? t1192 : d[58]);
                     const double t1194 = (t1193-t1160);
-                    t1195 = (t1194*d[67]);
+                    t1195 = (t1194*d[71]);
                 }
-                const double t1196 = (d[68]?t1195:0.0);
+                const double t1196 = (d[72]?t1195:0.0);
                 const double t1197 = (t1191<t1196 ? t1191 : t1196);
                 double t1201 = 0.0;
-                if (d[70]) {
+                if (d[74]) {
                     const double t1198 = (t1170>0.0 ? t1170 : 0.0);
-                    const double t1199 = (t1198<p->F_max ? t1198 : p->F_max);
+                    const double t1199 = (t1198<d[59] ? t1198 : d[59]);
                     const double t1200 = (t1199-t1170);
-                    t1201 = (t1200*d[69]);
+                    t1201 = (t1200*d[73]);
                 }
-                const double t1202 = (d[70]?t1201:0.0);
+                const double t1202 = (d[74]?t1201:0.0);
                 const double t1203 = (t1197<t1202 ? t1197 : t1202);
                 double t1207 = 0.0;
-                if (d[72]) {
+                if (d[76]) {
                     const double t1204 = (t1180>0.0 ? t1180 : 0.0);
-                    const double t1205 = (t1204<p->F_max ? t1204 : p->F_max);
+                    const double t1205 = (t1204<d[60] ? t1204 : d[60]);
                     const double t1206 = (t1205-t1180);
-                    t1207 = (t1206*d[71]);
+                    t1207 = (t1206*d[75]);
                 }
-                const double t1208 = (d[72]?t1207:0.0);
+                const double t1208 = (d[76]?t1207:0.0);
                 const double t1209 = (t1203<t1208 ? t1203 : t1208);
                 const double t1210 = (0.0>t1190 ? 0.0 : t1190);
                 const double t1211 = (t1210>t1196 ? t1210 : t1196);
@@ -2682,46 +2712,46 @@ void pid_pid_att_compute(const pid_pid_att_state_t* x, const pid_inputs_t* in,
                 const double t1239 = (t1214*d[48]);
                 const double t1240 = (t1180+t1239);
                 double t1244 = 0.0;
-                if (d[72]) {
+                if (d[76]) {
                     const double t1241 = (t1240>0.0 ? t1240 : 0.0);
-                    const double t1242 = (t1241<p->F_max ? t1241 : p->F_max);
+                    const double t1242 = (t1241<d[60] ? t1241 : d[60]);
                     const double t1243 = (t1242-t1240);
-                    t1244 = (t1243*d[71]);
+                    t1244 = (t1243*d[75]);
                 }
                 const double t1231 = (t1214*d[35]);
                 const double t1232 = (t1170+t1231);
                 double t1236 = 0.0;
-                if (d[70]) {
+                if (d[74]) {
                     const double t1233 = (t1232>0.0 ? t1232 : 0.0);
-                    const double t1234 = (t1233<p->F_max ? t1233 : p->F_max);
+                    const double t1234 = (t1233<d[59] ? t1233 : d[59]);
                     const double t1235 = (t1234-t1232);
-                    t1236 = (t1235*d[69]);
+                    t1236 = (t1235*d[73]);
                 }
                 const double t1223 = (t1214*d[22]);
                 const double t1224 = (t1160+t1223);
                 double t1228 = 0.0;
-                if (d[68]) {
+                if (d[72]) {
                     const double t1225 = (t1224>0.0 ? t1224 : 0.0);
-                    const double t1226 = (t1225<p->F_max ? t1225 : p->F_max);
+                    const double t1226 = (t1225<d[58] ? t1225 : d[58]);
                     const double t1227 = (t1226-t1224);
-                    t1228 = (t1227*d[67]);
+                    t1228 = (t1227*d[71]);
                 }
                 const double t1215 = (t1214*d[4]);
                 const double t1216 = (t1151+t1215);
                 double t1220 = 0.0;
-                if (d[66]) {
+                if (d[70]) {
                     const double t1217 = (t1216>0.0 ? t1216 : 0.0);
-                    const double t1218 = (t1217<p->F_max ? t1217 : p->F_max);
+                    const double t1218 = (t1217<d[57] ? t1217 : d[57]);
                     const double t1219 = (t1218-t1216);
-                    t1220 = (t1219*d[65]);
+                    t1220 = (t1219*d[69]);
                 }
-                const double t1221 = (d[66]?t1220:0.0);
+                const double t1221 = (d[70]?t1220:0.0);
                 const double t1222 = (0.0<t1221 ? 0.0 : t1221);
-                const double t1229 = (d[68]?t1228:0.0);
+                const double t1229 = (d[72]?t1228:0.0);
                 const double t1230 = (t1222<t1229 ? t1222 : t1229);
-                const double t1237 = (d[70]?t1236:0.0);
+                const double t1237 = (d[74]?t1236:0.0);
                 const double t1238 = (t1230<t1237 ? t1230 : t1237);
-                const double t1245 = (d[72]?t1244:0.0);
+                const double t1245 = (d[76]?t1244:0.0);
                 const double t1246 = (t1238<t1245 ? t1238 : t1245);
                 const double t1247 = (0.0>t1221 ? 0.0 : t1221);
                 const double t1248 = (t1247>t1229 ? t1247 : t1229);
@@ -2740,64 +2770,64 @@ void pid_pid_att_compute(const pid_pid_att_state_t* x, const pid_inputs_t* in,
             }
             const double t1258 = (t1185 ? t1254 : t1151);
             const double t1259 = (t1258<0.0);
-            const double t1260 = (p->F_max<t1258);
+            const double t1260 = (d[57]<t1258);
             const double t1261 = (t1259||t1260);
             const double t1266 = (t1185 ? t1263 : t1160);
             const double t1267 = (t1266<0.0);
-            const double t1268 = (p->F_max<t1266);
+            const double t1268 = (d[58]<t1266);
             const double t1269 = (t1267||t1268);
             const double t1270 = (t1261+t1269);
             const double t1275 = (t1185 ? t1272 : t1170);
             const double t1276 = (t1275<0.0);
-            const double t1277 = (p->F_max<t1275);
+            const double t1277 = (d[59]<t1275);
             const double t1278 = (t1276||t1277);
             const double t1279 = (t1270+t1278);
             const double t1284 = (t1185 ? t1281 : t1180);
             const double t1285 = (t1284<0.0);
-            const double t1286 = (p->F_max<t1284);
+            const double t1286 = (d[60]<t1284);
             const double t1287 = (t1285||t1286);
             const double t1288 = (t1279+t1287);
             const double t1289 = (0.0<t1288);
             double t1293 = 0.0;
-            if (d[74] && t1289) {
+            if (d[78] && t1289) {
                 const double t1290 = (t1258>0.0 ? t1258 : 0.0);
-                const double t1291 = (t1290<p->F_max ? t1290 : p->F_max);
+                const double t1291 = (t1290<d[57] ? t1290 : d[57]);
                 const double t1292 = (t1291-t1258);
-                t1293 = (t1292*d[73]);
+                t1293 = (t1292*d[77]);
             }
             double t1358 = 0.0;
             double t1368 = 0.0;
             double t1378 = 0.0;
             double t1388 = 0.0;
             if (t1289) {
-                const double t1294 = (d[74]?t1293:0.0);
+                const double t1294 = (d[78]?t1293:0.0);
                 const double t1295 = (0.0<t1294 ? 0.0 : t1294);
                 double t1299 = 0.0;
-                if (d[76]) {
+                if (d[80]) {
                     const double t1296 = (t1266>0.0 ? t1266 : 0.0);
-                    const double t1297 = (t1296<p->F_max ? t1296 : p->F_max);
+                    const double t1297 = (t1296<d[58] ? t1296 : d[58]);
                     const double t1298 = (t1297-t1266);
-                    t1299 = (t1298*d[75]);
+                    t1299 = (t1298*d[79]);
                 }
-                const double t1300 = (d[76]?t1299:0.0);
+                const double t1300 = (d[80]?t1299:0.0);
                 const double t1301 = (t1295<t1300 ? t1295 : t1300);
                 double t1305 = 0.0;
-                if (d[78]) {
+                if (d[82]) {
                     const double t1302 = (t1275>0.0 ? t1275 : 0.0);
-                    const double t1303 = (t1302<p->F_max ? t1302 : p->F_max);
+                    const double t1303 = (t1302<d[59] ? t1302 : d[59]);
                     const double t1304 = (t1303-t1275);
-                    t1305 = (t1304*d[77]);
+                    t1305 = (t1304*d[81]);
                 }
-                const double t1306 = (d[78]?t1305:0.0);
+                const double t1306 = (d[82]?t1305:0.0);
                 const double t1307 = (t1301<t1306 ? t1301 : t1306);
                 double t1311 = 0.0;
-                if (d[80]) {
+                if (d[84]) {
                     const double t1308 = (t1284>0.0 ? t1284 : 0.0);
-                    const double t1309 = (t1308<p->F_max ? t1308 : p->F_max);
+                    const double t1309 = (t1308<d[60] ? t1308 : d[60]);
                     const double t1310 = (t1309-t1284);
-                    t1311 = (t1310*d[79]);
+                    t1311 = (t1310*d[83]);
                 }
-                const double t1312 = (d[80]?t1311:0.0);
+                const double t1312 = (d[84]?t1311:0.0);
                 const double t1313 = (t1307<t1312 ? t1307 : t1312);
                 const double t1314 = (0.0>t1294 ? 0.0 : t1294);
                 const double t1315 = (t1314>t1300 ? t1314 : t1300);
@@ -2807,46 +2837,46 @@ void pid_pid_att_compute(const pid_pid_att_state_t* x, const pid_inputs_t* in,
                 const double t1343 = (t1318*d[52]);
                 const double t1344 = (t1284+t1343);
                 double t1348 = 0.0;
-                if (d[80]) {
+                if (d[84]) {
                     const double t1345 = (t1344>0.0 ? t1344 : 0.0);
-                    const double t1346 = (t1345<p->F_max ? t1345 : p->F_max);
+                    const double t1346 = (t1345<d[60] ? t1345 : d[60]);
                     const double t1347 = (t1346-t1344);
-                    t1348 = (t1347*d[79]);
+                    t1348 = (t1347*d[83]);
                 }
                 const double t1335 = (t1318*d[39]);
                 const double t1336 = (t1275+t1335);
                 double t1340 = 0.0;
-                if (d[78]) {
+                if (d[82]) {
                     const double t1337 = (t1336>0.0 ? t1336 : 0.0);
-                    const double t1338 = (t1337<p->F_max ? t1337 : p->F_max);
+                    const double t1338 = (t1337<d[59] ? t1337 : d[59]);
                     const double t1339 = (t1338-t1336);
-                    t1340 = (t1339*d[77]);
+                    t1340 = (t1339*d[81]);
                 }
                 const double t1327 = (t1318*d[26]);
                 const double t1328 = (t1266+t1327);
                 double t1332 = 0.0;
-                if (d[76]) {
+                if (d[80]) {
                     const double t1329 = (t1328>0.0 ? t1328 : 0.0);
-                    const double t1330 = (t1329<p->F_max ? t1329 : p->F_max);
+                    const double t1330 = (t1329<d[58] ? t1329 : d[58]);
                     const double t1331 = (t1330-t1328);
-                    t1332 = (t1331*d[75]);
+                    t1332 = (t1331*d[79]);
                 }
                 const double t1319 = (t1318*d[11]);
                 const double t1320 = (t1258+t1319);
                 double t1324 = 0.0;
-                if (d[74]) {
+                if (d[78]) {
                     const double t1321 = (t1320>0.0 ? t1320 : 0.0);
-                    const double t1322 = (t1321<p->F_max ? t1321 : p->F_max);
+                    const double t1322 = (t1321<d[57] ? t1321 : d[57]);
                     const double t1323 = (t1322-t1320);
-                    t1324 = (t1323*d[73]);
+                    t1324 = (t1323*d[77]);
                 }
-                const double t1325 = (d[74]?t1324:0.0);
+                const double t1325 = (d[78]?t1324:0.0);
                 const double t1326 = (0.0<t1325 ? 0.0 : t1325);
-                const double t1333 = (d[76]?t1332:0.0);
+                const double t1333 = (d[80]?t1332:0.0);
                 const double t1334 = (t1326<t1333 ? t1326 : t1333);
-                const double t1341 = (d[78]?t1340:0.0);
+                const double t1341 = (d[82]?t1340:0.0);
                 const double t1342 = (t1334<t1341 ? t1334 : t1341);
-                const double t1349 = (d[80]?t1348:0.0);
+                const double t1349 = (d[84]?t1348:0.0);
                 const double t1350 = (t1342<t1349 ? t1342 : t1349);
                 const double t1351 = (0.0>t1325 ? 0.0 : t1325);
                 const double t1352 = (t1351>t1333 ? t1351 : t1333);
@@ -2866,67 +2896,67 @@ void pid_pid_att_compute(const pid_pid_att_state_t* x, const pid_inputs_t* in,
             const double t1362 = (t1289 ? t1358 : t1258);
             const double t1363 = (t1362+t327);
             const double t1364 = (t1363<0.0);
-            const double t1365 = (d[81]<t1363);
+            const double t1365 = (d[85]<t1363);
             const double t1366 = (t1364||t1365);
             const double t1371 = (t1289 ? t1368 : t1266);
             const double t1372 = (t1371+t360);
             const double t1373 = (t1372<0.0);
-            const double t1374 = (d[81]<t1372);
+            const double t1374 = (d[86]<t1372);
             const double t1375 = (t1373||t1374);
             const double t1376 = (t1366+t1375);
             const double t1381 = (t1289 ? t1378 : t1275);
             const double t1382 = (t1381+t393);
             const double t1383 = (t1382<0.0);
-            const double t1384 = (d[81]<t1382);
+            const double t1384 = (d[87]<t1382);
             const double t1385 = (t1383||t1384);
             const double t1386 = (t1376+t1385);
             const double t1391 = (t1289 ? t1388 : t1284);
             const double t1392 = (t1391+t426);
             const double t1393 = (t1392<0.0);
-            const double t1394 = (d[81]<t1392);
+            const double t1394 = (d[88]<t1392);
             const double t1395 = (t1393||t1394);
             const double t1396 = (t1386+t1395);
             const double t1397 = (0.0<t1396);
             double t1401 = 0.0;
-            if (d[83] && t1397) {
+            if (d[90] && t1397) {
                 const double t1398 = (t1363>0.0 ? t1363 : 0.0);
-                const double t1399 = (t1398<d[81] ? t1398 : d[81]);
+                const double t1399 = (t1398<d[85] ? t1398 : d[85]);
                 const double t1400 = (t1399-t1363);
-                t1401 = (t1400*d[82]);
+                t1401 = (t1400*d[89]);
             }
             double t1466 = 0.0;
             double t1475 = 0.0;
             double t1484 = 0.0;
             double t1493 = 0.0;
             if (t1397) {
-                const double t1402 = (d[83]?t1401:0.0);
+                const double t1402 = (d[90]?t1401:0.0);
                 const double t1403 = (0.0<t1402 ? 0.0 : t1402);
                 double t1407 = 0.0;
-                if (d[85]) {
+                if (d[92]) {
                     const double t1404 = (t1372>0.0 ? t1372 : 0.0);
-                    const double t1405 = (t1404<d[81] ? t1404 : d[81]);
+                    const double t1405 = (t1404<d[86] ? t1404 : d[86]);
                     const double t1406 = (t1405-t1372);
-                    t1407 = (t1406*d[84]);
+                    t1407 = (t1406*d[91]);
                 }
-                const double t1408 = (d[85]?t1407:0.0);
+                const double t1408 = (d[92]?t1407:0.0);
                 const double t1409 = (t1403<t1408 ? t1403 : t1408);
                 double t1413 = 0.0;
-                if (d[87]) {
+                if (d[94]) {
                     const double t1410 = (t1382>0.0 ? t1382 : 0.0);
-                    const double t1411 = (t1410<d[81] ? t1410 : d[81]);
+                    const double t1411 = (t1410<d[87] ? t1410 : d[87]);
                     const double t1412 = (t1411-t1382);
-                    t1413 = (t1412*d[86]);
+                    t1413 = (t1412*d[93]);
                 }
-                const double t1414 = (d[87]?t1413:0.0);
+                const double t1414 = (d[94]?t1413:0.0);
                 const double t1415 = (t1409<t1414 ? t1409 : t1414);
                 double t1419 = 0.0;
-                if (d[89]) {
+                if (d[96]) {
                     const double t1416 = (t1392>0.0 ? t1392 : 0.0);
-                    const double t1417 = (t1416<d[81] ? t1416 : d[81]);
+                    const double t1417 = (t1416<d[88] ? t1416 : d[88]);
                     const double t1418 = (t1417-t1392);
-                    t1419 = (t1418*d[88]);
+                    t1419 = (t1418*d[95]);
                 }
-                const double t1420 = (d[89]?t1419:0.0);
+                const double t1420 = (d[96]?t1419:0.0);
                 const double t1421 = (t1415<t1420 ? t1415 : t1420);
                 const double t1422 = (0.0>t1402 ? 0.0 : t1402);
                 const double t1423 = (t1422>t1408 ? t1422 : t1408);
@@ -2936,46 +2966,46 @@ void pid_pid_att_compute(const pid_pid_att_state_t* x, const pid_inputs_t* in,
                 const double t1451 = (t1426*d[56]);
                 const double t1452 = (t1392+t1451);
                 double t1456 = 0.0;
-                if (d[89]) {
+                if (d[96]) {
                     const double t1453 = (t1452>0.0 ? t1452 : 0.0);
-                    const double t1454 = (t1453<d[81] ? t1453 : d[81]);
+                    const double t1454 = (t1453<d[88] ? t1453 : d[88]);
                     const double t1455 = (t1454-t1452);
-                    t1456 = (t1455*d[88]);
+                    t1456 = (t1455*d[95]);
                 }
                 const double t1443 = (t1426*d[43]);
                 const double t1444 = (t1382+t1443);
                 double t1448 = 0.0;
-                if (d[87]) {
+                if (d[94]) {
                     const double t1445 = (t1444>0.0 ? t1444 : 0.0);
-                    const double t1446 = (t1445<d[81] ? t1445 : d[81]);
+                    const double t1446 = (t1445<d[87] ? t1445 : d[87]);
                     const double t1447 = (t1446-t1444);
-                    t1448 = (t1447*d[86]);
+                    t1448 = (t1447*d[93]);
                 }
                 const double t1435 = (t1426*d[30]);
                 const double t1436 = (t1372+t1435);
                 double t1440 = 0.0;
-                if (d[85]) {
+                if (d[92]) {
                     const double t1437 = (t1436>0.0 ? t1436 : 0.0);
-                    const double t1438 = (t1437<d[81] ? t1437 : d[81]);
+                    const double t1438 = (t1437<d[86] ? t1437 : d[86]);
                     const double t1439 = (t1438-t1436);
-                    t1440 = (t1439*d[84]);
+                    t1440 = (t1439*d[91]);
                 }
                 const double t1427 = (t1426*d[17]);
                 const double t1428 = (t1363+t1427);
                 double t1432 = 0.0;
-                if (d[83]) {
+                if (d[90]) {
                     const double t1429 = (t1428>0.0 ? t1428 : 0.0);
-                    const double t1430 = (t1429<d[81] ? t1429 : d[81]);
+                    const double t1430 = (t1429<d[85] ? t1429 : d[85]);
                     const double t1431 = (t1430-t1428);
-                    t1432 = (t1431*d[82]);
+                    t1432 = (t1431*d[89]);
                 }
-                const double t1433 = (d[83]?t1432:0.0);
+                const double t1433 = (d[90]?t1432:0.0);
                 const double t1434 = (0.0<t1433 ? 0.0 : t1433);
-                const double t1441 = (d[85]?t1440:0.0);
+                const double t1441 = (d[92]?t1440:0.0);
                 const double t1442 = (t1434<t1441 ? t1434 : t1441);
-                const double t1449 = (d[87]?t1448:0.0);
+                const double t1449 = (d[94]?t1448:0.0);
                 const double t1450 = (t1442<t1449 ? t1442 : t1449);
-                const double t1457 = (d[89]?t1456:0.0);
+                const double t1457 = (d[96]?t1456:0.0);
                 const double t1458 = (t1450<t1457 ? t1450 : t1457);
                 const double t1459 = (0.0>t1433 ? 0.0 : t1433);
                 const double t1460 = (t1459>t1441 ? t1459 : t1441);
@@ -2994,64 +3024,64 @@ void pid_pid_att_compute(const pid_pid_att_state_t* x, const pid_inputs_t* in,
             }
             const double t1470 = (t1397 ? t1466 : t1363);
             const double t1471 = (t1470<0.0);
-            const double t1472 = (p->F_max<t1470);
+            const double t1472 = (d[57]<t1470);
             const double t1473 = (t1471||t1472);
             const double t1478 = (t1397 ? t1475 : t1372);
             const double t1479 = (t1478<0.0);
-            const double t1480 = (p->F_max<t1478);
+            const double t1480 = (d[58]<t1478);
             const double t1481 = (t1479||t1480);
             const double t1482 = (t1473+t1481);
             const double t1487 = (t1397 ? t1484 : t1382);
             const double t1488 = (t1487<0.0);
-            const double t1489 = (p->F_max<t1487);
+            const double t1489 = (d[59]<t1487);
             const double t1490 = (t1488||t1489);
             const double t1491 = (t1482+t1490);
             const double t1496 = (t1397 ? t1493 : t1392);
             const double t1497 = (t1496<0.0);
-            const double t1498 = (p->F_max<t1496);
+            const double t1498 = (d[60]<t1496);
             const double t1499 = (t1497||t1498);
             const double t1500 = (t1491+t1499);
             const double t1501 = (0.0<t1500);
             double t1505 = 0.0;
-            if (d[58] && t1501) {
+            if (d[62] && t1501) {
                 const double t1502 = (t1470>0.0 ? t1470 : 0.0);
-                const double t1503 = (t1502<p->F_max ? t1502 : p->F_max);
+                const double t1503 = (t1502<d[57] ? t1502 : d[57]);
                 const double t1504 = (t1503-t1470);
-                t1505 = (t1504*d[57]);
+                t1505 = (t1504*d[61]);
             }
             double t1576 = 0.0;
             double t1601 = 0.0;
             double t1625 = 0.0;
             double t1649 = 0.0;
             if (t1501) {
-                const double t1506 = (d[58]?t1505:0.0);
+                const double t1506 = (d[62]?t1505:0.0);
                 const double t1507 = (0.0<t1506 ? 0.0 : t1506);
                 double t1511 = 0.0;
-                if (d[60]) {
+                if (d[64]) {
                     const double t1508 = (t1478>0.0 ? t1478 : 0.0);
-                    const double t1509 = (t1508<p->F_max ? t1508 : p->F_max);
+                    const double t1509 = (t1508<d[58] ? t1508 : d[58]);
                     const double t1510 = (t1509-t1478);
-                    t1511 = (t1510*d[59]);
+                    t1511 = (t1510*d[63]);
                 }
-                const double t1512 = (d[60]?t1511:0.0);
+                const double t1512 = (d[64]?t1511:0.0);
                 const double t1513 = (t1507<t1512 ? t1507 : t1512);
                 double t1517 = 0.0;
-                if (d[62]) {
+                if (d[66]) {
                     const double t1514 = (t1487>0.0 ? t1487 : 0.0);
-                    const double t1515 = (t1514<p->F_max ? t1514 : p->F_max);
+                    const double t1515 = (t1514<d[59] ? t1514 : d[59]);
                     const double t1516 = (t1515-t1487);
-                    t1517 = (t1516*d[61]);
+                    t1517 = (t1516*d[65]);
                 }
-                const double t1518 = (d[62]?t1517:0.0);
+                const double t1518 = (d[66]?t1517:0.0);
                 const double t1519 = (t1513<t1518 ? t1513 : t1518);
                 double t1523 = 0.0;
-                if (d[64]) {
+                if (d[68]) {
                     const double t1520 = (t1496>0.0 ? t1496 : 0.0);
-                    const double t1521 = (t1520<p->F_max ? t1520 : p->F_max);
+                    const double t1521 = (t1520<d[60] ? t1520 : d[60]);
                     const double t1522 = (t1521-t1496);
-                    t1523 = (t1522*d[63]);
+                    t1523 = (t1522*d[67]);
                 }
-                const double t1524 = (d[64]?t1523:0.0);
+                const double t1524 = (d[68]?t1523:0.0);
                 const double t1525 = (t1519<t1524 ? t1519 : t1524);
                 const double t1526 = (0.0>t1506 ? 0.0 : t1506);
                 const double t1527 = (t1526>t1512 ? t1526 : t1512);
@@ -3084,45 +3114,45 @@ void pid_pid_att_compute(const pid_pid_att_state_t* x, const pid_inputs_t* in,
                 const double t1560 = (t1531?t1559:0.0);
                 const double t1561 = (t1496+t1560);
                 double t1538 = 0.0;
-                if (d[58] && t1531) {
+                if (d[62] && t1531) {
                     const double t1535 = (t1534>0.0 ? t1534 : 0.0);
-                    const double t1536 = (t1535<p->F_max ? t1535 : p->F_max);
+                    const double t1536 = (t1535<d[57] ? t1535 : d[57]);
                     const double t1537 = (t1536-t1534);
-                    t1538 = (t1537*d[57]);
+                    t1538 = (t1537*d[61]);
                 }
                 double t1574 = 0.0;
                 double t1599 = 0.0;
                 double t1623 = 0.0;
                 double t1647 = 0.0;
                 if (t1531) {
-                    const double t1539 = (d[58]?t1538:0.0);
+                    const double t1539 = (d[62]?t1538:0.0);
                     const double t1540 = (0.0<t1539 ? 0.0 : t1539);
                     double t1547 = 0.0;
-                    if (d[60]) {
+                    if (d[64]) {
                         const double t1544 = (t1543>0.0 ? t1543 : 0.0);
-                        const double t1545 = (t1544<p->F_max ? t1544 : p->F_max);
+                        const double t1545 = (t1544<d[58] ? t1544 : d[58]);
                         const double t1546 = (t1545-t1543);
-                        t1547 = (t1546*d[59]);
+                        t1547 = (t1546*d[63]);
                     }
-                    const double t1548 = (d[60]?t1547:0.0);
+                    const double t1548 = (d[64]?t1547:0.0);
                     const double t1549 = (t1540<t1548 ? t1540 : t1548);
                     double t1556 = 0.0;
-                    if (d[62]) {
+                    if (d[66]) {
                         const double t1553 = (t1552>0.0 ? t1552 : 0.0);
-                        const double t1554 = (t1553<p->F_max ? t1553 : p->F_max);
+                        const double t1554 = (t1553<d[59] ? t1553 : d[59]);
                         const double t1555 = (t1554-t1552);
-                        t1556 = (t1555*d[61]);
+                        t1556 = (t1555*d[65]);
                     }
-                    const double t1557 = (d[62]?t1556:0.0);
+                    const double t1557 = (d[66]?t1556:0.0);
                     const double t1558 = (t1549<t1557 ? t1549 : t1557);
                     double t1565 = 0.0;
-                    if (d[64]) {
+                    if (d[68]) {
                         const double t1562 = (t1561>0.0 ? t1561 : 0.0);
-                        const double t1563 = (t1562<p->F_max ? t1562 : p->F_max);
+                        const double t1563 = (t1562<d[60] ? t1562 : d[60]);
                         const double t1564 = (t1563-t1561);
-                        t1565 = (t1564*d[63]);
+                        t1565 = (t1564*d[67]);
                     }
-                    const double t1566 = (d[64]?t1565:0.0);
+                    const double t1566 = (d[68]?t1565:0.0);
                     const double t1567 = (t1558<t1566 ? t1558 : t1566);
                     const double t1568 = (0.0>t1539 ? 0.0 : t1539);
                     const double t1569 = (t1568>t1548 ? t1568 : t1548);
@@ -3146,16 +3176,16 @@ void pid_pid_att_compute(const pid_pid_att_state_t* x, const pid_inputs_t* in,
             }
             const double t1580 = (t1501 ? t1576 : t1470);
             const double t1581 = (t1580>0.0 ? t1580 : 0.0);
-            t1582 = (t1581<p->F_max ? t1581 : p->F_max);
+            t1582 = (t1581<d[57] ? t1581 : d[57]);
             const double t1604 = (t1501 ? t1601 : t1478);
             const double t1605 = (t1604>0.0 ? t1604 : 0.0);
-            t1606 = (t1605<p->F_max ? t1605 : p->F_max);
+            t1606 = (t1605<d[58] ? t1605 : d[58]);
             const double t1628 = (t1501 ? t1625 : t1487);
             const double t1629 = (t1628>0.0 ? t1628 : 0.0);
-            t1630 = (t1629<p->F_max ? t1629 : p->F_max);
+            t1630 = (t1629<d[59] ? t1629 : d[59]);
             const double t1652 = (t1501 ? t1649 : t1496);
             const double t1653 = (t1652>0.0 ? t1652 : 0.0);
-            t1654 = (t1653<p->F_max ? t1653 : p->F_max);
+            t1654 = (t1653<d[60] ? t1653 : d[60]);
         }
         t1584 = (t1054 ? t1023+0.0 : t1582+0.0);
         t1608 = (t1054 ? t1029+0.0 : t1606+0.0);
@@ -3183,20 +3213,20 @@ void pid_pid_att_compute(const pid_pid_att_state_t* x, const pid_inputs_t* in,
     const double t1687 = (1.0-t1686);
     const double t1688 = (t1683*t1687);
     const double t1689 = (x->rint_x+t1688);
-    const double t1690 = (t1689>d[91] ? t1689 : d[91]);
-    const double t1691 = (t1690<d[92] ? t1690 : d[92]);
+    const double t1690 = (t1689>d[101] ? t1689 : d[101]);
+    const double t1691 = (t1690<d[102] ? t1690 : d[102]);
     x_next->rint_x = t1691;
     const double t1692 = (0.0025*t283);
     const double t1693 = (t1692*t1687);
     const double t1694 = (x->rint_y+t1693);
-    const double t1695 = (t1694>d[91] ? t1694 : d[91]);
-    const double t1696 = (t1695<d[92] ? t1695 : d[92]);
+    const double t1695 = (t1694>d[101] ? t1694 : d[101]);
+    const double t1696 = (t1695<d[102] ? t1695 : d[102]);
     x_next->rint_y = t1696;
     const double t1697 = (0.0025*t314);
     const double t1698 = (t1697*t1687);
     const double t1699 = (x->rint_z+t1698);
-    const double t1700 = (t1699>d[93] ? t1699 : d[93]);
-    const double t1701 = (t1700<d[94] ? t1700 : d[94]);
+    const double t1700 = (t1699>d[103] ? t1699 : d[103]);
+    const double t1701 = (t1700<d[104] ? t1700 : d[104]);
     x_next->rint_z = t1701;
     x_next->w_prev_x = in->meas_gyro_x;
     x_next->w_prev_y = in->meas_gyro_y;
