@@ -428,3 +428,48 @@ def test_the_python_api_flies_the_airframe_chosen():
         if before is not None:
             os.environ[airframe.ENV] = before
         paths.forget()
+
+
+# --- campaigns over every rotor of the airframe ----------------------------------------------------------------
+
+CAMPAIGN_HEAD = 'name = "rotors"\nscenarios = ["hover_gusts"]\ndraws = 8\nseed = 1\n'
+
+
+def _campaign(tmp_path, body: str, name: str = "c.toml"):
+    from mbd.sim.campaign import load_campaign
+    f = tmp_path / name
+    f.write_text(CAMPAIGN_HEAD + body)
+    return load_campaign(str(f))
+
+
+def test_a_star_key_is_every_rotor_each_drawn_on_its_own_as_if_listed(tmp_path):
+    star = _campaign(tmp_path, '[vary.truth."thrust_scale_*"]\ndist = "uniform"\nlow = 0.9\nhigh = 1.0\n'
+                               '[vary.truth.rotor_1_km]\ndist = "uniform"\nlow = 0.8\nhigh = 1.2\nrelative = true\n'
+                               '[vary.truth."rotor_*_km"]\nsame_as = "truth.rotor_1_km"\n', "star.toml")
+    listed = _campaign(tmp_path, "".join(f'[vary.truth.thrust_scale_{i}]\ndist = "uniform"\nlow = 0.9\nhigh = 1.0\n'
+                                         for i in range(1, 5))
+                       + '[vary.truth.rotor_1_km]\ndist = "uniform"\nlow = 0.8\nhigh = 1.2\nrelative = true\n'
+                       + "".join(f'[vary.truth.rotor_{i}_km]\nsame_as = "truth.rotor_1_km"\n' for i in range(2, 5)))
+    assert star.content()["vary"] == listed.content()["vary"]
+    assert star.dists["truth.rotor_1_km"].kind == "uniform"          # the numbered key wins over its * form
+
+
+def test_a_star_key_follows_the_airframe_and_ties_each_rotor_to_its_own(monkeypatch, tmp_path):
+    from mbd.core import paths
+    monkeypatch.setenv(airframe.ENV, "hexa_x")
+    try:
+        c = _campaign(tmp_path, '[vary.truth."rotor_*_tau_scale"]\ndist = "uniform"\nlow = 0.8\nhigh = 1.5\n'
+                                '[vary.nominal."rotor_*_tau_scale"]\nsame_as = "truth.rotor_*_tau_scale"\n')
+        assert sorted(k for k in c.dists if k.startswith("truth.")) == [f"truth.rotor_{i}_tau_scale" for i in range(1, 7)]
+        assert all(c.dists[f"nominal.rotor_{i}_tau_scale"].same_as == f"truth.rotor_{i}_tau_scale" for i in range(1, 7))
+    finally:
+        monkeypatch.delenv(airframe.ENV)
+        paths.forget()
+
+
+@pytest.mark.parametrize("key, says", [('"rotor_*_*_km"', "one * stands for the rotor number"),
+                                       ('"rotor_*_spin"', "unknown key 'truth.rotor_*_spin'")])
+def test_a_bad_star_key_is_one_line(tmp_path, key, says):
+    with pytest.raises(ModelError) as err:
+        _campaign(tmp_path, f'[vary.truth.{key}]\ndist = "uniform"\nlow = 0.9\nhigh = 1.0\n')
+    assert says in str(err.value) and "\n" not in str(err.value)

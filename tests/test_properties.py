@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import strategies as valid
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from mbd.app.hil.faults import KINDS, LinkFaults
@@ -403,8 +403,14 @@ def test_valid_campaigns_give_draws_in_bounds_and_flights_that_can_be_flown(monk
     monkeypatch.setattr(campaign, "controller_values", values_of)
     impossible: list = []
 
+    # one release of more than the vehicle weighs, always among the examples (the generated ones find such
+    # campaigns only now and then)
+    heavy_release = {"name": "release", "scenarios": ["crash_recovery"], "draws": 4, "seed": 1, "vary": {"payload": {
+        "time_s": {"dist": "uniform", "low": 0.0, "high": 1.0}, "mass_kg": {"dist": "uniform", "low": -0.9, "high": -0.4}}}}
+
     @settings(max_examples=150, **SETTINGS)
     @given(case=valid.campaigns(sp))
+    @example(case=(heavy_release, ["payload", "payload_wide"]))
     def run(case):
         doc, secs = case
         lightest, heaviest = valid.total_mass_range(doc, sp)

@@ -245,10 +245,7 @@ def _vary(data: dict, where: str, ctrls, by_name: dict) -> tuple[dict[str, Dist]
         if group in (TRUTH, NOMINAL):
             if not isinstance(body, dict):
                 bad(f"{where}: vary.{group}", "must be a table of parameters")
-            for p, spec in body.items():
-                key = f"{group}.{p}"
-                if key not in table:
-                    raise unknown_key(f"{where}: vary", key, {k for k in table if k.startswith(group + ".")})
+            for key, spec in _per_rotor(where, group, body, table):
                 if table[key].kind == "switch":
                     bad(f"{where}: vary.{key}", "is a switch; a campaign draws numbers")
                 dists[key] = parse_dist(where, key, spec, allow_relative=True)
@@ -258,6 +255,32 @@ def _vary(data: dict, where: str, ctrls, by_name: dict) -> tuple[dict[str, Dist]
         else:
             bad(f"{where}: vary.{group}", f"unknown key (allowed: {', '.join([TRUTH, NOMINAL, *GROUPS])})")
     return dists, targets, motors
+
+
+def _per_rotor(where: str, group: str, body: dict, table) -> list[tuple[str, Any]]:
+    """The (key, spec) of a truth / nominal table, a key with ``*`` for the rotor number (``"rotor_*_tau_scale"``,
+    ``"thrust_scale_*"``) once per rotor of the airframe: each drawn on its own, or, with ``same_as`` naming a
+    key with ``*``, each tied to that key of its own rotor. A key given by its number wins over its ``*`` form."""
+    out: dict[str, Any] = {}
+    for name, spec in sorted(body.items(), key=lambda kv: "*" not in kv[0]):     # the * forms first
+        if "*" in name:
+            if name.count("*") != 1:
+                bad(f"{where}: vary.{group}.{name}", "one * stands for the rotor number (e.g. rotor_*_tau_scale)")
+            keys = [f"{group}.{name.replace('*', str(i))}" for i in range(1, n_motors() + 1)]
+            if not all(k in table for k in keys):
+                raise unknown_key(f"{where}: vary", f"{group}.{name}",
+                                  {k for k in table if k.startswith(group + ".") and "_1" in k})
+            for i, k in enumerate(keys, 1):
+                tie = spec.get("same_as") if isinstance(spec, dict) else None
+                own = {**spec, "same_as": tie.replace("*", str(i))} if isinstance(tie, str) and "*" in tie else spec
+                if not (isinstance(own, dict) and own.get("same_as") == k):     # a rotor is not tied to itself
+                    out[k] = own
+            continue
+        key = f"{group}.{name}"
+        if key not in table:
+            raise unknown_key(f"{where}: vary", key, {k for k in table if k.startswith(group + ".")})
+        out[key] = spec
+    return list(out.items())
 
 
 def _group(where: str, group: str, body, by_name: dict, dists: dict) -> tuple[tuple[str, ...], Any]:
