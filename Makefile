@@ -10,7 +10,7 @@ OUT    ?= results/sil
 CAMPAIGN ?= default
 ARGS   ?=
 
-.PHONY: help venv sil sil-literal codegen fmu cosim cross pil hil test mutation pin tune bench campaign campaign-bench docs docs-ref docs-serve clean distclean
+.PHONY: help venv sil sil-literal sil-airframes codegen fmu cosim cross pil hil test mutation pin tune bench campaign campaign-bench docs docs-ref docs-serve clean distclean
 
 help:            ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
@@ -28,6 +28,10 @@ sil: $(STAMP)    ## fly the paper's experiments with every registered law; table
 
 sil-literal: $(STAMP) ## the same with the paper-literal laws (section 4a refinements off)
 	$(PY) -m mbd sil --ulog --variant literal --out results/sil-literal $(ARGS)
+
+sil-airframes: $(STAMP) ## the same experiments on every airframe preset but the vehicle's (gains as committed); results/sil-<airframe>
+	for a in $$($(PY) -c "from mbd.models.airframe import current, presets; print(*(p for p in presets() if p != current().name))"); do \
+	  $(PY) -m mbd sil --airframe $$a --no-plots --out results/sil-$$a $(ARGS) || exit 1; done
 
 test: $(STAMP)   ## run the test suite
 	$(PY) -m pytest -q $(ARGS)

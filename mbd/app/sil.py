@@ -14,6 +14,7 @@ from mbd.app.writers.rerun import RecordingWriter
 from mbd.app.writers.ulog import write_flight_ulog
 from mbd.core.fsutil import check_out, discard, swap_in, temp_dir_beside
 from mbd.core.paths import results_dir
+from mbd.models.airframe import current as current_airframe
 from mbd.models.controllers import CONTROLLERS, baseline, run_order
 from mbd.sim.backend import BackendKind
 from mbd.sim.flights import FlightRun, check_setups, simulator
@@ -146,7 +147,7 @@ def run_sil(scenarios=None, controllers=None, plant="truth", variant="refined",
                 drawn.update(_plots(sc, runs_for_plot, tmp / "plots"))
         meta = {"plant": plant, "variant": variant, "seed": seed, "backend": backend.name,
                 "controllers": list(controllers), "labels": {c: CONTROLLERS[c].label for c in controllers},
-                "baseline": baseline(),
+                "baseline": baseline(), "airframe": {"name": current_airframe().name, "motors": current_airframe().n},
                 "overrides": dict(overrides or {}), "nominal_file": str(nominal_file) if nominal_file else None,
                 "wall_s": time.perf_counter() - t_start, "rollout_s": run.timing,
                 "complete": not run.non_finite, "non_finite": run.non_finite, "plots": drawn,

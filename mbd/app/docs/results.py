@@ -68,6 +68,20 @@ def sil(root: Path, folder: str = "results/sil", command: str = "make sil") -> s
     return "\n".join(out) + "\n"
 
 
+def sil_airframes(root: Path) -> str:
+    """One table per airframe preset flown by `make sil-airframes` (results/sil-<airframe>/)."""
+    from mbd.models.airframe import presets
+    out = []
+    for name in presets():
+        folder = f"results/sil-{name}"
+        if not (root / folder / "summary.json").is_file():
+            continue
+        out += [f"### Airframe `{name}`", "", sil(root, folder, f"make sil-airframes"), ""]
+    if not out:
+        return _missing("per-airframe results (results/sil-<airframe>/summary.json)", "make sil-airframes")
+    return "\n".join(out)
+
+
 def campaigns(root: Path) -> str:
     found = sorted((root / "results" / "campaign").glob("*/summary.json"))
     if not found:
@@ -249,7 +263,7 @@ def campaign_files(root: Path) -> str:
 
 # the page that documents each make target (a target of `make help` missing here fails the build)
 TARGET_PAGES = {"help": "getting-started.md", "venv": "getting-started.md", "sil": "guides/sil.md",
-                "sil-literal": "guides/sil.md", "test": "testing.md", "mutation": "testing.md", "pin": "testing.md",
+                "sil-literal": "guides/sil.md", "sil-airframes": "airframes.md", "test": "testing.md", "mutation": "testing.md", "pin": "testing.md",
                 "codegen": "guides/codegen.md", "fmu": "guides/fmu.md", "cosim": "guides/fmu.md",
                 "cross": "guides/pil.md", "pil": "guides/pil.md", "hil": "guides/hil.md", "tune": "laws.md",
                 "bench": "results.md", "campaign": "guides/campaigns.md", "campaign-bench": "guides/campaigns.md",
@@ -294,7 +308,8 @@ def notebook(root: Path, rel: str = "docs/notebooks/flight.ipynb") -> str:
 
 RENDERERS = {"make-help": make_help, "notebook": notebook, "hil": hil, "mutation": mutation,
              "ulog-sizes": lambda root: output_sizes(root, "ulog", "*.ulg"),
-             "rerun-sizes": lambda root: output_sizes(root, "rerun", "*.rrd"), "sil": sil, "sil-literal": lambda root: sil(root, "results/sil-literal", "make sil-literal"), "campaigns": campaigns,
+             "rerun-sizes": lambda root: output_sizes(root, "rerun", "*.rrd"), "sil": sil, "sil-literal": lambda root: sil(root, "results/sil-literal", "make sil-literal"),
+             "sil-airframes": sil_airframes, "campaigns": campaigns,
              "bench": bench, "campaign-bench": campaign_bench, "cosim-ssp": cosim_ssp,
              "pil-report": lambda root: report_md(root, "build/pil/REPORT.md", "make pil"),
              "cross-report": lambda root: report_md(root, "build/cross/REPORT.md", "make cross"),
