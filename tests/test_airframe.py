@@ -473,3 +473,17 @@ def test_a_bad_star_key_is_one_line(tmp_path, key, says):
     with pytest.raises(ModelError) as err:
         _campaign(tmp_path, f'[vary.truth.{key}]\ndist = "uniform"\nlow = 0.9\nhigh = 1.0\n')
     assert says in str(err.value) and "\n" not in str(err.value)
+
+
+# PX4's own octorotor X (src/lib/mixer/MultirotorMixer/geometries/octa_x.toml): unit positions FRD, spin
+PX4_OCTA_X = [((0.9238795, 0.3826834), "CW"), ((-0.9238795, -0.3826834), "CW"), ((0.3826834, 0.9238795), "CCW"),
+              ((-0.9238795, 0.3826834), "CCW"), ((0.9238795, -0.3826834), "CCW"), ((-0.3826834, -0.9238795), "CCW"),
+              ((0.3826834, -0.9238795), "CW"), ((-0.3826834, 0.9238795), "CW")]
+
+
+def test_octo_x_numbers_and_spins_its_rotors_as_px4s_octa_x():
+    af = airframe.load("octo_x")
+    assert af.n == 8
+    for i, (r, ((x, y), spin)) in enumerate(zip(af.rotors, PX4_OCTA_X), 1):
+        assert (r.px, r.py) == pytest.approx((0.125 * x, 0.125 * y), abs=1e-7), i
+        assert (r.km > 0) == (spin == "CCW"), i         # CA_ROTORn_KM > 0: counter-clockwise
