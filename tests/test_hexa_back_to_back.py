@@ -1,7 +1,8 @@
 """The hexa X through the whole pipeline, as a user brings it: in a copy of the project (tests/project.py),
 `mbd codegen --airframe hexa_x` and `mbd fmu --airframe hexa_x` (six motor commands), then the motor-loss
 hover cut short, flown by every registered law through CasADi, the generated C and the FMI 2.0 and 3.0
-FMUs: the same bits everywhere. (The PIL and the HIL with the hexa: docs/airframes.md.)"""
+FMUs, and closed loop with the firmware on QEMU over MAVLink (`mbd hil`): the same bits everywhere. (The
+PIL with the hexa: docs/airframes.md.)"""
 from __future__ import annotations
 
 import json
@@ -48,6 +49,7 @@ def hexa(tmp_path_factory):
     _mbd(root, env, "fmu")
     for b in ("casadi",) + BACKENDS:
         _mbd(root, env, "sil", "--scenario", SCENARIO, "--backend", b, "--no-plots", "--out", f"results/{b}")
+    _mbd(root, env, "hil", "--scenario", SCENARIO, "--seconds", "1.5", "--no-plots", "--out", "results/hil")
     return root
 
 
@@ -67,3 +69,14 @@ def test_the_hexa_flies_the_motor_loss_with_the_same_bits_in_every_backend(hexa,
             assert list(got["names"]) == names and json.loads(str(got["meta"]))["backend"] == backend
             assert_same_bits(got["log"], ref["log"], names, f"{law} {backend}")
             assert ref["log"][:, names.index("cmd_F_1")][-1] == 0.0       # the lost motor is commanded 0
+
+
+def test_the_hexa_firmware_flies_the_motor_loss_over_mavlink_with_the_sils_bits(hexa):
+    summary = json.loads((hexa / "results" / "hil" / "summary.json").read_text())
+    flights = summary["flights"][SCENARIO]
+    assert set(flights) == set(CONTROLLERS)
+    for law, f in flights.items():
+        assert f["vs_reference"]["bit_identical"] and f["link_counts_agree"], (law, f["vs_reference"])
+        assert f["safety"]["commands_finite"] and f["safety"]["commands_in_range"], law
+        with np.load(hexa / "results" / "hil" / f"{SCENARIO}_{law}.npz") as z:
+            assert [n for n in z["names"] if n.startswith("cmd_F_")] == [f"cmd_F_{i}" for i in range(1, 7)]
