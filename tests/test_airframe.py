@@ -159,6 +159,8 @@ def test_roll_and_pitch_come_before_thrust_and_yaw(d):
     ('name = "x"\npx4_order = [1, 1, 2, 3]\n' + "".join(
         f"[[rotor]]\npx = {x}\npy = {y}\nkm = {k}\n" for x, y, k in ((1, 1, .01), (-1, -1, .01), (1, -1, -.01), (-1, 1, -.01))),
      "px4_order"),
+    ('name = "x"\n[[rotor]]\npx = 0.1\npy = 0.1\nkm = 0.01\nf_max_scale = 1.2\n', "rotor 1: f_max_scale = 1.2; allowed: a number in [0.1, 1]"),
+    ('name = "x"\n[[rotor]]\npx = 0.1\npy = 0.1\nkm = 0.01\ntau_scale = 0\n', "rotor 1: tau_scale = 0"),
 ])
 def test_a_bad_airframe_file_is_one_line_naming_it(tmp_path, text, says):
     f = tmp_path / "frame.toml"
@@ -169,6 +171,56 @@ def test_a_bad_airframe_file_is_one_line_naming_it(tmp_path, text, says):
     assert "\n" not in msg and str(f) in msg and says in msg
 
 
+QUAD_X_FILE = airframe.PRESETS_DIR / "quad_x.toml"
+
+
+def _quad_with(tmp_path, motor: int, **scales) -> str:
+    """The quad X preset with ``scales`` (f_max_scale, tau_scale) added to one motor's [[rotor]] table."""
+    text = QUAD_X_FILE.read_text().replace('name = "quad_x"', 'name = "quad_x_mixed"')
+    parts = text.split("[[rotor]]")
+    parts[motor] = parts[motor].rstrip("\n") + "\n" + "".join(f"{k} = {v}\n" for k, v in scales.items()) + "\n"
+    f = tmp_path / "mixed.toml"
+    f.write_text("[[rotor]]".join(parts))
+    return str(f)
+
+
+def test_per_rotor_limit_and_time_constant_come_from_the_airframe_file(tmp_path):
+    af = airframe.load(_quad_with(tmp_path, 2, f_max_scale=0.6, tau_scale=2.0))
+    assert [(r.f_max_scale, r.tau_scale) for r in af.rotors] == [(1.0, 1.0), (0.6, 2.0), (1.0, 1.0), (1.0, 1.0)]
+    v = af.values()
+    assert (v["rotor_2_f_max_scale"], v["rotor_2_tau_scale"], v["rotor_1_tau_scale"]) == (0.6, 2.0, 1.0)
+
+
+def test_the_truth_plant_saturates_and_lags_each_motor_at_its_own_limit_and_time_constant():
+    from mbd.models.vehicle import _actuators
+    n = 4
+    P = {"F_max": 6.0, "tau_motor": 0.05, **{f"thrust_scale_{i}": 1.0 for i in range(1, n + 1)},
+         **{f"rotor_{i}_f_max_scale": s for i, s in zip(range(1, n + 1), (1.0, 0.5, 1.0, 1.0))},
+         **{f"rotor_{i}_tau_scale": s for i, s in zip(range(1, n + 1), (1.0, 1.0, 3.0, 1.0))}}
+    U = {**{f"motor_on_{i}": 1.0 for i in range(1, n + 1)}, **{f"motor_stuck_{i}": 0.0 for i in range(1, n + 1)},
+         **{f"cmd_F_{i}": 10.0 for i in range(1, n + 1)}}                 # every command above every limit
+    Fdot = np.array(ca.evalf(_actuators(P, U, ca.DM.zeros(n)))).ravel()
+    # from rest: dF/dt = limit / time constant
+    np.testing.assert_array_equal(Fdot, [6.0 / 0.05, 3.0 / 0.05, 6.0 / (0.05 * 3.0), 6.0 / 0.05])
+
+
+def test_the_allocation_keeps_each_motor_within_its_own_limit_in_flight(monkeypatch, tmp_path):
+    import mbd
+    from mbd.core import paths
+    monkeypatch.setenv(airframe.ENV, _quad_with(tmp_path, 2, f_max_scale=0.6))
+    try:
+        law = next(iter(airframe_laws()))
+        f = mbd.fly("crash_recovery", law)
+        F_max = f.values["nominal.F_max"]
+        assert f.values["nominal.rotor_2_f_max_scale"] == f.values["truth.rotor_2_f_max_scale"] == 0.6
+        cmd = {i: f[f"cmd_F_{i}"] for i in range(1, 5)}
+        assert cmd[2].max() <= 0.6 * F_max                       # its own limit holds ...
+        assert max(cmd[i].max() for i in (1, 3, 4)) > 0.6 * F_max  # ... where the others go beyond it
+    finally:
+        monkeypatch.delenv(airframe.ENV)
+        paths.forget()
+
+
 def test_airframe_option_refuses_an_unknown_name_with_exit_2_and_one_line(tmp_path):
     env = dict(os.environ)
     env.pop(airframe.ENV, None)
@@ -177,6 +229,45 @@ def test_airframe_option_refuses_an_unknown_name_with_exit_2_and_one_line(tmp_pa
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1
     assert "hexa_y" in res.stderr and "hexa_x" in res.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_set_airframe_chooses_it_as_the_airframe_option_and_two_choices_are_refused(monkeypatch):
+    from mbd.app import cli
+    from mbd.core import paths
+    monkeypatch.setenv(airframe.ENV, "quad_x")          # restored when the test ends
+    try:
+        cli._airframe(["sil", "--set", "airframe=hexa_x", "--no-plots"])
+        assert airframe.n_motors() == 6
+        cli._airframe(["sil", "--set=airframe=octo_x"])
+        assert airframe.n_motors() == 8
+        cli._airframe(["sil", "--airframe", "hexa_x", "--set", "airframe=hexa_x"])     # the same twice: fine
+        assert airframe.n_motors() == 6
+        with pytest.raises(ModelError, match=r"--set airframe=hexa_x: the airframe is also chosen by --airframe quad_x"):
+            cli._airframe(["sil", "--airframe", "quad_x", "--set", "airframe=hexa_x"])
+    finally:
+        os.environ[airframe.ENV] = "quad_x"
+        paths.forget()
+
+
+def test_set_airframe_rotor_keys_set_truth_and_nominal_alike_and_a_side_of_its_own_wins():
+    from mbd.sim.values import controller_values
+    law = next(iter(airframe_laws()))
+    v = controller_values((law,), overrides={"airframe.rotor_2_km": "0.02", "airframe.rotor_3_px": "-0.1",
+                                            "truth.rotor_3_px": "-0.11"})[law]
+    assert v["truth.rotor_2_km"] == v["nominal.rotor_2_km"] == 0.02
+    assert (v["truth.rotor_3_px"], v["nominal.rotor_3_px"]) == (-0.11, -0.1)
+    with pytest.raises(ModelError, match=r"unknown key 'airframe.rotor_5_km'.*airframe.rotor_4_km"):
+        controller_values((law,), overrides={"airframe.rotor_5_km": "0.02"})       # the quad has four
+    with pytest.raises(ModelError, match=r"--set airframe.rotor_1_km: .* outside the allowed range -0.2"):
+        controller_values((law,), overrides={"airframe.rotor_1_km": "0.5"})
+    with pytest.raises(ModelError, match=r"airframe=hexa_x: this run flies the airframe quad_x.*--airframe hexa_x"):
+        controller_values((law,), overrides={"airframe": "hexa_x"})
+    assert controller_values((law,), overrides={"airframe": "quad_x"})[law] == controller_values((law,))[law]
+
+
+def airframe_laws():
+    from mbd.models.controllers import CONTROLLERS
+    return CONTROLLERS
 
 
 def test_the_airframe_sets_the_motor_count_of_the_laws_and_plant(monkeypatch):
@@ -337,3 +428,62 @@ def test_the_python_api_flies_the_airframe_chosen():
         if before is not None:
             os.environ[airframe.ENV] = before
         paths.forget()
+
+
+# --- campaigns over every rotor of the airframe ----------------------------------------------------------------
+
+CAMPAIGN_HEAD = 'name = "rotors"\nscenarios = ["hover_gusts"]\ndraws = 8\nseed = 1\n'
+
+
+def _campaign(tmp_path, body: str, name: str = "c.toml"):
+    from mbd.sim.campaign import load_campaign
+    f = tmp_path / name
+    f.write_text(CAMPAIGN_HEAD + body)
+    return load_campaign(str(f))
+
+
+def test_a_star_key_is_every_rotor_each_drawn_on_its_own_as_if_listed(tmp_path):
+    star = _campaign(tmp_path, '[vary.truth."thrust_scale_*"]\ndist = "uniform"\nlow = 0.9\nhigh = 1.0\n'
+                               '[vary.truth.rotor_1_km]\ndist = "uniform"\nlow = 0.8\nhigh = 1.2\nrelative = true\n'
+                               '[vary.truth."rotor_*_km"]\nsame_as = "truth.rotor_1_km"\n', "star.toml")
+    listed = _campaign(tmp_path, "".join(f'[vary.truth.thrust_scale_{i}]\ndist = "uniform"\nlow = 0.9\nhigh = 1.0\n'
+                                         for i in range(1, 5))
+                       + '[vary.truth.rotor_1_km]\ndist = "uniform"\nlow = 0.8\nhigh = 1.2\nrelative = true\n'
+                       + "".join(f'[vary.truth.rotor_{i}_km]\nsame_as = "truth.rotor_1_km"\n' for i in range(2, 5)))
+    assert star.content()["vary"] == listed.content()["vary"]
+    assert star.dists["truth.rotor_1_km"].kind == "uniform"          # the numbered key wins over its * form
+
+
+def test_a_star_key_follows_the_airframe_and_ties_each_rotor_to_its_own(monkeypatch, tmp_path):
+    from mbd.core import paths
+    monkeypatch.setenv(airframe.ENV, "hexa_x")
+    try:
+        c = _campaign(tmp_path, '[vary.truth."rotor_*_tau_scale"]\ndist = "uniform"\nlow = 0.8\nhigh = 1.5\n'
+                                '[vary.nominal."rotor_*_tau_scale"]\nsame_as = "truth.rotor_*_tau_scale"\n')
+        assert sorted(k for k in c.dists if k.startswith("truth.")) == [f"truth.rotor_{i}_tau_scale" for i in range(1, 7)]
+        assert all(c.dists[f"nominal.rotor_{i}_tau_scale"].same_as == f"truth.rotor_{i}_tau_scale" for i in range(1, 7))
+    finally:
+        monkeypatch.delenv(airframe.ENV)
+        paths.forget()
+
+
+@pytest.mark.parametrize("key, says", [('"rotor_*_*_km"', "one * stands for the rotor number"),
+                                       ('"rotor_*_spin"', "unknown key 'truth.rotor_*_spin'")])
+def test_a_bad_star_key_is_one_line(tmp_path, key, says):
+    with pytest.raises(ModelError) as err:
+        _campaign(tmp_path, f'[vary.truth.{key}]\ndist = "uniform"\nlow = 0.9\nhigh = 1.0\n')
+    assert says in str(err.value) and "\n" not in str(err.value)
+
+
+# PX4's own octorotor X (src/lib/mixer/MultirotorMixer/geometries/octa_x.toml): unit positions FRD, spin
+PX4_OCTA_X = [((0.9238795, 0.3826834), "CW"), ((-0.9238795, -0.3826834), "CW"), ((0.3826834, 0.9238795), "CCW"),
+              ((-0.9238795, 0.3826834), "CCW"), ((0.9238795, -0.3826834), "CCW"), ((-0.3826834, -0.9238795), "CCW"),
+              ((0.3826834, -0.9238795), "CW"), ((-0.3826834, 0.9238795), "CW")]
+
+
+def test_octo_x_numbers_and_spins_its_rotors_as_px4s_octa_x():
+    af = airframe.load("octo_x")
+    assert af.n == 8
+    for i, (r, ((x, y), spin)) in enumerate(zip(af.rotors, PX4_OCTA_X), 1):
+        assert (r.px, r.py) == pytest.approx((0.125 * x, 0.125 * y), abs=1e-7), i
+        assert (r.km > 0) == (spin == "CCW"), i         # CA_ROTORn_KM > 0: counter-clockwise
