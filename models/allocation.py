@@ -27,8 +27,9 @@ A lost motor (``ok``: each motor's health as the failure detector reports it, 1 
 out as PX4's allocator takes it out: its column of B is zeroed and the pseudo-inverse of what remains
 steers the others, the lost one commanded 0. Where the remaining rotors cannot hold all four axes (a quad),
 the yaw row goes: thrust, roll and pitch from the remaining motors, no yaw. With a motor lost the order of
-the desaturation changes too: yaw gives way first, then thrust (down only), then roll and pitch. Every such inverse is of
-parameters only (one per motor, computed once); the first lost motor chooses which is used.
+the desaturation changes too: yaw gives way first, then thrust (down only), then roll and pitch. For one
+lost motor the inverse is of parameters only (one per motor, computed once); for two or more it is that of
+the running rotors' columns, computed in the tick (:func:`_without_all`).
 
 Cost on the target: the sequences are written as selections (``if_else``) so that the generated C
 (codegen/cemit.py) computes a branch only where it is the answer: a tick whose pseudo-inverse fits runs
@@ -44,6 +45,7 @@ MIXERS = ("clip", "priorities")
 MIXER_CLIP, MIXER_PRIORITIES = range(2)
 YAW_MARGIN = 0.15        # PX4: share of the motor range yaw may use above the maximum before thrust is lowered
 WEAK_SHARE = 0.2         # PX4: entries below this share of the column's largest do not desaturate
+RANK_SHARE = 1e-9        # two or more lost: B B^T of the running rotors singular below this share of the whole's
 
 
 def pseudo_inverse(B):
@@ -83,9 +85,24 @@ def _without(B, k: int, yaw: bool):
     return ca.horzcat(pseudo_inverse(Bk[0:3, :]), ca.DM.zeros(n, 1))
 
 
+def _without_all(B, ok):
+    """The inverse that steers the running motors only, for two or more lost: of the reported health, so
+    computed in the tick (only then: codegen/cemit.py). Where the running rotors no longer span yaw (their
+    B B^T singular against the whole airframe's), the yaw column goes, as for one motor (:func:`keeps_yaw`);
+    where they span neither roll nor pitch with it either (a quad on two rotors), they share the thrust."""
+    n = B.shape[1]
+    Bk = B @ ca.diag(ok >= 0.5)
+    spans = [ca.fabs(ca.det(Bk[:r, :] @ Bk[:r, :].T)) > RANK_SHARE * ca.fabs(ca.det(B[:r, :] @ B[:r, :].T))
+             for r in (4, 3)]
+    no_yaw = ca.horzcat(pseudo_inverse(Bk[0:3, :]), ca.DM.zeros(n, 1))
+    thrust_only = ca.horzcat((ok >= 0.5) / ca.fmax(ca.sum1(ok >= 0.5), 1), ca.DM.zeros(n, 3))
+    return ca.if_else(spans[0], pseudo_inverse(Bk), ca.if_else(spans[1], no_yaw, thrust_only))
+
+
 def inverse(B, ok=None, yaw_kept=None):
-    """The pseudo-inverse for the motors that run: all of them, or (``ok``) without the first lost one
-    (a sum over the motors of the inverse without it, weighted 1 for the first lost one, 0 for the others)."""
+    """The pseudo-inverse for the motors that run: all of them; one lost (``ok``), the inverse without it (a
+    sum over the motors of the inverse without it, weighted 1 for the lost one, 0 for the others: parameters
+    only); two or more lost, the inverse of the running ones (:func:`_without_all`)."""
     M = pseudo_inverse(B)
     if ok is None:
         return M
@@ -95,6 +112,7 @@ def inverse(B, ok=None, yaw_kept=None):
         first = ca.logic_and(running, ok[k] < 0.5)
         M_lost = M_lost + ca.if_else(first, _without(B, k, yaw_kept[k]), ca.DM.zeros(M.shape))
         running = ca.logic_and(running, ok[k] >= 0.5)
+    M_lost = ca.if_else(ca.sum1(ok < 0.5) >= 2, _without_all(B, ok), M_lost)
     return ca.if_else(running, M, M_lost)
 
 
@@ -147,7 +165,7 @@ def _mix(M, T, tau, lo, hi, mode, lost: bool):
         u = _desaturate(u, dT, lo, hi, lower_only=True)
     # where the pseudo-inverse fits, it is the answer (PX4's sequence mixes yaw last, and could cut roll or
     # pitch where yaw would have made room)
-    fits = ca.logic_and(ca.mmin(u_plain - lo) >= 0, ca.mmin(hi - u_plain) >= 0)
+    fits = ca.mmin(ca.fmin(u_plain - lo, hi - u_plain)) >= 0
     F_prio = ca.if_else(fits, u_plain, clamp(u, lo, hi))
     F = ca.if_else(mode == MIXER_CLIP, clamp(u_plain, lo, hi), F_prio)
     return F, ca.logic_not(fits)       # in either mode the motors differ from u_plain exactly where it does not fit

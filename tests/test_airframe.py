@@ -349,6 +349,55 @@ def test_a_lost_motor_is_commanded_zero_and_the_others_hover(name, lost):
         assert abs(ach[2]) > 1e-4                                             # a quad gives up yaw
 
 
+@pytest.mark.parametrize("name, lost", [("hexa_x", (0, 1)), ("hexa_x", (0, 2)), ("octo_x", (0, 1)),
+                                        ("octo_x", (0, 3)), ("octo_x", (1, 4)), ("quad_x", (0, 1))])
+def test_two_lost_motors_are_taken_out_together_and_the_others_hover(name, lost):
+    """Two or more lost: the inverse of the running rotors (computed in the tick), both lost ones commanded 0,
+    the thrust held; where the rest span all four axes they deliver the demand whole (the first lost one's
+    inverse alone would still command the second), where they span three, level, and a quad on two rotors
+    holds the thrust only."""
+    B = np.array(BY_HAND[name], dtype=float)
+    n = B.shape[1]
+    ok = [0.0 if i in lost else 1.0 for i in range(n)]
+    f = _fn_ok(ca.DM(B), F_MAX, ok)
+    T = 0.2 * n * F_MAX
+    F, ach, _ = (np.array(v).ravel() for v in f(T, ca.vertcat(0.0, 0.0, 0.0)))
+    assert all(F[i] == 0.0 for i in lost) and np.all(F >= 0.0) and np.all(F <= F_MAX)
+    running = np.delete(B, lost, axis=1)
+    if np.linalg.matrix_rank(running) == 4 and np.all(np.linalg.pinv(running) @ [T, 0, 0, 0] >= 0):
+        np.testing.assert_allclose(ach, [0.0, 0.0, 0.0], atol=1e-12)           # level, and no yaw torque
+        ok1 = [0.0 if i == lost[0] else 1.0 for i in range(n)]                 # the first one only, as before
+        F_first, _, _ = (np.array(v).ravel() for v in _fn_ok(ca.DM(B), F_MAX, ok1)(T, ca.vertcat(0.0, 0.0, 0.0)))
+        assert F_first[lost[1]] > 0.0
+    elif np.linalg.matrix_rank(running[:3]) == 3:                              # level, yaw as it comes
+        np.testing.assert_allclose(ach[:2], [0.0, 0.0], atol=1e-12)
+    else:                                                                      # a quad on two rotors
+        assert np.abs(ach).max() > 1e-4                                        # holds the thrust only
+    assert F.sum() == pytest.approx(T, rel=1e-12)
+
+
+def test_an_octo_flies_on_after_losing_two_motors(monkeypatch, tmp_path):
+    """The motor-loss hover with motors 1 and 4 of the octo X lost at 10 s: every law stays in the air within
+    1 m (with the first lost one's inverse alone, before, every law lost it)."""
+    import mbd
+    from mbd.core import paths
+    from mbd.sim.scenario import SCENARIO_DIR, load_scenario
+    text = (SCENARIO_DIR / "hover_gusts_motor_loss.toml").read_text()
+    assert "motors = [1]" in text
+    f = tmp_path / "two_lost.toml"
+    f.write_text(text.replace("motors = [1]", "motors = [1, 4]").replace('name = "hover_gusts_motor_loss"',
+                                                                          'name = "two_lost"'))
+    monkeypatch.setenv(airframe.ENV, "octo_x")
+    try:
+        sc = load_scenario(str(f))
+        for law in airframe_laws():
+            m = mbd.fly(sc, law).metrics
+            assert m["max_error"] < 1.0 and not m["crashed"], (law, m["max_error"])
+    finally:
+        monkeypatch.delenv(airframe.ENV)
+        paths.forget()
+
+
 @settings(max_examples=200, deadline=None)
 @given(demands, st.integers(0, 7))
 def test_after_a_loss_yaw_goes_before_roll_and_pitch(d, lost):
