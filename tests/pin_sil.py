@@ -8,7 +8,8 @@ tests/test_pinned.py checks that `make sil` still gives exactly these numbers: f
 the metrics shows there. When such a change is meant (a new law, re-tuned gains), run `make pin` and commit
 the new file with the change, so that the diff of the figures is reviewed with it; never run it to make a
 failing test pass without knowing why the figures moved. The figures are those of this machine's compiler
-and libm (the CasADi rollout is C compiled here, glibc's exp/sin/...); another platform may differ in the
+and libm (the CasADi rollout is C compiled here, glibc's exp/sin/...; the metrics' trigonometry is the C
+library's too, mbd.core.libm, not numpy's, which differs between CPUs); another platform may differ in the
 last bits.
 """
 from __future__ import annotations

@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from mbd.core import libm
 from mbd.sim.flights import fly
 from mbd.sim.metrics import FlightMetrics, flight_metrics, true_euler
 from mbd.sim.scenario import load_scenario, reference
@@ -41,7 +42,7 @@ def whole_metrics(res, sc) -> dict:
     win = (t >= lo) & (t <= hi)
     att_sp = np.column_stack([res["sp_phi"], res["sp_theta"], ref["psi"]])
     att_err = eul - att_sp
-    att_err[:, 2] = np.arctan2(np.sin(att_err[:, 2]), np.cos(att_err[:, 2]))
+    att_err[:, 2] = libm.arctan2(libm.sin(att_err[:, 2]), libm.cos(att_err[:, 2]))
     m: dict = {}
     for i, a in enumerate("xyz"):
         m[f"rmse_{a}"] = _rmse(err[win, i])
@@ -59,7 +60,7 @@ def whole_metrics(res, sc) -> dict:
         m[f"peak_acc_{a}"] = float(np.max(np.abs(acc[:, i])))
     m["peak_acc_h"] = float(np.max(np.linalg.norm(acc[:, :2], axis=1)))
     m["peak_roll"] = math.degrees(float(np.max(np.abs(eul[:, 0]))))
-    m["peak_tilt"] = math.degrees(float(np.max(np.arccos(np.clip(np.cos(eul[:, 0]) * np.cos(eul[:, 1]), -1, 1)))))
+    m["peak_tilt"] = math.degrees(float(np.max(libm.arccos(np.clip(libm.cos(eul[:, 0]) * libm.cos(eul[:, 1]), -1, 1)))))
     m["max_error"] = float(np.max(np.linalg.norm(err, axis=1)))
     loss = float(sc.get("metrics", "track_loss_m", 1.0))
     lost = np.nonzero(np.linalg.norm(err[:, :2], axis=1) > loss)[0]

@@ -36,6 +36,7 @@ from typing import Mapping
 
 import numpy as np
 
+from mbd.core import libm
 from mbd.sim.scenario import Scenario, reference
 
 THRUST_MARGIN = 0.1         # share of the available thrust kept for attitude control at the peak
@@ -109,7 +110,7 @@ def assess(truth: Mapping[str, float], t: np.ndarray, vel: np.ndarray, acc: np.n
     f = needed_thrust(m_max, g, vel, acc, (truth["c1"], truth["c2"], truth["c3"]), gust_N)
     norm = np.linalg.norm(f, axis=1)
     thrust_ratio = float(np.max(norm)) / T_avail
-    tilt = float(np.degrees(np.max(np.arccos(np.clip(f[:, 2] / np.maximum(norm, 1e-9), -1.0, 1.0)))))
+    tilt = float(np.degrees(np.max(libm.arccos(np.clip(f[:, 2] / np.maximum(norm, 1e-9), -1.0, 1.0)))))
     dt = float(t[1] - t[0]) if len(t) > 1 else SAMPLE_S
     rate_tau = relative_rate(f, dt) * truth["tau_motor"]
     drop = shutdown_drop(truth["m"], g, T_avail, shutdown_s)

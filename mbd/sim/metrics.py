@@ -38,6 +38,7 @@ import math
 
 import numpy as np
 
+from mbd.core import libm
 from mbd.models.controllers import motor_commands as motor_command_names
 from mbd.sim.result import SimResult
 from mbd.sim.scenario import Scenario, reference
@@ -66,7 +67,7 @@ def thrust_axis_error(c) -> np.ndarray:
     b0, b1, b2 = _z_axis(*(c[f"q_{k}"] for k in "wxyz"))
     d0, d1, d2 = _z_axis(*(c[f"sp_q_{k}"] for k in "wxyz"))
     cross = _norm(b1 * d2 - b2 * d1, b2 * d0 - b0 * d2, b0 * d1 - b1 * d0)
-    return np.arctan2(cross, (b0 * d0 + b1 * d1) + b2 * d2)
+    return libm.arctan2(cross, (b0 * d0 + b1 * d1) + b2 * d2)
 
 
 _PENDING = object()
@@ -132,7 +133,7 @@ class FlightMetrics:
         win = slice(None) if self.lo <= t[0] and t[-1] <= self.hi else (t >= self.lo) & (t <= self.hi)
         sp = setpoint_euler(c)
         att_err = eul - np.column_stack([sp[:, 0], sp[:, 1], ref["psi"]])
-        att_err[:, 2] = np.arctan2(np.sin(att_err[:, 2]), np.cos(att_err[:, 2]))
+        att_err[:, 2] = libm.arctan2(libm.sin(att_err[:, 2]), libm.cos(att_err[:, 2]))
         self.sq[:3] += np.sum(err[win] ** 2, axis=0)
         self.sq[3:6] += np.sum(att_err[win] ** 2, axis=0)
         if c.has("q_w"):
@@ -148,7 +149,7 @@ class FlightMetrics:
         for i, a in enumerate("xyz"):
             self._peak(f"speed_{a}", np.abs(vel[:, i]))
         self._peak("roll", np.abs(eul[:, 0]))
-        self._peak("tilt", np.arccos(np.clip(np.cos(eul[:, 0]) * np.cos(eul[:, 1]), -1, 1)))
+        self._peak("tilt", libm.arccos(np.clip(libm.cos(eul[:, 0]) * libm.cos(eul[:, 1]), -1, 1)))
         self._peak("error", _norm(err[:, 0], err[:, 1], err[:, 2]))
         if self.track_loss_s is None:
             lost = np.nonzero(_norm(err[:, 0], err[:, 1]) > self.loss)[0]

@@ -17,13 +17,13 @@ from typing import Any
 
 import numpy as np
 
-from mbd.core import paths
+from mbd.core import libm, paths
 from mbd.core.errors import ModelError, shown
 from mbd.core.inputfile import read_toml
 from mbd.core.paramset import TRUTH, ParamSpace, section
+from mbd.models.airframe import n_motors
 from mbd.models.common import ACC_RANGE_M_S2, POS_RANGE_M, VEL_RANGE_M_S
 from mbd.models.parameters import load_vehicle
-from mbd.models.airframe import n_motors
 from mbd.models.vehicle import vehicle_params, vehicle_table
 
 SCENARIO_DIR = paths.package_dir("mbd.models") / "scenarios"   # the built-in ones (package data)
@@ -393,7 +393,7 @@ def reference(sc: Scenario, t: np.ndarray) -> dict[str, np.ndarray]:
         A, w = float(ref.get("amplitude_m_per_s", 0.04)), float(ref.get("omega_rad_s", 0.8 * math.pi))
         ts = np.maximum(t - float(ref.get("start_s", 0.0)), 0.0)
         on = (t >= float(ref.get("start_s", 0.0))).astype(float)
-        c, s = np.cos(w * ts), np.sin(w * ts)
+        c, s = libm.cos(w * ts), libm.sin(w * ts)
         p[:, 0] = base[0] + A * ts * c
         p[:, 1] = base[1] + A * ts * s
         v[:, 0] = on * (A * c - A * ts * w * s)
@@ -414,7 +414,7 @@ def reference(sc: Scenario, t: np.ndarray) -> dict[str, np.ndarray]:
             phdd = np.where(ts < ramp, w / ramp, 0.0) * (t >= float(ref.get("start_s", 0.0)))
         else:
             ph, phd, phdd = w * ts, np.full_like(ts, w) * (t >= float(ref.get("start_s", 0.0))), np.zeros_like(ts)
-        c, s = np.cos(ph), np.sin(ph)
+        c, s = libm.cos(ph), libm.sin(ph)
         p[:, 0] = base[0] + r * (c - 1)
         p[:, 1] = base[1] + r * s
         v[:, 0] = -r * phd * s

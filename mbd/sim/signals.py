@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from mbd.core import libm
 from mbd.core.errors import ModelError
 from mbd.sim.scenario import GPS_PRESET, NOISE_GROUPS, Scenario, reference
 
@@ -133,7 +134,7 @@ class Signals:
         if self.gust is not None:
             mean, amp, w, held = self.gust
             d = held.rows(k0, k1)
-            self._put(out, ("gust_x", "gust_y", "gust_z"), mean + amp * np.sin(w * t)[:, None] + d)
+            self._put(out, ("gust_x", "gust_y", "gust_z"), mean + amp * libm.sin(w * t)[:, None] + d)
         for j in self._ones:
             out[:, j] = 1.0
         for f in sc.faults:

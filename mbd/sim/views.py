@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mbd.core import libm
 from mbd.models.controllers import motor_commands as motor_command_names
 
 SETPOINT_EULER = ("sp_phi", "sp_theta", "sp_psi")
@@ -17,9 +18,9 @@ SETPOINT_QUAT = ("sp_q_w", "sp_q_x", "sp_q_y", "sp_q_z")
 
 def quat_euler(w, x, y, z) -> np.ndarray:
     """(n, 3) ZYX roll, pitch, yaw [rad] of unit quaternions (w first, body -> earth)."""
-    phi = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    theta = np.arcsin(np.clip(2 * (w * y - z * x), -1, 1))
-    psi = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    phi = libm.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    theta = libm.arcsin(np.clip(2 * (w * y - z * x), -1, 1))
+    psi = libm.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return np.column_stack([phi, theta, psi])
 
 
@@ -27,7 +28,7 @@ def true_euler(log) -> np.ndarray:
     """(n, 3) true roll, pitch, yaw [rad] from the logged plant state."""
     if log.has("q_w"):
         return quat_euler(*(log[f"q_{c}"] for c in "wxyz"))
-    return np.column_stack([log["phi"], log["theta"], np.arctan2(np.sin(log["psi"]), np.cos(log["psi"]))])
+    return np.column_stack([log["phi"], log["theta"], libm.arctan2(libm.sin(log["psi"]), libm.cos(log["psi"]))])
 
 
 def setpoint_quaternion(log) -> np.ndarray:

@@ -17,6 +17,7 @@ if "IPython" not in sys.modules:    # files only; in a notebook (mbd.api) keep t
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from mbd.core import libm  # noqa: E402
 from mbd.models.controllers import CONTROLLERS  # noqa: E402
 from mbd.sim.scenario import Scenario, reference  # noqa: E402
 from mbd.sim.views import setpoint_euler, true_euler  # noqa: E402
@@ -109,7 +110,7 @@ def draw_experiment(sc: Scenario, runs: dict, attitude: bool = True):
             for ctrl, res in runs.items():
                 ax.plot(res.t, np.degrees(true_euler(res)[:, i]), **style(ctrl))
                 s = sp[ctrl][:, i]
-                ref = s if i < 2 else np.arctan2(np.sin(s), np.cos(s))
+                ref = s if i < 2 else libm.arctan2(libm.sin(s), libm.cos(s))
                 ax.plot(res.t, np.degrees(ref), **setpoint_style(ctrl))
             _faults(ax, sc)
             ax.set_xlabel("t [s]"); ax.set_ylabel(f"{a} [deg]"); ax.grid(alpha=0.3)

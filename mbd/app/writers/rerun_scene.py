@@ -12,9 +12,10 @@ from typing import Mapping
 import numpy as np
 
 from mbd.app.writers.ulog import quat_zyx
+from mbd.core import libm
+from mbd.models.airframe import positions_of
 from mbd.models.controllers import CONTROLLERS, TICK_S
 from mbd.models.parameters import load_vehicle
-from mbd.models.airframe import positions_of
 from mbd.models.vehicle import GUST_INPUTS, actuator_inputs, motor_on_inputs
 from mbd.sim.metrics import true_euler
 from mbd.sim.result import SimResult
@@ -363,7 +364,7 @@ class SceneWriter:
             att = []
             for f in group:
                 sp = _cols(f.result, SETPOINT, idx)
-                sp[:, 2] = np.arctan2(np.sin(sp[:, 2]), np.cos(sp[:, 2]))
+                sp[:, 2] = libm.arctan2(libm.sin(sp[:, 2]), libm.cos(sp[:, 2]))
                 att.append((np.degrees(true_euler(f.result)[idx]), np.degrees(sp)))
             for i, a in enumerate(("roll", "pitch", "yaw")):
                 self.series(f"/plots/attitude/{a}{tail}", t, np.column_stack([c[:, i] for e, sp in att for c in (e, sp)]),

@@ -49,11 +49,11 @@ import numpy as np
 
 from mbd.app.writers.runinfo import software_version
 from mbd.codegen.generate import committed
-from mbd.core import paths
+from mbd.core import libm, paths
 from mbd.core.ulogfile import ULogWriter
+from mbd.models.airframe import current as current_airframe
 from mbd.models.controllers import CONTROLLERS, motor_commands
 from mbd.models.parameters import space
-from mbd.models.airframe import current as current_airframe
 from mbd.sim.result import SimResult
 from mbd.sim.scenario import Scenario, load_scenario, reference
 from mbd.sim.views import setpoint_quaternion
@@ -90,9 +90,9 @@ def quat_ned_frd(q: np.ndarray) -> np.ndarray:
 
 def quat_zyx(phi, theta, psi) -> np.ndarray:
     """Unit quaternions (n, 4) w-first of ZYX Euler angles: q = qz(psi) qy(theta) qx(phi)."""
-    cr, sr = np.cos(np.asarray(phi) / 2), np.sin(np.asarray(phi) / 2)
-    cp, sp = np.cos(np.asarray(theta) / 2), np.sin(np.asarray(theta) / 2)
-    cy, sy = np.cos(np.asarray(psi) / 2), np.sin(np.asarray(psi) / 2)
+    cr, sr = libm.cos(np.asarray(phi) / 2), libm.sin(np.asarray(phi) / 2)
+    cp, sp = libm.cos(np.asarray(theta) / 2), libm.sin(np.asarray(theta) / 2)
+    cy, sy = libm.cos(np.asarray(psi) / 2), libm.sin(np.asarray(psi) / 2)
     return np.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
                      cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy], axis=-1)
 
@@ -108,7 +108,7 @@ def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 def yaw_of(q: np.ndarray) -> np.ndarray:
     """ZYX yaw of quaternions (n, 4) w-first [rad]."""
     w, x, y, z = (q[..., i] for i in range(4))
-    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return libm.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
 def px4_motor_order() -> list[int]:
