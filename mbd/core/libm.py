@@ -17,14 +17,22 @@ import numpy as np
 
 from mbd.core import cbuild
 
-_UNARY = ("sin", "cos", "asin", "acos")
+_UNARY = ("sin", "cos", "asin", "acos", "wrap")
 
-_SOURCE = "/* mbd.core.libm: the C library's functions over arrays (no -ffast-math: no vector variants) */\n" \
-          "#include <math.h>\n" + "".join(
-              f"void mbd_{f}(const double* x, double* y, long n) {{ long i; for (i = 0; i < n; ++i) "
-              f"y[i] = {f}(x[i]); }}\n" for f in _UNARY) + \
-          "void mbd_atan2(const double* y, const double* x, double* z, long n) { long i; " \
-          "for (i = 0; i < n; ++i) z[i] = atan2(y[i], x[i]); }\n"
+# no -ffast-math (cbuild's flags): the loops call the C library, never its vector variants
+_SOURCE = r"""
+#include <math.h>
+#define MBD_UNARY(name, expr) \
+    void mbd_##name(const double* x, double* y, long n) { long i; for (i = 0; i < n; ++i) y[i] = expr; }
+MBD_UNARY(sin, sin(x[i]))
+MBD_UNARY(cos, cos(x[i]))
+MBD_UNARY(asin, asin(x[i]))
+MBD_UNARY(acos, acos(x[i]))
+MBD_UNARY(wrap, atan2(sin(x[i]), cos(x[i])))
+void mbd_atan2(const double* y, const double* x, double* z, long n) {
+    long i; for (i = 0; i < n; ++i) z[i] = atan2(y[i], x[i]);
+}
+"""
 
 
 @functools.cache
@@ -58,6 +66,11 @@ def arcsin(x):
 
 def arccos(x):
     return _unary("acos", x)
+
+
+def wrap(x):
+    """An angle [rad] wrapped into [-pi, pi] as atan2(sin x, cos x), in one pass."""
+    return _unary("wrap", x)
 
 
 def arctan2(y, x):

@@ -133,7 +133,7 @@ class FlightMetrics:
         win = slice(None) if self.lo <= t[0] and t[-1] <= self.hi else (t >= self.lo) & (t <= self.hi)
         sp = setpoint_euler(c)
         att_err = eul - np.column_stack([sp[:, 0], sp[:, 1], ref["psi"]])
-        att_err[:, 2] = libm.arctan2(libm.sin(att_err[:, 2]), libm.cos(att_err[:, 2]))
+        att_err[:, 2] = libm.wrap(att_err[:, 2])
         self.sq[:3] += np.sum(err[win] ** 2, axis=0)
         self.sq[3:6] += np.sum(att_err[win] ** 2, axis=0)
         if c.has("q_w"):

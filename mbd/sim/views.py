@@ -28,7 +28,7 @@ def true_euler(log) -> np.ndarray:
     """(n, 3) true roll, pitch, yaw [rad] from the logged plant state."""
     if log.has("q_w"):
         return quat_euler(*(log[f"q_{c}"] for c in "wxyz"))
-    return np.column_stack([log["phi"], log["theta"], libm.arctan2(libm.sin(log["psi"]), libm.cos(log["psi"]))])
+    return np.column_stack([log["phi"], log["theta"], libm.wrap(log["psi"])])
 
 
 def setpoint_quaternion(log) -> np.ndarray:

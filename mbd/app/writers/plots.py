@@ -110,7 +110,7 @@ def draw_experiment(sc: Scenario, runs: dict, attitude: bool = True):
             for ctrl, res in runs.items():
                 ax.plot(res.t, np.degrees(true_euler(res)[:, i]), **style(ctrl))
                 s = sp[ctrl][:, i]
-                ref = s if i < 2 else libm.arctan2(libm.sin(s), libm.cos(s))
+                ref = s if i < 2 else libm.wrap(s)
                 ax.plot(res.t, np.degrees(ref), **setpoint_style(ctrl))
             _faults(ax, sc)
             ax.set_xlabel("t [s]"); ax.set_ylabel(f"{a} [deg]"); ax.grid(alpha=0.3)

@@ -364,7 +364,7 @@ class SceneWriter:
             att = []
             for f in group:
                 sp = _cols(f.result, SETPOINT, idx)
-                sp[:, 2] = libm.arctan2(libm.sin(sp[:, 2]), libm.cos(sp[:, 2]))
+                sp[:, 2] = libm.wrap(sp[:, 2])
                 att.append((np.degrees(true_euler(f.result)[idx]), np.degrees(sp)))
             for i, a in enumerate(("roll", "pitch", "yaw")):
                 self.series(f"/plots/attitude/{a}{tail}", t, np.column_stack([c[:, i] for e, sp in att for c in (e, sp)]),
