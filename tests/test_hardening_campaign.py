@@ -357,6 +357,22 @@ def test_batches_are_submitted_in_a_bounded_window(tmp_path, tiny):
     assert max(seen) <= engine.WINDOW_PER_WORKER + 1, seen      # never the whole campaign at once
 
 
+def test_local_workers_run_without_dasks_profiler_unless_asked(monkeypatch):
+    """Dask's statistical profiler sampled each worker's stacks 100 times a second: 0.6 ms of worker CPU per
+    flight. The campaign's LocalCluster turns it off; the Dask variable that asks for it keeps it on."""
+    import dask
+
+    def profiling():
+        return dask.config.get("distributed.worker.profile.enabled")
+
+    monkeypatch.delenv(engine.PROFILE_ENV, raising=False)
+    with engine.dask_client(None, 1, echo=quiet) as client:
+        assert list(client.run(profiling).values()) == [False]
+    monkeypatch.setenv(engine.PROFILE_ENV, "True")
+    with engine.dask_client(None, 1, echo=quiet) as client:
+        assert list(client.run(profiling).values()) == [True]
+
+
 INTERRUPT = """
 name = "long"
 scenarios = ["hover_gusts"]

@@ -40,9 +40,10 @@ import numpy as np
 
 from mbd.core import libm
 from mbd.models.controllers import motor_commands as motor_command_names
+from mbd.sim import metrics_kernel
 from mbd.sim.result import SimResult
 from mbd.sim.scenario import Scenario, reference
-from mbd.sim.views import Columns, motor_commands, setpoint_euler, true_euler
+from mbd.sim.views import SETPOINT_EULER, Columns, motor_commands, setpoint_euler, true_euler
 
 __all__ = ["FlightMetrics", "flight_metrics", "thrust_axis_error", "true_euler"]
 
@@ -74,11 +75,12 @@ _PENDING = object()
 
 
 def _max(prev: float, values: np.ndarray) -> float:
-    """The running maximum; NaN, once seen, stays (as np.max of the whole flight would have it). The
-    comparison of np.max((prev, m)), signed zeros included, without making an array of the two."""
-    if not values.size:
-        return prev
-    m = float(np.max(values))
+    """The running maximum; NaN, once seen, stays (as np.max of the whole flight would have it)."""
+    return _max_of(prev, float(np.max(values))) if values.size else prev
+
+
+def _max_of(prev: float, m: float) -> float:
+    """np.max((prev, m)), signed zeros included, without making an array of the two."""
     return m if (m >= prev or m != m) else prev
 
 
@@ -101,6 +103,10 @@ class FlightMetrics:
         self.fwd_done = False
         self.cmd_last, self.cmd_sum, self.cmd_n = None, 0.0, 0
         self.cmd_names = motor_command_names()
+        self._layout = metrics_kernel.Layout(self.names)
+        i = {n: j for j, n in enumerate(self.names)}
+        own = all(n in i for n in SETPOINT_EULER) and i["sp_theta"] == i["sp_phi"] + 1
+        self._sp = i["sp_phi"] if own else None  # side by side in the log: a view of the two
         self.sat_n = 0
         # outcome
         self.first_bad = None              # sample index of the first non-finite row
@@ -123,38 +129,38 @@ class FlightMetrics:
     def add(self, t: np.ndarray, log: np.ndarray) -> None:
         if not len(t):
             return
+        log = np.ascontiguousarray(log, dtype=np.float64)
         c = Columns(self.names, log)
         ref = reference(self.sc, t)
         pos = np.column_stack([c[f"p_{a}"] for a in "xyz"])
         vel = np.column_stack([c[f"v_{a}"] for a in "xyz"])
-        eul = true_euler(c)
-        err = pos - ref["pos"]
-        # t rises: a chunk wholly inside the window needs no mask (the same sums of the same rows)
-        win = slice(None) if self.lo <= t[0] and t[-1] <= self.hi else (t >= self.lo) & (t <= self.hi)
-        sp = setpoint_euler(c)
-        att_err = eul - np.column_stack([sp[:, 0], sp[:, 1], ref["psi"]])
-        att_err[:, 2] = libm.wrap(att_err[:, 2])
-        self.sq[:3] += np.sum(err[win] ** 2, axis=0)
-        self.sq[3:6] += np.sum(att_err[win] ** 2, axis=0)
-        if c.has("q_w"):
-            self.sq[6] += float(np.sum(thrust_axis_error(c)[win] ** 2))
-        self.n_win += len(t) if isinstance(win, slice) else int(np.count_nonzero(win))
+        # the per-sample arithmetic in one compiled pass (metrics_kernel: the same bits as the numpy
+        # of mbd.sim.views and thrust_axis_error); the set-point's roll and pitch: the law's own, a view
+        sp = log[:, self._sp:self._sp + 2] if self._sp is not None else setpoint_euler(c)
         if self.dt_log is None:                                # t[1] - t[0] of the flight
             if self.n == 0:
                 self.t_first = t[0]
             if self.n + len(t) > 1:
                 self.dt_log = t[1 - self.n] - self.t_first
-        self._acc(vel)
-        self._peak("speed", _norm(vel[:, 0], vel[:, 1], vel[:, 2]))
-        for i, a in enumerate("xyz"):
-            self._peak(f"speed_{a}", np.abs(vel[:, i]))
-        self._peak("roll", np.abs(eul[:, 0]))
-        self._peak("tilt", libm.arccos(np.clip(libm.cos(eul[:, 0]) * libm.cos(eul[:, 1]), -1, 1)))
-        self._peak("error", _norm(err[:, 0], err[:, 1], err[:, 2]))
-        if self.track_loss_s is None:
-            lost = np.nonzero(_norm(err[:, 0], err[:, 1]) > self.loss)[0]
-            if lost.size:
-                self.track_loss_s = float(t[lost[0]])
+        # accelerations as np.gradient(v, dt_log): central inside, forward at the first sample, backward at
+        # the last (in result); the last two rows of the chunk before are this one's first neighbours
+        dx = self.dt_log if self.dt_log is not None else 1.0
+        fwd = not self.fwd_done and len(self.v_tail) + len(t) >= 2
+        k = metrics_kernel.chunk(self._layout, log, sp, ref["pos"], ref["psi"], self.loss, self.v_tail, fwd, dx)
+        self.fwd_done = self.fwd_done or fwd
+        self.v_tail = np.vstack([self.v_tail, vel[-2:]])[-2:]
+        err = k.err
+        # t rises: a chunk wholly inside the window needs no mask (the same sums of the same rows)
+        win = slice(None) if self.lo <= t[0] and t[-1] <= self.hi else (t >= self.lo) & (t <= self.hi)
+        self.sq[:3] += np.sum(k.sq_err[win], axis=0)
+        self.sq[3:6] += np.sum(k.sq_att[win], axis=0)
+        if self._layout.quat:
+            self.sq[6] += float(np.sum(k.sq_thrust[win]))
+        self.n_win += len(t) if isinstance(win, slice) else int(np.count_nonzero(win))
+        for key, m in k.peaks.items():
+            self.peak[key] = _max_of(self.peak[key], m)
+        if self.track_loss_s is None and k.lost is not None:
+            self.track_loss_s = float(t[k.lost])
         cmds = motor_commands(c, self.cmd_names)
         d = np.diff(cmds if self.cmd_last is None else np.vstack([self.cmd_last, cmds]), axis=0)
         self.cmd_sum += float(np.sum(np.abs(d)))
@@ -167,17 +173,6 @@ class FlightMetrics:
         if self.fault is not None:
             self._fault(t, pos, vel, err, ref["pos"][:, 2])
         self.n += len(t)
-
-    def _acc(self, vel):
-        """Peak accelerations of np.gradient(vel, dt_log): central inside, one-sided at both ends."""
-        v = np.vstack([self.v_tail, vel])
-        dx = self.dt_log if self.dt_log is not None else 1.0
-        if not self.fwd_done and len(v) >= 2:                 # the first sample: forward difference
-            self._acc_peaks((v[1:2] - v[0:1]) / dx)
-            self.fwd_done = True
-        if len(v) >= 3:
-            self._acc_peaks((v[2:] - v[:-2]) / (2.0 * dx))
-        self.v_tail = v[-2:]
 
     def _acc_peaks(self, acc):
         for i, a in enumerate("xyz"):

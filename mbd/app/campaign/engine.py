@@ -123,6 +123,9 @@ def connect(address: str, echo=print):
     return client
 
 
+PROFILE_ENV = "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED"   # set (True) to keep the dashboard's profile
+
+
 @contextmanager
 def dask_client(scheduler: str | None = None, workers: int | None = None, echo=print):
     """A Dask client: of the cluster at ``scheduler``, or of a new LocalCluster of ``workers``
@@ -142,7 +145,12 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, echo=p
             env[paths.ENV] = str(paths.root())
         # the workers leave Ctrl-C to the client (worker.dask_setup): no traceback of theirs on the terminal
         preload = list(dask.config.get("distributed.worker.preload", [])) + ["mbd.app.campaign.worker"]
-        with dask.config.set({"distributed.nanny.pre-spawn-environ": env, "distributed.worker.preload": preload}):
+        conf = {"distributed.nanny.pre-spawn-environ": env, "distributed.worker.preload": preload}
+        # Dask's statistical profiler samples every worker's stacks 100 times a second: 0.6 ms of worker CPU
+        # per flight (half of what a worker spends beside its tasks, measured); off unless asked for
+        if PROFILE_ENV not in os.environ:
+            conf["distributed.worker.profile.enabled"] = False
+        with dask.config.set(conf):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                                    silence_logs=logging.ERROR)
         client = Client(cluster)
