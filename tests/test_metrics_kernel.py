@@ -113,3 +113,17 @@ def test_nan_in_one_sample_makes_its_peaks_nan_and_no_other():
                                np.zeros((50, 3)), np.zeros(50), 1.0)
     assert math.isnan(got.peaks["speed"]) and math.isnan(got.peaks["speed_y"])
     assert all(math.isfinite(got.peaks[k]) for k in ("speed_x", "speed_z", "roll", "tilt", "error"))
+
+
+def test_arrays_that_do_not_fit_the_layout_are_refused_before_c_reads_them():
+    log = _log(QUAT, 10, 3)
+    i = {nm: k for k, nm in enumerate(QUAT)}
+    lay, sp = metrics_kernel.Layout(QUAT), log[:, i["sp_phi"]:i["sp_phi"] + 2]
+    with pytest.raises(ValueError, match="do not fit"):
+        metrics_kernel.chunk(lay, log[:, :-1], sp, np.zeros((10, 3)), np.zeros(10), 1.0)   # a column short
+    with pytest.raises(ValueError, match="do not fit"):
+        metrics_kernel.chunk(lay, log, sp[:9], np.zeros((10, 3)), np.zeros(10), 1.0)
+    with pytest.raises(ValueError, match="do not fit"):
+        metrics_kernel.chunk(lay, log, sp, np.zeros((9, 3)), np.zeros(10), 1.0)
+    with pytest.raises(ValueError, match="v_tail"):
+        metrics_kernel.chunk(lay, log, sp, np.zeros((10, 3)), np.zeros(10), 1.0, np.zeros((3, 3)))

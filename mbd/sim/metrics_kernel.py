@@ -160,10 +160,16 @@ def chunk(layout: Layout, log: np.ndarray, sp: np.ndarray, ref_pos: np.ndarray, 
     forward (its first sample), ``dx``: the log interval [s]."""
     n = len(log)
     log = np.ascontiguousarray(log, dtype=np.float64)
+    sp = np.asarray(sp, dtype=np.float64)
     if sp.strides[1] != 8 or sp.strides[0] % 8:
         sp = np.ascontiguousarray(sp)
     ref_pos = np.ascontiguousarray(ref_pos, dtype=np.float64)
     ref_psi = np.ascontiguousarray(ref_psi, dtype=np.float64)
+    # C reads these by pointer: every shape checked first
+    if log.shape != (n, layout.ncol) or sp.ndim != 2 or sp.shape[0] != n or sp.shape[1] < 2 \
+            or ref_pos.shape != (n, 3) or ref_psi.shape != (n,):
+        raise ValueError(f"metrics chunk: log {log.shape} of {layout.ncol} columns, set-points {sp.shape}, "
+                         f"reference {ref_pos.shape} and {ref_psi.shape} do not fit")
     err, sqe, sqa = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
     sqt = np.zeros(n) if not layout.quat else np.empty(n)
     pk = np.empty(len(PEAKS))
