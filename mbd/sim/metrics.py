@@ -43,7 +43,7 @@ from mbd.models.controllers import motor_commands as motor_command_names
 from mbd.sim import metrics_kernel
 from mbd.sim.result import SimResult
 from mbd.sim.scenario import Scenario, reference
-from mbd.sim.views import SETPOINT_EULER, Columns, motor_commands, setpoint_euler, true_euler
+from mbd.sim.views import Columns, motor_commands, setpoint_euler, true_euler
 
 __all__ = ["FlightMetrics", "flight_metrics", "thrust_axis_error", "true_euler"]
 
@@ -104,9 +104,6 @@ class FlightMetrics:
         self.cmd_last, self.cmd_sum, self.cmd_n = None, 0.0, 0
         self.cmd_names = motor_command_names()
         self._layout = metrics_kernel.Layout(self.names)
-        i = {n: j for j, n in enumerate(self.names)}
-        own = all(n in i for n in SETPOINT_EULER) and i["sp_theta"] == i["sp_phi"] + 1
-        self._sp = i["sp_phi"] if own else None  # side by side in the log: a view of the two
         self.sat_n = 0
         # outcome
         self.first_bad = None              # sample index of the first non-finite row
@@ -136,7 +133,8 @@ class FlightMetrics:
         vel = np.column_stack([c[f"v_{a}"] for a in "xyz"])
         # the per-sample arithmetic in one compiled pass (metrics_kernel: the same bits as the numpy
         # of mbd.sim.views and thrust_axis_error); the set-point's roll and pitch: the law's own, a view
-        sp = log[:, self._sp:self._sp + 2] if self._sp is not None else setpoint_euler(c)
+        j = self._layout.sp
+        sp = log[:, j:j + 2] if j is not None else setpoint_euler(c)
         if self.dt_log is None:                                # t[1] - t[0] of the flight
             if self.n == 0:
                 self.t_first = t[0]

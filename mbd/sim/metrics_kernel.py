@@ -1,7 +1,7 @@
 """The per-sample arithmetic of the flight metrics (mbd.sim.metrics) in one compiled pass over a chunk.
 
 A chunk's metrics took about forty numpy calls on its 2,000-row columns (angles of the quaternions, errors,
-norms, the thrust axis, maxima), a third of a campaign flight's time beside its rollout. Here one C loop
+norms, the thrust axis, maxima). Here one C loop
 does the same IEEE operations in the same order, sample by sample, and calls the C library's functions
 that mbd.core.libm calls; what it returns are the same bits as the numpy expressions it replaces
 (tests/test_metrics_kernel.py: against mbd.sim.views and mbd.sim.metrics, on logs with NaN, infinities,
@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mbd.core import cbuild
+from mbd.sim.views import SETPOINT_EULER
 
 # no -ffast-math (cbuild's flags) and no contraction into fused multiply-adds (some CPUs have them):
 # each operation rounded on its own, as numpy's
@@ -98,7 +99,8 @@ long mbd_metrics_chunk(long n, long ncol, const double* log, const long* col, in
         if (lost < 0 && sqrt(e0 * e0 + e1 * e1) > loss) lost = i;
     }
     /* the accelerations of np.gradient(v, dx) over the last rows before this chunk (tail) and its own:
-       forward at the flight's first sample (fwd), central inside (metrics.FlightMetrics._acc) */
+       forward at the flight's first sample (fwd), central inside; the backward one at the flight's last sample
+       is FlightMetrics.result's */
     for (i = fwd ? -1 : 0; i + 2 < n_tail + n; ++i) {
         const long lo = i < 0 ? 0 : i, hi = i < 0 ? 1 : i + 2;
         const double h = i < 0 ? dx : 2.0 * dx;
@@ -141,11 +143,14 @@ class Chunk:
 
 
 class Layout:
-    """Where a log's columns are, found once per flight from its names."""
+    """Where a log's columns are, found once per flight from its names. ``sp``: the column of the law's own
+    roll set-point when its pitch set-point sits next to it (the pass reads both through a view), else None."""
 
     def __init__(self, names):
         i = {n: k for k, n in enumerate(names)}
         self.quat = "q_w" in i
+        own = all(n in i for n in SETPOINT_EULER) and i["sp_theta"] == i["sp_phi"] + 1
+        self.sp = i["sp_phi"] if own else None
         att = [f"q_{k}" for k in "wxyz"] + [f"sp_q_{k}" for k in "wxyz"] if self.quat else ["phi", "theta", "psi"]
         self.cols = np.array([i[n] for n in [f"p_{a}" for a in "xyz"] + [f"v_{a}" for a in "xyz"] + att],
                              dtype=np.int64)
